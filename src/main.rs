@@ -1,0 +1,123 @@
+//! The `gestus` command line: parses arguments and hands over to the library.
+
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+
+use gestus::audio::wav::WavSource;
+use gestus::prosody::{ProsodyConfig, ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
+
+#[derive(Parser)]
+#[command(
+    name = "gestus",
+    version,
+    about = "Live speech to arm-gesture animation"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Prosody of a speech file as CSV on stdout, one row per 25 ms frame.
+    Prosody {
+        /// The speech file (WAV: 8/16/24/32-bit PCM or 32-bit float, 8–192 kHz).
+        input: PathBuf,
+        /// Lowest F0 searched, Hz.
+        #[arg(long, default_value_t = 60.0)]
+        f0_min_hz: f32,
+        /// Highest F0 searched, Hz.
+        #[arg(long, default_value_t = 600.0)]
+        f0_max_hz: f32,
+    },
+}
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .init();
+    if let Err(e) = run(Cli::parse()) {
+        // One line: the error and its causes.
+        let msg = e
+            .chain()
+            .map(|c| c.to_string())
+            .collect::<Vec<_>>()
+            .join(": ");
+        eprintln!("gestus: {msg}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Prosody {
+            input,
+            f0_min_hz,
+            f0_max_hz,
+        } => {
+            let params = ProsodyConfig {
+                f0_min_hz,
+                f0_max_hz,
+                ..ProsodyConfig::default()
+            }
+            .check()?;
+            prosody_csv(&input, ProsodyExtractor::new(params))
+        }
+    }
+}
+
+fn prosody_csv(input: &PathBuf, mut extractor: ProsodyExtractor) -> Result<()> {
+    let mut source = WavSource::open(input)?;
+    let mut audio = source.audio_input()?;
+    let mut frames: Vec<ProsodyFrame> =
+        Vec::with_capacity((source.duration_s() * 40.0) as usize + 1);
+    source.stream_into(&mut audio, &mut |s| {
+        extractor.process(s, &mut |f| frames.push(*f))
+    })?;
+    extractor.finish(&mut |f| frames.push(*f));
+    if frames.is_empty() {
+        anyhow::bail!(
+            "{}: too short: less than one 25 ms frame of audio",
+            input.display()
+        );
+    }
+    let stdout = std::io::stdout();
+    let mut out = BufWriter::new(stdout.lock());
+    write_rows(&mut out, &frames).or_else(ignore_broken_pipe)
+}
+
+fn write_rows(out: &mut impl Write, frames: &[ProsodyFrame]) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "t,f0_hz,confidence,intensity_db,{}",
+        FEATURE_NAMES.join(",")
+    )?;
+    for f in frames {
+        write!(
+            out,
+            "{:.3},{:.2},{:.4},{:.2}",
+            f.t_s(),
+            f.f0_hz,
+            f.confidence,
+            f.intensity_db
+        )?;
+        for v in f.features {
+            write!(out, ",{v:.4}")?;
+        }
+        writeln!(out)?;
+    }
+    out.flush()
+}
+
+/// `gestus prosody x.wav | head` is not an error.
+fn ignore_broken_pipe(e: std::io::Error) -> Result<()> {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        Ok(())
+    } else {
+        Err(e).context("writing stdout")
+    }
+}

@@ -1,0 +1,121 @@
+//! Online mean and variance normalisation of the three prosody features, and
+//! their first-order deltas: the paper's 6-D `f^p` (§3.1, §4.1: "mean and
+//! variance normalization … to ensure speaker and utterance independence").
+//!
+//! Each feature keeps an exponentially weighted mean and variance that start
+//! from a prior worth `prior_frames` frames (typical adult speech, below) and
+//! then follow the stream with weight `1 / min(n + prior_frames, τ·40)` for
+//! the `n`-th update: a running average while little has been heard, then an
+//! exponential window of time constant τ (`normaliser_time_constant_s`,
+//! default 10 s). So the first second already gives features of the right
+//! scale, and after a few τ the statistics are the speaker's.
+//!
+//! - Intensity (dB) and confidence update on every frame.
+//! - Log-F0 updates on voiced frames only. On an unvoiced frame the
+//!   normalised pitch holds the last voiced value and decays towards 0 (the
+//!   speaker's mean) with a 100 ms time constant, so a pause reads as
+//!   "neutral pitch" rather than as a jump to a sentinel value.
+//! - Deltas are backward differences of the normalised values,
+//!   `z_t − z_{t−1}` (0 on the first frame): causal, no look-ahead.
+//!
+//! Delay: 0 frames.
+
+use super::ProsodyParams;
+
+/// Prior (mean, standard deviation) per raw feature: intensity in dB,
+/// natural log of F0 in Hz, confidence.
+const PRIORS: [(f32, f32); 3] = [(60.0, 12.0), (4.94, 0.3), (0.5, 0.3)];
+/// Standard deviations are floored at this fraction of the prior's, so a
+/// constant stretch (a held tone, digital silence) cannot blow up the scale.
+const SD_FLOOR_FRACTION: f32 = 0.05;
+/// Decay of the held pitch feature on unvoiced frames: exp(−25 ms / 100 ms).
+const UNVOICED_PITCH_DECAY: f32 = 0.778_800_8;
+
+#[derive(Clone, Copy, Debug)]
+struct Running {
+    mean: f32,
+    var: f32,
+    n: f32,
+    prior_sd: f32,
+}
+
+impl Running {
+    fn new((mean, sd): (f32, f32)) -> Self {
+        Running {
+            mean,
+            var: sd * sd,
+            n: 0.0,
+            prior_sd: sd,
+        }
+    }
+
+    fn update(&mut self, x: f32, prior_frames: f32, max_frames: f32) {
+        self.n += 1.0;
+        let w = 1.0 / (self.n + prior_frames).min(max_frames);
+        let d = x - self.mean;
+        self.mean += w * d;
+        self.var = (1.0 - w) * (self.var + w * d * d);
+    }
+
+    fn z(&self, x: f32) -> f32 {
+        let sd = self.var.sqrt().max(SD_FLOOR_FRACTION * self.prior_sd);
+        (x - self.mean) / sd
+    }
+}
+
+/// The normaliser of one stream.
+pub struct Normaliser {
+    stats: [Running; 3],
+    prior_frames: f32,
+    max_frames: f32,
+    last: [f32; 3],
+    started: bool,
+}
+
+impl Normaliser {
+    pub fn new(params: &ProsodyParams, fps: f32) -> Self {
+        Normaliser {
+            stats: PRIORS.map(Running::new),
+            prior_frames: params.normaliser_prior_frames as f32,
+            max_frames: (params.normaliser_time_constant_s * fps).max(1.0),
+            last: [0.0; 3],
+            started: false,
+        }
+    }
+
+    pub fn reset(&mut self) {
+        self.stats = PRIORS.map(Running::new);
+        self.last = [0.0; 3];
+        self.started = false;
+    }
+
+    /// The 6-D feature vector for one frame (`f0_hz == 0`: unvoiced).
+    pub fn features(&mut self, intensity_db: f32, f0_hz: f32, confidence: f32) -> [f32; 6] {
+        let (p, m) = (self.prior_frames, self.max_frames);
+        self.stats[0].update(intensity_db, p, m);
+        self.stats[2].update(confidence, p, m);
+        let pitch = if f0_hz > 0.0 {
+            let lf = f0_hz.ln();
+            self.stats[1].update(lf, p, m);
+            self.stats[1].z(lf)
+        } else {
+            self.last[1] * UNVOICED_PITCH_DECAY
+        };
+        let z = [
+            self.stats[0].z(intensity_db),
+            pitch,
+            self.stats[2].z(confidence),
+        ];
+        let prev = if self.started { self.last } else { z };
+        self.started = true;
+        self.last = z;
+        [
+            z[0],
+            z[1],
+            z[2],
+            z[0] - prev[0],
+            z[1] - prev[1],
+            z[2] - prev[2],
+        ]
+    }
+}
