@@ -8,12 +8,14 @@
 //! | stage | module | in → out | delay |
 //! |---|---|---|---|
 //! | audio input | [`audio`] | PCM, any rate/channels → 16 kHz mono | 0 frames (one resampler chunk of buffering) |
-//! | prosody | [`prosody`] | 16 kHz → intensity, F0, confidence, `f^p` (§3.1, §4.1) | 1 + tracker lag (default 5 frames, 125 ms) |
+//! | prosody | [`prosody`] | 16 kHz → intensity, F0, confidence, `f^p` (§3.1, §4.1) | 1 + tracker lag (default 4 frames, 100 ms) |
 //!
 //! Latency budget of a live stream, audio time to frame out: the prosody
-//! look-ahead (125 ms by default) plus the resampler's chunk (≤ 32 ms of
+//! look-ahead (100 ms by default) plus the resampler's chunk (≤ 32 ms of
 //! input at 16 kHz; none when the input is already 16 kHz).
 
 pub mod audio;
 pub mod clock;
+pub mod config;
+pub mod corpus;
 pub mod prosody;

@@ -7,7 +7,8 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use gestus::audio::wav::WavSource;
-use gestus::prosody::{ProsodyConfig, ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
+use gestus::config::Config;
+use gestus::prosody::{ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
 
 #[derive(Parser)]
 #[command(
@@ -26,12 +27,15 @@ enum Command {
     Prosody {
         /// The speech file (WAV: 8/16/24/32-bit PCM or 32-bit float, 8–192 kHz).
         input: PathBuf,
-        /// Lowest F0 searched, Hz.
-        #[arg(long, default_value_t = 60.0)]
-        f0_min_hz: f32,
-        /// Highest F0 searched, Hz.
-        #[arg(long, default_value_t = 600.0)]
-        f0_max_hz: f32,
+        /// A configuration file (see config/default.toml); its [prosody] table applies.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Lowest F0 searched, Hz (overrides the configuration).
+        #[arg(long)]
+        f0_min_hz: Option<f32>,
+        /// Highest F0 searched, Hz (overrides the configuration).
+        #[arg(long)]
+        f0_max_hz: Option<f32>,
     },
 }
 
@@ -56,16 +60,17 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Prosody {
             input,
+            config,
             f0_min_hz,
             f0_max_hz,
         } => {
-            let params = ProsodyConfig {
-                f0_min_hz,
-                f0_max_hz,
-                ..ProsodyConfig::default()
-            }
-            .check()?;
-            prosody_csv(&input, ProsodyExtractor::new(params))
+            let mut prosody = match config {
+                Some(path) => Config::load(&path)?.prosody,
+                None => Config::default().prosody,
+            };
+            prosody.f0_min_hz = f0_min_hz.unwrap_or(prosody.f0_min_hz);
+            prosody.f0_max_hz = f0_max_hz.unwrap_or(prosody.f0_max_hz);
+            prosody_csv(&input, ProsodyExtractor::new(prosody.check()?))
         }
     }
 }

@@ -60,6 +60,13 @@ impl WavSource {
                 path: path.clone(),
                 what: "only 8/16/24/32-bit integer PCM and 32-bit float are read".into(),
             },
+            // hound reports a float WAV of other than 32 bits as a format error.
+            hound::Error::FormatError(reason) if reason.starts_with("bits per sample is not") => {
+                WavError::Unsupported {
+                    path: path.clone(),
+                    what: format!("{reason} (only 8/16/24/32-bit PCM and 32-bit float are read)"),
+                }
+            }
             hound::Error::FormatError(reason) => WavError::NotWav {
                 path: path.clone(),
                 reason: reason.to_string(),

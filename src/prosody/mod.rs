@@ -63,9 +63,9 @@ pub struct ProsodyConfig {
     pub silence_threshold: f32,
     /// Preference for higher of equal octaves, per octave (Praat: 0.01).
     pub octave_cost: f32,
-    /// Cost of an octave jump between frames (Praat: 0.35).
+    /// Cost of an octave jump between consecutive 25 ms frames.
     pub octave_jump_cost: f32,
-    /// Cost of a voicing change between frames (Praat: 0.14).
+    /// Cost of a voicing change between consecutive 25 ms frames.
     pub voiced_unvoiced_cost: f32,
     /// Look-ahead of the pitch tracker, frames.
     pub tracker_lag_frames: usize,
@@ -83,9 +83,9 @@ impl Default for ProsodyConfig {
             voicing_threshold: 0.45,
             silence_threshold: 0.03,
             octave_cost: 0.01,
-            octave_jump_cost: 0.35,
+            octave_jump_cost: 0.7,
             voiced_unvoiced_cost: 0.14,
-            tracker_lag_frames: 4,
+            tracker_lag_frames: 3,
             normaliser_time_constant_s: 10.0,
             normaliser_prior_frames: 20,
         }
@@ -213,10 +213,9 @@ pub struct ProsodyExtractor {
 
 impl ProsodyExtractor {
     pub fn new(params: ProsodyParams) -> Self {
-        let hop_s = HOP_SAMPLES as f32 / ANALYSIS_RATE_HZ as f32;
         ProsodyExtractor {
             analyser: FrameAnalyser::new(&params, WINDOW_SAMPLES, HOP_SAMPLES, ANALYSIS_RATE_HZ),
-            tracker: PitchTracker::new(&params, hop_s),
+            tracker: PitchTracker::new(&params),
             normaliser: Normaliser::new(&params, clock::FPS as f32),
             window: vec![0.0; WINDOW_SAMPLES],
             fill: 0,

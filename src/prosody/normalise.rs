@@ -119,3 +119,66 @@ impl Normaliser {
         ]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn converges_to_the_speakers_statistics() {
+        // Intensity ~ 70 ± 5 dB, F0 ~ 220 Hz ± 0.2 in log, confidence ~ 0.8.
+        let mut n = Normaliser::new(&ProsodyParams::default(), 40.0);
+        let mut s = 12345u64;
+        let mut normal = move || {
+            let mut acc = 0.0f32;
+            for _ in 0..12 {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                acc += (s >> 40) as f32 / (1u64 << 24) as f32;
+            }
+            acc - 6.0
+        };
+        let mut z = Vec::new();
+        for _ in 0..40 * 60 {
+            let f0 = (220f32.ln() + 0.2 * normal()).exp();
+            z.push(n.features(70.0 + 5.0 * normal(), f0, 0.8 + 0.05 * normal()));
+        }
+        let tail = &z[40 * 40..];
+        for dim in 0..3 {
+            let m = tail.iter().map(|f| f[dim]).sum::<f32>() / tail.len() as f32;
+            let v = tail.iter().map(|f| (f[dim] - m).powi(2)).sum::<f32>() / tail.len() as f32;
+            assert!(m.abs() < 0.25, "dim {dim}: mean {m}");
+            assert!((v.sqrt() - 1.0).abs() < 0.2, "dim {dim}: sd {}", v.sqrt());
+        }
+    }
+
+    #[test]
+    fn the_first_second_is_already_on_a_sensible_scale() {
+        let mut n = Normaliser::new(&ProsodyParams::default(), 40.0);
+        for k in 0..40 {
+            let f = n.features(65.0 + (k % 7) as f32, 120.0 + k as f32, 0.7);
+            assert!(
+                f.iter().all(|v| v.is_finite() && v.abs() < 4.0),
+                "frame {k}: {f:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn unvoiced_frames_decay_the_pitch_feature_towards_the_mean() {
+        let mut n = Normaliser::new(&ProsodyParams::default(), 40.0);
+        for _ in 0..40 {
+            n.features(60.0, 140.0, 0.8);
+        }
+        let high = n.features(60.0, 280.0, 0.8)[1];
+        let next = n.features(60.0, 0.0, 0.1)[1];
+        assert!(high > 1.0);
+        assert!((next - high * UNVOICED_PITCH_DECAY).abs() < 1e-6);
+        let mut z = next;
+        for _ in 0..40 {
+            z = n.features(60.0, 0.0, 0.1)[1];
+        }
+        assert!(z.abs() < 1e-3);
+    }
+}

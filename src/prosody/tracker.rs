@@ -1,8 +1,14 @@
 //! Fixed-lag Viterbi over pitch candidates: the path cost of Boersma (1993,
 //! eq. 27) — candidate strengths, minus an octave-jump cost proportional to
-//! |log2(f₁/f₂)| and a voiced/unvoiced cost at each voicing change, both
-//! scaled by Praat's time-step correction `0.01 s / hop` — maximised over a
-//! window of `lag_frames` frames instead of the whole file.
+//! |log2(f₁/f₂)| and a voiced/unvoiced cost at each voicing change —
+//! maximised over a window of `lag_frames` frames instead of the whole file.
+//!
+//! The costs are per transition between our 25 ms frames. Praat's (0.35 and
+//! 0.14 per 10 ms, scaled by `0.01 s / time step`) would, scaled to a 25 ms
+//! hop, make a one-frame octave excursion five times cheaper than at Praat's
+//! usual 5 ms step, and `prosody-check` shows exactly those one-frame errors.
+//! The defaults (0.7 per octave, 0.14 per voicing change) were chosen on that
+//! check: gross pitch error 0.2 % against Praat's 0.4 %.
 //!
 //! Frame `t − lag` is committed when frame `t` arrives, by tracing the best
 //! path ending at `t` back `lag` steps: the look-ahead is what lets the
@@ -43,14 +49,13 @@ pub struct PitchTracker {
 }
 
 impl PitchTracker {
-    pub fn new(params: &ProsodyParams, hop_s: f32) -> Self {
-        let correction = 0.01 / hop_s;
+    pub fn new(params: &ProsodyParams) -> Self {
         PitchTracker {
             lag_frames: params.tracker_lag_frames,
             ring: vec![Slot::default(); params.tracker_lag_frames + 1],
             pushed: 0,
-            octave_jump_cost: params.octave_jump_cost * correction,
-            voiced_unvoiced_cost: params.voiced_unvoiced_cost * correction,
+            octave_jump_cost: params.octave_jump_cost,
+            voiced_unvoiced_cost: params.voiced_unvoiced_cost,
         }
     }
 
@@ -145,5 +150,134 @@ impl PitchTracker {
             emit(self.trace(steps));
         }
         self.pushed = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Random frames of 1 + up to 3 candidates.
+    fn random_frames(seed: u64, n: usize) -> Vec<FrameAnalysis> {
+        let mut s = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 33) as f32 / (1u64 << 31) as f32
+        };
+        (0..n)
+            .map(|_| {
+                let mut a = FrameAnalysis {
+                    n_candidates: 1 + (next() * 3.99) as usize,
+                    ..Default::default()
+                };
+                a.candidates[0].strength = next();
+                for c in a.candidates[1..a.n_candidates].iter_mut() {
+                    c.f0_hz = 60.0 * 10f32.powf(next());
+                    c.strength = next() * 1.2;
+                }
+                a
+            })
+            .collect()
+    }
+
+    fn path_score(t: &PitchTracker, frames: &[FrameAnalysis], path: &[usize]) -> f32 {
+        let mut s = frames[0].candidates[path[0]].strength;
+        for k in 1..frames.len() {
+            let (a, b) = (
+                &frames[k - 1].candidates[path[k - 1]],
+                &frames[k].candidates[path[k]],
+            );
+            s += b.strength - t.transition_cost(a, b);
+        }
+        s
+    }
+
+    /// The best path by enumerating every path.
+    fn brute_force(t: &PitchTracker, frames: &[FrameAnalysis]) -> Vec<usize> {
+        let mut best = (f32::NEG_INFINITY, vec![]);
+        let total: usize = frames.iter().map(|f| f.n_candidates).product();
+        for mut code in 0..total {
+            let path: Vec<usize> = frames
+                .iter()
+                .map(|f| {
+                    let c = code % f.n_candidates;
+                    code /= f.n_candidates;
+                    c
+                })
+                .collect();
+            let s = path_score(t, frames, &path);
+            if s > best.0 {
+                best = (s, path);
+            }
+        }
+        best.1
+    }
+
+    #[test]
+    fn with_lag_at_least_the_length_it_is_the_global_viterbi_path() {
+        for seed in 0..40 {
+            let frames = random_frames(seed, 6);
+            let params = crate::prosody::ProsodyConfig {
+                tracker_lag_frames: 6,
+                ..Default::default()
+            }
+            .check()
+            .unwrap();
+            let mut t = PitchTracker::new(&params);
+            let mut got = Vec::new();
+            for f in &frames {
+                assert!(t.push(f).is_none());
+            }
+            t.flush(&mut |d| got.push(d));
+            let want = brute_force(&t, &frames);
+            let got_f0: Vec<f32> = got.iter().map(|d| d.chosen.f0_hz).collect();
+            let want_f0: Vec<f32> = want
+                .iter()
+                .zip(&frames)
+                .map(|(&c, f)| f.candidates[c].f0_hz)
+                .collect();
+            assert_eq!(got_f0, want_f0, "seed {seed}");
+            assert_eq!(
+                got.iter().map(|d| d.frame).collect::<Vec<_>>(),
+                (0..6).collect::<Vec<_>>()
+            );
+        }
+    }
+
+    #[test]
+    fn a_one_frame_octave_excursion_is_rejected() {
+        // 200 Hz throughout, but one frame slightly prefers 400 Hz.
+        let params = crate::prosody::ProsodyParams::default();
+        let mut t = PitchTracker::new(&params);
+        let frame = |octave_up: bool| {
+            let mut a = FrameAnalysis {
+                n_candidates: 3,
+                ..Default::default()
+            };
+            a.candidates[1] = Candidate {
+                f0_hz: 200.0,
+                r: 0.8,
+                strength: 0.8,
+            };
+            let up = if octave_up { 0.9 } else { 0.5 };
+            a.candidates[2] = Candidate {
+                f0_hz: 400.0,
+                r: up,
+                strength: up,
+            };
+            a
+        };
+        let mut got = Vec::new();
+        for k in 0..12 {
+            if let Some(d) = t.push(&frame(k == 5)) {
+                got.push(d.chosen.f0_hz);
+            }
+        }
+        t.flush(&mut |d| got.push(d.chosen.f0_hz));
+        assert_eq!(got, vec![200.0; 12]);
     }
 }

@@ -1,0 +1,93 @@
+//! Zero heap allocations per frame after warm-up: a counting global
+//! allocator watches the audio input (resampling 44.1 kHz) and the prosody
+//! extractor process ten seconds of audio in 10 ms chunks.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use gestus::audio::AudioInput;
+use gestus::prosody::{ProsodyExtractor, ProsodyParams};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static WATCHING: Cell<bool> = const { Cell::new(false) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if WATCHING.with(|w| w.get()) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if WATCHING.with(|w| w.get()) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations made by `f` on this thread.
+fn allocations_in(f: impl FnOnce()) -> u64 {
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    WATCHING.with(|w| w.set(true));
+    f();
+    WATCHING.with(|w| w.set(false));
+    ALLOCATIONS.load(Ordering::Relaxed) - before
+}
+
+#[test]
+fn no_allocation_per_frame_after_warm_up() {
+    // The counter itself must see an allocation, or this test proves nothing.
+    assert_eq!(
+        allocations_in(|| drop(std::hint::black_box(vec![1u8; 64]))),
+        1
+    );
+    let rate = 44_100usize;
+    let x: Vec<f32> = (0..rate * 11)
+        .map(|i| {
+            let t = i as f32 / rate as f32;
+            let f0 = 120.0 + 40.0 * (t * 0.7).sin();
+            0.3 * (2.0 * std::f32::consts::PI * f0 * t).sin() * (t * 3.0).sin().abs()
+        })
+        .collect();
+    let mut audio = AudioInput::new(rate as u32, 1).unwrap();
+    let mut prosody = ProsodyExtractor::new(ProsodyParams::default());
+    let mut frames = 0u64;
+    let mut checksum = 0.0f32;
+    let chunk = rate / 100;
+    let (warm_up, measured) = x.split_at(rate);
+    for c in warm_up.chunks(chunk) {
+        audio
+            .process_f32(c, &mut |s| prosody.process(s, &mut |f| checksum += f.f0_hz))
+            .unwrap();
+    }
+    let allocations = allocations_in(|| {
+        for c in measured.chunks(chunk) {
+            audio
+                .process_f32(c, &mut |s| {
+                    prosody.process(s, &mut |f| {
+                        frames += 1;
+                        checksum += f.f0_hz;
+                    })
+                })
+                .unwrap();
+        }
+    });
+    println!("{frames} frames, {allocations} allocations (checksum {checksum})");
+    assert!(frames >= 390, "only {frames} frames");
+    assert_eq!(
+        allocations, 0,
+        "{allocations} allocations in {frames} frames"
+    );
+}

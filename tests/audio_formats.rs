@@ -1,0 +1,94 @@
+//! Every WAV encoding and rate the audio stage promises, read through the
+//! same path as a live stream: a 200 Hz tone must come out as 200 Hz, at the
+//! right level, with one frame per 25 ms.
+
+mod common;
+
+use common::tone;
+use gestus::audio::wav::read_analysis;
+use gestus::prosody::{ProsodyExtractor, ProsodyParams};
+
+fn write(path: &std::path::Path, rate: u32, channels: u16, bits: u16, float: bool, x: &[f32]) {
+    let spec = hound::WavSpec {
+        channels,
+        sample_rate: rate,
+        bits_per_sample: bits,
+        sample_format: if float {
+            hound::SampleFormat::Float
+        } else {
+            hound::SampleFormat::Int
+        },
+    };
+    let mut w = hound::WavWriter::create(path, spec).unwrap();
+    for &s in x {
+        // Every channel carries the tone, so the mono mix is the tone.
+        for _ in 0..channels {
+            match (float, bits) {
+                (true, _) => w.write_sample(s).unwrap(),
+                (false, 8) => w.write_sample((s * 127.0).round() as i8).unwrap(),
+                (false, 16) => w.write_sample((s * 32767.0).round() as i16).unwrap(),
+                (false, b) => {
+                    let full = ((1i64 << (b - 1)) - 1) as f64;
+                    w.write_sample((s as f64 * full).round() as i32).unwrap()
+                }
+            }
+        }
+    }
+    w.finalize().unwrap();
+}
+
+#[test]
+fn every_encoding_rate_and_channel_count_reads_the_same_tone() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (16_000u32, 1u16, 16u16, false),
+        (16_000, 1, 8, false),
+        (16_000, 1, 24, false),
+        (16_000, 1, 32, false),
+        (16_000, 1, 32, true),
+        (8_000, 1, 16, false),
+        (22_050, 2, 16, false),
+        (44_100, 2, 24, false),
+        (48_000, 6, 32, true),
+        (96_000, 1, 16, false),
+        (192_000, 1, 32, false),
+    ];
+    for (rate, channels, bits, float) in cases {
+        let what = format!(
+            "{rate} Hz, {channels} ch, {bits}-bit{}",
+            if float { " float" } else { "" }
+        );
+        let p = dir
+            .path()
+            .join(format!("{rate}_{channels}_{bits}_{float}.wav"));
+        write(
+            &p,
+            rate,
+            channels,
+            bits,
+            float,
+            &tone(200.0, 0.5, 2.0, rate as f64),
+        );
+        let x = read_analysis(&p).unwrap();
+        assert_eq!(x.len(), 32_000, "{what}: 16 kHz length");
+        let mut e = ProsodyExtractor::new(ProsodyParams::default());
+        let mut frames = Vec::new();
+        e.process(&x, &mut |f| frames.push(*f));
+        e.finish(&mut |f| frames.push(*f));
+        assert_eq!(frames.len(), 80, "{what}");
+        for f in &frames[2..78] {
+            assert!(
+                (f.f0_hz - 200.0).abs() < 2.0,
+                "{what}: {} Hz at {:.3} s",
+                f.f0_hz,
+                f.t_s()
+            );
+            // 0.5 amplitude: 84.95 dB (8-bit quantisation costs a little).
+            assert!(
+                (f.intensity_db - 84.95).abs() < 0.3,
+                "{what}: {} dB",
+                f.intensity_db
+            );
+        }
+    }
+}

@@ -1,0 +1,71 @@
+//! Signals with known answers, shared by the integration tests.
+#![allow(dead_code)]
+
+use gestus::prosody::{ProsodyExtractor, ProsodyFrame, ProsodyParams};
+use std::f64::consts::PI;
+
+pub const SR: f64 = 16_000.0;
+
+/// A small deterministic generator (xorshift64*), so tests need no RNG crate.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Standard normal (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u = self.uniform().max(1e-300);
+        let v = self.uniform();
+        (-2.0 * u.ln()).sqrt() * (2.0 * PI * v).cos()
+    }
+}
+
+/// `seconds` of a sum of harmonics `k·f0` with amplitudes `amps[k-1]`.
+pub fn harmonics(f0_hz: f64, amps: &[f64], seconds: f64, rate: f64) -> Vec<f32> {
+    let n = (seconds * rate) as usize;
+    (0..n)
+        .map(|i| {
+            let t = i as f64 / rate;
+            amps.iter()
+                .enumerate()
+                .map(|(k, a)| a * (2.0 * PI * f0_hz * (k + 1) as f64 * t).sin())
+                .sum::<f64>() as f32
+        })
+        .collect()
+}
+
+pub fn tone(f0_hz: f64, amplitude: f64, seconds: f64, rate: f64) -> Vec<f32> {
+    harmonics(f0_hz, &[amplitude], seconds, rate)
+}
+
+pub fn white_noise(amplitude: f64, seconds: f64, seed: u64) -> Vec<f32> {
+    let mut rng = Rng::new(seed);
+    (0..(seconds * SR) as usize)
+        .map(|_| (amplitude * (2.0 * rng.uniform() - 1.0)) as f32)
+        .collect()
+}
+
+/// Runs 16 kHz audio through a default extractor in one call.
+pub fn prosody(x: &[f32]) -> Vec<ProsodyFrame> {
+    let mut e = ProsodyExtractor::new(ProsodyParams::default());
+    let mut out = Vec::new();
+    e.process(x, &mut |f| out.push(*f));
+    e.finish(&mut |f| out.push(*f));
+    out
+}
+
+/// The frames away from the signal's edges (windows fully inside it).
+pub fn interior(frames: &[ProsodyFrame]) -> &[ProsodyFrame] {
+    &frames[2..frames.len() - 2]
+}
