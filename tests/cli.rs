@@ -244,6 +244,9 @@ fn the_readme_command_runs_on_the_shipped_sample() {
     assert_eq!(code, 0, "{stderr}");
     let rows: Vec<&str> = stdout.lines().skip(1).collect();
     assert_eq!(rows.len(), 240, "six seconds at 40 fps");
-    let voiced = rows.iter().filter(|r| r.split(',').nth(1) != Some("0.00")).count();
+    let voiced = rows
+        .iter()
+        .filter(|r| r.split(',').nth(1) != Some("0.00"))
+        .count();
     assert!(voiced > 60, "only {voiced} voiced frames in the sample");
 }
