@@ -11,8 +11,9 @@
 //! | prosody | [`prosody`] | 16 kHz → intensity, F0, confidence, `f^p` (§3.1, §4.1) | 1 + tracker lag (default 4 frames, 100 ms) |
 //!
 //! Latency budget of a live stream, audio time to frame out: the prosody
-//! look-ahead (100 ms by default) plus the resampler's chunk (≤ 32 ms of
-//! input at 16 kHz; none when the input is already 16 kHz).
+//! look-ahead (100 ms by default) plus the audio stage's chunk (10 ms; 20 ms
+//! at 22.05 kHz and 40 ms at 11.025 kHz, where the rate ratio needs longer
+//! resampler chunks).
 
 pub mod audio;
 pub mod clock;

@@ -30,8 +30,12 @@ pub const MIN_RATE_HZ: u32 = 8_000;
 pub const MAX_RATE_HZ: u32 = 192_000;
 /// Most channels accepted in one stream.
 pub const MAX_CHANNELS: u16 = 64;
-/// Resampler chunk in input frames (a hint; rubato rounds it to the ratio).
-const RESAMPLER_CHUNK_FRAMES: usize = 512;
+/// Resampler chunk, seconds of input: the stage's buffering latency (a hint;
+/// rubato rounds it up to a whole period of the rate ratio, e.g. 40 ms at
+/// 11.025 and 22.05 kHz).
+const RESAMPLER_CHUNK_S: f64 = 0.01;
+/// Chunk of the pass-through path at 16 kHz.
+const PASS_THROUGH_CHUNK_FRAMES: usize = 160;
 
 /// Errors of the audio stage. Each says whether the stream can go on.
 #[derive(Debug, thiserror::Error)]
@@ -88,12 +92,17 @@ impl AudioInput {
             return Err(AudioError::UnsupportedChannels(channels));
         }
         let (resampler, chunk_len, out_len, delay) = if sample_rate_hz == ANALYSIS_RATE_HZ {
-            (None, RESAMPLER_CHUNK_FRAMES, RESAMPLER_CHUNK_FRAMES, 0)
+            (
+                None,
+                PASS_THROUGH_CHUNK_FRAMES,
+                PASS_THROUGH_CHUNK_FRAMES,
+                0,
+            )
         } else {
             let r = Fft::<f32>::new(
                 sample_rate_hz as usize,
                 ANALYSIS_RATE_HZ as usize,
-                RESAMPLER_CHUNK_FRAMES,
+                (sample_rate_hz as f64 * RESAMPLER_CHUNK_S).ceil() as usize,
                 1,
                 FixedSync::Both,
             )
