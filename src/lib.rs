@@ -9,6 +9,7 @@
 //! |---|---|---|---|
 //! | audio input | [`audio`] | PCM, any rate/channels → 16 kHz mono | 0 frames (one resampler chunk of buffering) |
 //! | prosody | [`prosody`] | 16 kHz → intensity, F0, confidence, `f^p` (§3.1, §4.1) | 1 + tracker lag (default 5 frames, 125 ms) |
+//! | motion capture | [`mocap`] | BVH (any skeleton, any rate) ↔ quaternions; arm joint map; 24-D arm angle + velocity features at 40 fps (§3.1) | offline (training corpus, BVH output) |
 //!
 //! Latency budget of a live stream, audio time to frame out: the prosody
 //! look-ahead (125 ms by default) plus the resampler's chunk (≤ 32 ms of
@@ -16,4 +17,5 @@
 
 pub mod audio;
 pub mod clock;
+pub mod mocap;
 pub mod prosody;
