@@ -16,6 +16,7 @@
 //!   general rotation could not be written back.
 //! - `OFFSET` comes before `CHANNELS` in a joint, as every exporter writes.
 //! - Blank motion lines are skipped; `Frames:` must equal the motion lines.
+//! - `Frame Time` must be in (0, 1] s (no mocap runs below 1 fps).
 //! - Names may hold spaces: a name is the rest of its line.
 
 use super::rotation::{Axis, EulerOrder};
@@ -82,8 +83,8 @@ pub enum BvhError {
         declared: usize,
         found: usize,
     },
-    #[error("line {line}: Frame Time must be positive, found {value}")]
-    BadFrameTime { line: usize, value: f64 },
+    #[error("line {line}: Frame Time must be above 0 and at most 1 s, found `{token}`")]
+    BadFrameTime { line: usize, token: String },
     #[error("invalid skeleton: {0}")]
     InvalidSkeleton(String),
     #[error("invalid motion: {0}")]
@@ -616,12 +617,16 @@ impl Bvh {
     }
 }
 
+/// No mocap runs below 1 fps; the bound keeps a corrupt `Frame Time: 1e300`
+/// from asking the 40 fps resampler for an impossible number of frames.
+const MAX_FRAME_TIME_S: f64 = 1.0;
+
 fn check_frame_time(t: f64) -> Result<(), BvhError> {
-    if t.is_finite() && t > 0.0 {
+    if t > 0.0 && t <= MAX_FRAME_TIME_S {
         Ok(())
     } else {
         Err(BvhError::InvalidMotion(format!(
-            "frame time must be positive, got {t}"
+            "frame time must be above 0 and at most 1 s, got {t}"
         )))
     }
 }
@@ -793,10 +798,10 @@ fn parse(text: &str) -> Result<Bvh, BvhError> {
         _ => return Err(unexpected(time_tok, "Time:")),
     };
     let frame_time_s = parse_number(value_tok.text, value_tok.line)?;
-    if frame_time_s <= 0.0 {
+    if !(frame_time_s > 0.0 && frame_time_s <= MAX_FRAME_TIME_S) {
         return Err(BvhError::BadFrameTime {
             line: value_tok.line,
-            value: frame_time_s,
+            token: value_tok.text.chars().take(40).collect(),
         });
     }
     if let Some(t) = cur.peek().filter(|t| t.line == value_tok.line) {
