@@ -668,3 +668,104 @@ fn beat_smplx_loads_maps_and_moves() {
     let back = Bvh::parse(&bvh.to_bvh_string()).expect("rewritten BEAT parses");
     assert_same_motion(&bvh, &back, 1e-5);
 }
+
+/// A GENEA-named skeleton at rest, `frames` frames at `fps`, with the left
+/// forearm turning about its X axis at `rate` rad/s from frame 0.
+fn turning_forearm(fps: f64, frames: usize, rate: f64) -> Bvh {
+    let rot = |order: &str| -> Vec<Channel> {
+        order
+            .split_whitespace()
+            .map(|c| Channel::parse(c).expect("channel"))
+            .collect()
+    };
+    let names = [
+        (
+            "Hips",
+            None,
+            "Xposition Yposition Zposition Zrotation Yrotation Xrotation",
+        ),
+        ("LeftArm", Some(0), "Zrotation Xrotation Yrotation"),
+        ("LeftForeArm", Some(1), "Xrotation Yrotation Zrotation"),
+        ("LeftHand", Some(2), "Zrotation Yrotation Xrotation"),
+        ("RightArm", Some(0), "Zrotation Yrotation Xrotation"),
+        ("RightForeArm", Some(4), "Yrotation Xrotation Zrotation"),
+    ];
+    let joints = names
+        .iter()
+        .map(|(n, p, ch)| Joint {
+            name: (*n).into(),
+            parent: *p,
+            offset: Vector3::new(0.0, 25.0, 0.0),
+            channels: rot(ch),
+        })
+        .collect();
+    let skeleton = Skeleton::new(joints, vec![]).expect("skeleton");
+    let mut bvh = Bvh::rest(skeleton, 1.0 / fps, frames).expect("rest");
+    for f in 0..frames {
+        bvh.rotations_mut(f)[2] =
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), rate * f as f64 / fps);
+    }
+    // Through the file format, as the corpus would read it.
+    Bvh::parse(&bvh.to_bvh_string()).expect("written file parses")
+}
+
+#[test]
+fn features_resample_any_rate_to_the_40fps_clock() {
+    for fps in [30.0, 60.0, 120.0, 50.0] {
+        let rate = 1.5;
+        let frames = (3.0 * fps) as usize;
+        let bvh = turning_forearm(fps, frames, rate);
+        let map = JointMap::detect(bvh.skeleton()).expect("map");
+        let feats = ArmFeatures::extract(&bvh, &map);
+        assert_eq!(feats.frames(), 120, "{fps} fps: 3 s is 120 clock frames");
+        assert_eq!(feats.frame_time_s(), 0.025);
+        assert_eq!(
+            feats.bones().len(),
+            5,
+            "four feature bones plus the left hand"
+        );
+        let last_t = (frames - 1) as f64 / fps;
+        let angle = feats.angle_rad();
+        let vel = feats.velocity_rad_s();
+        for k in 0..feats.frames() {
+            let t = gestus::clock::frame_centre_s(k as u64).min(last_t);
+            // leftLowerArm is feature bone 1: columns 3..6 and 15..18.
+            assert!(
+                (angle[[k, 3]] as f64 - rate * t).abs() < 1e-5,
+                "{fps} fps frame {k}"
+            );
+            assert!(angle[[k, 4]].abs() < 1e-6 && angle[[k, 5]].abs() < 1e-6);
+            for c in [0, 1, 2, 6, 7, 8, 9, 10, 11] {
+                assert!(angle[[k, c]].abs() < 1e-6, "still bones stay at rest");
+            }
+            // Away from the clamped end the velocity is the turn rate.
+            if t + 0.05 < last_t && k > 0 {
+                assert!(
+                    (vel[[k, 3]] as f64 - rate).abs() < 1e-3,
+                    "{fps} fps frame {k}: {}",
+                    vel[[k, 3]]
+                );
+            }
+        }
+        let q = feats.rotations(ArmBone::LeftLowerArm).expect("mapped");
+        let want = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), rate * 0.025);
+        assert!(angle_between(&q[0], &want) < 1e-6);
+    }
+}
+
+#[test]
+fn features_stay_continuous_past_half_a_turn() {
+    // About 4.5 rad (256°) in 3 s: a short-arc log would jump at π.
+    let bvh = turning_forearm(60.0, 180, 1.5);
+    let map = JointMap::detect(bvh.skeleton()).expect("map");
+    let feats = ArmFeatures::extract(&bvh, &map);
+    let angle = feats.angle_rad();
+    let last = angle[[feats.frames() - 1, 3]];
+    assert!((last - 4.475).abs() < 1e-3, "{last}");
+    for k in 1..feats.frames() {
+        assert!(
+            (angle[[k, 3]] - angle[[k - 1, 3]]).abs() < 0.04,
+            "frame {k}"
+        );
+    }
+}

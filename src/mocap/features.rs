@@ -18,7 +18,8 @@
 //! parametrisation; rotation vectors are used because they have no gimbal
 //! lock and are nearly Euclidean for the arm's range. Quaternion signs are
 //! kept in one hemisphere from frame to frame (the first with w ≥ 0), so the
-//! vectors are continuous in time even past 180° from rest. Velocities are
+//! vectors are continuous in time past 180° from rest (up to a full turn, where
+//! any 3-D rotation vector must jump; arms never get there). Velocities are
 //! central differences at 40 fps (one-sided at the ends). Offline only: the
 //! central difference looks one frame ahead (delay 1 frame if ever streamed).
 
