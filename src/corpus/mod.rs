@@ -1,6 +1,8 @@
-//! The corpus side of training (issue 3): for now the synthetic speech of
-//! [`speech`], with the seeded generator every synthetic part shares.
+//! The corpus side of training (issue 3): the manifest ([`manifest`]), and
+//! the synthetic corpus's speech ([`speech`]) with the seeded generator
+//! every synthetic part shares.
 
+pub mod manifest;
 pub mod speech;
 
 use rand_chacha::rand_core::{Rng, SeedableRng};
