@@ -85,6 +85,9 @@ pub struct Syllable {
     pub stressed: bool,
     /// Peak amplitude of the nucleus.
     pub amplitude: f64,
+    /// The voice's pitch floor and range while this syllable is spoken.
+    pub base_f0_hz: f64,
+    pub range_st: f64,
 }
 
 /// A rendered utterance with its truth.
@@ -96,21 +99,23 @@ pub struct Utterance {
     pub syllables: Vec<Syllable>,
 }
 
-/// Plans `duration_s` of syllables; a syllable is stressed, and its accent
-/// peaks, at each time in `stress_times_s` (others are stressed at random).
+/// Plans syllables from `start_s` to `end_s` into `out`; a syllable is
+/// stressed, and its accent peaks, at each time in `stress_times_s` (with no
+/// stress times, a third of the syllables are stressed at random).
 pub fn plan_syllables(
-    duration_s: f64,
+    start_s: f64,
+    end_s: f64,
     voice: &Voice,
     stress_times_s: &[f64],
     rng: &mut SeededRng,
-) -> Vec<Syllable> {
-    let mut out = Vec::new();
-    let mut t = 0.05 + 0.1 * rng.uniform();
+    out: &mut Vec<Syllable>,
+) {
+    let mut t = start_s + 0.05 + 0.1 * rng.uniform();
     let mut in_phrase = 0;
     let phrase_len = |rng: &mut SeededRng| 4 + (rng.uniform() * 6.0) as usize;
     let mut this_phrase = phrase_len(rng);
     let mean = 1.0 / voice.syllable_rate_hz;
-    while t < duration_s - 0.3 {
+    while t < end_s - 0.3 {
         let onset = match rng.below(4) {
             0 => Onset::None,
             1 | 2 => Onset::Fricative(0.04 + 0.05 * rng.uniform()),
@@ -140,10 +145,12 @@ pub fn plan_syllables(
             start_s: t,
             onset,
             nucleus_start_s: nucleus_start,
-            nucleus_end_s: (nucleus_start + nucleus).min(duration_s - 0.05),
+            nucleus_end_s: (nucleus_start + nucleus).min(end_s - 0.05),
             vowel: rng.below(VOWELS.len() as u64) as usize,
             stressed,
             amplitude,
+            base_f0_hz: voice.base_f0_hz,
+            range_st: voice.range_st,
         });
         t = nucleus_start + nucleus + 0.02 + 0.05 * rng.uniform();
         in_phrase += 1;
@@ -153,22 +160,21 @@ pub fn plan_syllables(
             this_phrase = phrase_len(rng);
         }
     }
-    out
 }
 
-/// The F0 contour at `t_s`: declination over the phrase the syllable is in,
-/// plus accents on stressed nuclei.
-fn f0_at(t_s: f64, syllables: &[Syllable], phrase_start_s: f64, voice: &Voice) -> f64 {
-    let declination = voice.range_st * 0.5 * (-(t_s - phrase_start_s) / 1.5).exp();
+/// The F0 contour at `t_s` within syllable `current`: declination over the
+/// phrase, plus accents on stressed nuclei nearby.
+fn f0_at(t_s: f64, current: &Syllable, syllables: &[Syllable], phrase_start_s: f64) -> f64 {
+    let declination = current.range_st * 0.5 * (-(t_s - phrase_start_s) / 1.5).exp();
     let accents: f64 = syllables
         .iter()
         .filter(|s| s.stressed && (s.nucleus_start_s - t_s).abs() < 0.6)
         .map(|s| {
             let peak = 0.5 * (s.nucleus_start_s + s.nucleus_end_s);
-            voice.range_st * (-((t_s - peak) / 0.09).powi(2)).exp()
+            s.range_st * (-((t_s - peak) / 0.09).powi(2)).exp()
         })
         .sum();
-    voice.base_f0_hz * 2f64.powf((declination + accents) / 12.0)
+    current.base_f0_hz * 2f64.powf((declination + accents) / 12.0)
 }
 
 /// A Klatt resonator: `y = a·x + b·y₁ + c·y₂`.
@@ -209,13 +215,8 @@ fn glottal_flow(p: f64) -> f64 {
     }
 }
 
-/// Renders planned syllables to `duration_s` of 16 kHz audio.
-pub fn render(
-    syllables: &[Syllable],
-    duration_s: f64,
-    voice: &Voice,
-    rng: &mut SeededRng,
-) -> Utterance {
+/// Renders planned syllables (in time order) to `duration_s` of 16 kHz audio.
+pub fn render(syllables: &[Syllable], duration_s: f64, rng: &mut SeededRng) -> Utterance {
     let rate = SPEECH_RATE_HZ as f64;
     let n = (duration_s * rate) as usize;
     let mut samples = vec![0.0f32; n];
@@ -256,7 +257,7 @@ pub fn render(
         let from = VOWELS[syllables[k.saturating_sub(1)].vowel];
         let (a, b) = (on_b, to_index(s.nucleus_end_s, rate, n));
         let near = &syllables[k.saturating_sub(3)..(k + 4).min(syllables.len())];
-        let mut f0 = f0_at(s.nucleus_start_s, near, phrase_start, voice);
+        let mut f0 = f0_at(s.nucleus_start_s, s, near, phrase_start);
         for i in a..b {
             let t = i as f64 / rate;
             let x = (i - a) as f64 / (b - a).max(1) as f64;
@@ -271,7 +272,7 @@ pub fn render(
                 }
             }
             if (i - a) % 16 == 0 {
-                f0 = f0_at(t, near, phrase_start, voice);
+                f0 = f0_at(t, s, near, phrase_start);
             }
             phase += f0 / rate;
             if phase >= 1.0 {
@@ -329,6 +330,14 @@ fn to_index(t_s: f64, rate: f64, n: usize) -> usize {
 /// Plans and renders `duration_s` of speech in one go.
 pub fn synthesise(duration_s: f64, voice: &Voice, stress_times_s: &[f64], seed: u64) -> Utterance {
     let mut rng = SeededRng::new(seed);
-    let syllables = plan_syllables(duration_s, voice, stress_times_s, &mut rng);
-    render(&syllables, duration_s, voice, &mut rng)
+    let mut syllables = Vec::new();
+    plan_syllables(
+        0.0,
+        duration_s,
+        voice,
+        stress_times_s,
+        &mut rng,
+        &mut syllables,
+    );
+    render(&syllables, duration_s, &mut rng)
 }
