@@ -4,6 +4,7 @@
 
 pub mod manifest;
 pub mod speech;
+pub mod synth;
 
 use rand_chacha::rand_core::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
