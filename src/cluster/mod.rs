@@ -1,0 +1,554 @@
+//! Gesture clustering (training side, paper §3.1): the parallel-branch HMM
+//! that cuts the mocap arm-feature stream into gesture segments, each
+//! labelled with one of M gesture classes (the paper settles on M = 40, §5.2).
+//! The segments and labels are what the HSMM (A, Π, D, B) and the unit
+//! selection pool are trained on.
+//!
+//! Input: one feature matrix per session, T frames × D columns on the 40 fps
+//! clock — for the mocap stage, 12 joint rotation components (rad) then their
+//! 12 velocities (rad/s), see [`ARM_VELOCITY_COLUMNS`]. Output
+//! ([`ClusterFit`]): segments `(session, start_frame, end_frame, class)` that
+//! tile every session, the trained [`ClusterModel`] and the total
+//! log-likelihood of every decoding pass.
+//!
+//! # The model
+//! M branches, one per gesture class, each a left-to-right chain of S states
+//! with a diagonal-covariance Gaussian emission. Within a branch a state loops
+//! on itself or moves to the next; from the last state of any branch the
+//! model enters the first state of any branch (itself included) with the
+//! branch-entry probabilities π, which also start every session. A segment is
+//! one pass through a branch. The paper leaves the branch topology open; the
+//! choices made here:
+//!
+//! - **States per branch**: S = 4 by default (a gesture's preparation,
+//!   stroke, hold/retraction with one state to spare); configurable.
+//! - **Branch-to-branch transitions** are a single vector π rather than an
+//!   M × M matrix: the clustering only has to segment, the HSMM learns the
+//!   class-to-class statistics afterwards, and the vector lets Viterbi take
+//!   the cross-branch maximum once per frame, O(T · (M·S + M)) per session.
+//! - **Minimum duration** is structural: every state visit lasts at least
+//!   d = ⌈min_segment_frames / S⌉ frames (a forced chain of d tied frames,
+//!   decoded with sliding emission sums, see [`viterbi`]), so no decoded
+//!   segment is shorter than S · d ≥ `min_segment_frames` (12 frames, 0.3 s,
+//!   by default: shorter than a gesture stroke, longer than a transition). There is no maximum in decoding; the HSMM's D_max = 5 s
+//!   truncation is the next stage's business.
+//! - **Variance floor**: a fraction (1 % by default) of each column's global
+//!   variance, so the floor is scale-free across rad and rad/s columns.
+//!
+//! # Initialisation
+//! Each session is cut at prominent local minima of smoothed arm speed (norm
+//! of the velocity columns; a minimum must be deeper than a fraction of the
+//! session's speed spread, so noise during a held pose does not cut),
+//! keeping segments between the minimum and `init_max_segment_frames`
+//! (200 frames = the paper's D_max); each segment is summarised by
+//! time-order-free statistics of its standardised features (per pose column
+//! mean, min and max; per velocity column mean magnitude — the cuts also
+//! fall at stroke apexes, and this puts both halves of a stroke in one class
+//! so re-estimation can re-join them; a resampled trajectory does not);
+//! k-means++ (seeded, best of a few restarts) groups the summaries into M
+//! classes, and each segment is split evenly over its branch's S states to
+//! give the first estimates.
+//!
+//! # Re-estimation and stopping
+//! Hard EM: every session is Viterbi-decoded (in parallel with rayon; the
+//! results are combined in session order, so a seed gives the same result on
+//! any number of threads), then means, variances, self-transition and
+//! branch-entry probabilities are re-estimated from the alignment. A class
+//! that lost all its segments is re-seeded by splitting the largest class
+//! (by frames) with 2-means on its segment summaries. The loop stops when the
+//! total log-likelihood improves by less than `relative_tolerance` of its
+//! magnitude (not counted right after a re-seed, nor while a class is
+//! empty) or after `max_iterations` decodings. The result is the decoding
+//! with the highest log-likelihood among those that use all M classes (the
+//! last decoding if none does, which only happens when re-seeding keeps
+//! failing until the cap).
+//!
+//! # Libraries
+//! k-means is written here ([`kmeans`] says why); progress uses indicatif,
+//! parallelism rayon, randomness ChaCha8 (stable across platforms). The HMM,
+//! its decoder and the adjusted Rand index are this module's own.
+
+mod ari;
+mod error;
+mod init;
+mod kmeans;
+mod model;
+mod params;
+mod viterbi;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use ndarray::{Array1, ArrayView2};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use std::io::IsTerminal;
+
+pub use ari::adjusted_rand_index;
+pub use error::ClusterError;
+pub use model::ClusterModel;
+pub use params::{ClusterConfig, ClusterParams, ARM_VELOCITY_COLUMNS};
+pub use viterbi::Decoding;
+
+use model::{GlobalStats, RawSegment, SessionAlignment};
+
+/// Absolute variance floor, for columns that are constant in the whole data.
+const MIN_VARIANCE: f64 = 1e-12;
+
+/// One gesture segment: frames `start_frame..end_frame` of session `session`
+/// belong to gesture class `class`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct GestureSegment {
+    /// Index of the session in the input.
+    pub session: usize,
+    /// First frame (40 fps clock) of the segment.
+    pub start_frame: usize,
+    /// One past the last frame.
+    pub end_frame: usize,
+    /// Gesture class, `0..M`.
+    pub class: usize,
+}
+
+impl GestureSegment {
+    fn new(session: usize, raw: &RawSegment) -> Self {
+        Self {
+            session,
+            start_frame: raw.start,
+            end_frame: raw.end,
+            class: raw.class,
+        }
+    }
+
+    /// Length in frames.
+    pub fn duration_frames(&self) -> usize {
+        self.end_frame - self.start_frame
+    }
+}
+
+/// The result of [`ClusterParams::fit`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClusterFit {
+    /// The trained parallel-branch HMM.
+    pub model: ClusterModel,
+    /// Segments of every session, in session then time order, tiling each
+    /// session exactly: the Viterbi decoding under `model`.
+    pub segments: Vec<GestureSegment>,
+    /// Total log-likelihood (nats) of every decoding pass, in order.
+    pub log_likelihoods: Vec<f64>,
+    /// Whether the relative-tolerance criterion stopped the loop (rather than
+    /// the iteration cap).
+    pub converged: bool,
+    /// How many times an empty class was re-seeded.
+    pub reseeded_classes: usize,
+}
+
+impl ClusterFit {
+    /// How many distinct classes the segments use (M unless re-seeding failed).
+    pub fn classes_used(&self) -> usize {
+        let mut used = vec![false; self.model.n_classes()];
+        for segment in &self.segments {
+            used[segment.class] = true;
+        }
+        used.into_iter().filter(|&u| u).count()
+    }
+}
+
+/// Checks one session against the expected column count and minimum length.
+fn validate_session(
+    session: usize,
+    features: ArrayView2<'_, f32>,
+    dims: usize,
+    min_segment_frames: usize,
+) -> Result<(), ClusterError> {
+    if features.ncols() != dims {
+        return Err(ClusterError::DimensionMismatch {
+            session,
+            expected: dims,
+            found: features.ncols(),
+        });
+    }
+    if features.nrows() < min_segment_frames {
+        return Err(ClusterError::SessionTooShort {
+            session,
+            frames: features.nrows(),
+            min_segment_frames,
+        });
+    }
+    for (frame, row) in features.rows().into_iter().enumerate() {
+        if let Some(column) = row.iter().position(|x| !x.is_finite()) {
+            return Err(ClusterError::NonFinite {
+                session,
+                frame,
+                column,
+            });
+        }
+    }
+    Ok(())
+}
+
+fn global_stats(sessions: &[ArrayView2<'_, f32>], dims: usize) -> GlobalStats {
+    let mut sum = Array1::<f64>::zeros(dims);
+    let mut square = Array1::<f64>::zeros(dims);
+    let mut n = 0usize;
+    for features in sessions {
+        for row in features.rows() {
+            for (d, &x) in row.iter().enumerate() {
+                let x = f64::from(x);
+                sum[d] += x;
+                square[d] += x * x;
+            }
+        }
+        n += features.nrows();
+    }
+    let mean = sum / n as f64;
+    let variance = (square / n as f64 - &mean * &mean).mapv(|v| v.max(0.0));
+    GlobalStats { mean, variance }
+}
+
+fn progress_bar(enabled: bool, steps: u64) -> ProgressBar {
+    let target = if enabled && std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let bar = ProgressBar::with_draw_target(Some(steps), target);
+    if let Ok(style) =
+        ProgressStyle::with_template("clustering {bar:30} {pos}/{len} sessions decoded  {msg}")
+    {
+        bar.set_style(style);
+    }
+    bar
+}
+
+impl ClusterParams {
+    /// Clusters the sessions' feature matrices (each T × D, the same D for
+    /// all) into M gesture classes.
+    pub fn fit(&self, sessions: &[ArrayView2<'_, f32>]) -> Result<ClusterFit, ClusterError> {
+        let config = self.config();
+        let first = sessions.first().ok_or(ClusterError::NoSessions)?;
+        let dims = first.ncols();
+        if let Some(&column) = config.velocity_columns.iter().find(|&&c| c >= dims) {
+            return Err(ClusterError::VelocityColumnOutOfRange { column, dims });
+        }
+        for (session, features) in sessions.iter().enumerate() {
+            validate_session(session, *features, dims, self.min_segment_frames())?;
+        }
+
+        let global = global_stats(sessions, dims);
+        let variance_floor = global
+            .variance
+            .mapv(|v| (v * config.variance_floor_ratio).max(MIN_VARIANCE));
+        let estimate = |alignments: &[SessionAlignment]| {
+            ClusterModel::estimate(
+                config.n_classes,
+                config.states_per_branch,
+                self.min_state_frames(),
+                sessions,
+                alignments,
+                &global,
+                variance_floor.view(),
+            )
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        let standardised = init::standardise(sessions, &global);
+        let mut alignments = init::initial_alignment(self, sessions, &standardised, &mut rng)?;
+        let mut model = estimate(&alignments);
+
+        let progress = progress_bar(
+            config.progress,
+            (config.max_iterations * sessions.len()) as u64,
+        );
+        let mut log_likelihoods = Vec::new();
+        let mut best: Option<(f64, ClusterModel, Vec<SessionAlignment>)> = None;
+        let mut converged = false;
+        let mut reseeded_classes = 0;
+        let mut reseeded_last = false;
+        for iteration in 0..config.max_iterations {
+            let decoded: Vec<(SessionAlignment, f64)> = sessions
+                .par_iter()
+                .map(|features| {
+                    let result = model.decode_alignment(*features);
+                    progress.inc(1);
+                    result
+                })
+                .collect();
+            let log_likelihood: f64 = decoded.iter().map(|(_, ll)| ll).sum();
+            alignments = decoded.into_iter().map(|(a, _)| a).collect();
+            let all_used = init::segment_counts(&alignments, config.n_classes)
+                .iter()
+                .all(|&c| c > 0);
+            converged = all_used
+                && !reseeded_last
+                && log_likelihoods.last().is_some_and(|&previous: &f64| {
+                    log_likelihood - previous <= config.relative_tolerance * previous.abs()
+                });
+            log_likelihoods.push(log_likelihood);
+            progress.set_message(format!(
+                "iteration {} log-likelihood {log_likelihood:.6e}",
+                iteration + 1
+            ));
+            tracing::debug!(iteration, log_likelihood, all_used, "cluster decoding pass");
+            if all_used && best.as_ref().is_none_or(|(b, _, _)| log_likelihood > *b) {
+                best = Some((log_likelihood, model.clone(), alignments.clone()));
+            }
+            if converged || iteration + 1 == config.max_iterations {
+                break;
+            }
+            let reseeded =
+                init::reseed_empty_classes(self, &mut alignments, &standardised, &mut rng);
+            reseeded_classes += reseeded;
+            reseeded_last = reseeded > 0;
+            model = estimate(&alignments);
+        }
+        progress.finish();
+
+        if let Some((_, best_model, best_alignments)) = best {
+            model = best_model;
+            alignments = best_alignments;
+        }
+        let segments = alignments
+            .iter()
+            .enumerate()
+            .flat_map(|(session, a)| {
+                a.segments
+                    .iter()
+                    .map(move |s| GestureSegment::new(session, s))
+            })
+            .collect();
+        Ok(ClusterFit {
+            model,
+            segments,
+            log_likelihoods,
+            converged,
+            reseeded_classes,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::Array2;
+    use rand::RngExt;
+
+    /// A smooth random walk of `frames` × 4 (2 "rotations", 2 "velocities").
+    fn random_session(rng: &mut ChaCha8Rng, frames: usize) -> Array2<f32> {
+        let mut features = Array2::<f32>::zeros((frames, 4));
+        let mut position = [0.0f64; 2];
+        let mut velocity = [0.0f64; 2];
+        for t in 0..frames {
+            for c in 0..2 {
+                velocity[c] = 0.9 * velocity[c] + (rng.random::<f64>() - 0.5);
+                position[c] += velocity[c] / 40.0;
+                features[(t, c)] = position[c] as f32;
+                features[(t, 2 + c)] = velocity[c] as f32;
+            }
+        }
+        features
+    }
+
+    fn small_config() -> ClusterConfig {
+        ClusterConfig {
+            n_classes: 3,
+            states_per_branch: 3,
+            min_segment_frames: 7,
+            init_max_segment_frames: 60,
+            velocity_columns: vec![2, 3],
+            max_iterations: 5,
+            ..ClusterConfig::default()
+        }
+    }
+
+    fn fit(config: ClusterConfig, sessions: &[Array2<f32>]) -> Result<ClusterFit, ClusterError> {
+        let views: Vec<_> = sessions.iter().map(|s| s.view()).collect();
+        config.check()?.fit(&views)
+    }
+
+    #[test]
+    fn segments_tile_sessions_and_respect_the_minimum() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let sessions: Vec<_> = [300, 45, 500].map(|n| random_session(&mut rng, n)).into();
+        let fit = fit(small_config(), &sessions).unwrap_or_else(|e| panic!("{e}"));
+        // 7 frames over 3 states → 3 per state → segments of at least 9.
+        assert_eq!(fit.model.min_segment_frames(), 9);
+        for (session, features) in sessions.iter().enumerate() {
+            let own: Vec<_> = fit
+                .segments
+                .iter()
+                .filter(|g| g.session == session)
+                .collect();
+            assert_eq!(own.first().map(|g| g.start_frame), Some(0));
+            assert_eq!(own.last().map(|g| g.end_frame), Some(features.nrows()));
+            assert!(own.windows(2).all(|w| w[0].end_frame == w[1].start_frame));
+            assert!(own.iter().all(|g| g.duration_frames() >= 9 && g.class < 3));
+        }
+        assert_eq!(fit.classes_used(), 3);
+        assert!(!fit.log_likelihoods.is_empty());
+        assert!(fit.log_likelihoods.iter().all(|ll| ll.is_finite()));
+    }
+
+    #[test]
+    fn an_emptied_class_is_reseeded_from_the_largest() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let sessions = [random_session(&mut rng, 200)];
+        let views: Vec<_> = sessions.iter().map(|s| s.view()).collect();
+        let params = small_config().check().unwrap_or_else(|e| panic!("{e}"));
+        let global = global_stats(&views, 4);
+        let standardised = init::standardise(&views, &global);
+        // Classes 0 and 2 only: class 1 has lost its segments.
+        let segments = (0..10)
+            .map(|i| RawSegment {
+                start: 20 * i,
+                end: 20 * (i + 1),
+                class: if i < 7 { 0 } else { 2 },
+            })
+            .collect();
+        let mut alignments = vec![SessionAlignment {
+            segments,
+            within_state: vec![0; 200],
+        }];
+        let reseeded =
+            init::reseed_empty_classes(&params, &mut alignments, &standardised, &mut rng);
+        assert_eq!(reseeded, 1);
+        let counts = init::segment_counts(&alignments, 3);
+        assert!(counts.iter().all(|&c| c > 0), "{counts:?}");
+        assert_eq!(counts[2], 3, "only the largest class gives segments away");
+    }
+
+    #[test]
+    fn invalid_parameters_are_rejected() {
+        let cases: [(&str, ClusterConfig); 7] = [
+            (
+                "n_classes",
+                ClusterConfig {
+                    n_classes: 0,
+                    ..small_config()
+                },
+            ),
+            (
+                "states_per_branch",
+                ClusterConfig {
+                    states_per_branch: 0,
+                    ..small_config()
+                },
+            ),
+            (
+                "min_segment_frames",
+                ClusterConfig {
+                    min_segment_frames: 0,
+                    ..small_config()
+                },
+            ),
+            (
+                "init_max_segment_frames",
+                ClusterConfig {
+                    init_max_segment_frames: 17,
+                    ..small_config()
+                },
+            ),
+            (
+                "velocity_columns",
+                ClusterConfig {
+                    velocity_columns: vec![],
+                    ..small_config()
+                },
+            ),
+            (
+                "relative_tolerance",
+                ClusterConfig {
+                    relative_tolerance: f64::NAN,
+                    ..small_config()
+                },
+            ),
+            (
+                "variance_floor_ratio",
+                ClusterConfig {
+                    variance_floor_ratio: 0.0,
+                    ..small_config()
+                },
+            ),
+        ];
+        for (field, config) in cases {
+            match config.check() {
+                Err(ClusterError::InvalidParameter { name, .. }) => assert_eq!(name, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn no_sessions_is_an_error() {
+        assert_eq!(fit(small_config(), &[]), Err(ClusterError::NoSessions));
+    }
+
+    #[test]
+    fn mismatched_columns_are_an_error() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let sessions = [random_session(&mut rng, 100), Array2::zeros((100, 5))];
+        assert_eq!(
+            fit(small_config(), &sessions),
+            Err(ClusterError::DimensionMismatch {
+                session: 1,
+                expected: 4,
+                found: 5
+            })
+        );
+    }
+
+    #[test]
+    fn velocity_column_out_of_range_is_an_error() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let sessions = [random_session(&mut rng, 100)];
+        let config = ClusterConfig {
+            velocity_columns: vec![2, 4],
+            ..small_config()
+        };
+        assert_eq!(
+            fit(config, &sessions),
+            Err(ClusterError::VelocityColumnOutOfRange { column: 4, dims: 4 })
+        );
+    }
+
+    #[test]
+    fn nan_features_are_an_error() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut session = random_session(&mut rng, 100);
+        session[(42, 3)] = f32::NAN;
+        assert_eq!(
+            fit(small_config(), &[session]),
+            Err(ClusterError::NonFinite {
+                session: 0,
+                frame: 42,
+                column: 3
+            })
+        );
+    }
+
+    #[test]
+    fn a_session_shorter_than_the_minimum_segment_is_an_error() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let sessions = [random_session(&mut rng, 100), random_session(&mut rng, 8)];
+        assert_eq!(
+            fit(small_config(), &sessions),
+            Err(ClusterError::SessionTooShort {
+                session: 1,
+                frames: 8,
+                min_segment_frames: 9
+            })
+        );
+    }
+
+    #[test]
+    fn more_classes_than_initial_segments_is_an_error() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        // 12 frames cannot be cut into two segments of at least 9: one
+        // initial segment, fewer than the 3 classes.
+        let sessions = [random_session(&mut rng, 12)];
+        assert_eq!(
+            fit(small_config(), &sessions),
+            Err(ClusterError::TooFewSegments {
+                classes: 3,
+                segments: 1
+            })
+        );
+    }
+}
