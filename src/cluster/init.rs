@@ -5,7 +5,7 @@
 //! moving-averaged) has a local minimum, the natural boundary between
 //! gestures, with segments kept between the minimum and the maximum length.
 //! Each segment is summarised by order-free statistics of its standardised
-//! features (see [`summary`] for why not a resampled trajectory), the summaries are grouped by k-means++ into M
+//! features (see `summary` for why not a resampled trajectory), the summaries are grouped by k-means++ into M
 //! classes, and each segment's frames are split evenly over its branch's S
 //! states.
 

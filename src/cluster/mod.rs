@@ -28,7 +28,7 @@
 //!   the cross-branch maximum once per frame, O(T · (M·S + M)) per session.
 //! - **Minimum duration** is structural: every state visit lasts at least
 //!   d = ⌈min_segment_frames / S⌉ frames (a forced chain of d tied frames,
-//!   decoded with sliding emission sums, see [`viterbi`]), so no decoded
+//!   decoded with sliding emission sums, see `viterbi.rs`), so no decoded
 //!   segment is shorter than S · d ≥ `min_segment_frames` (12 frames, 0.3 s,
 //!   by default: shorter than a gesture stroke, longer than a transition). There is no maximum in decoding; the HSMM's D_max = 5 s
 //!   truncation is the next stage's business.
@@ -64,7 +64,7 @@
 //! failing until the cap).
 //!
 //! # Libraries
-//! k-means is written here ([`kmeans`] says why); progress uses indicatif,
+//! k-means is written here (`kmeans.rs` says why); progress uses indicatif,
 //! parallelism rayon, randomness ChaCha8 (stable across platforms). The HMM,
 //! its decoder and the adjusted Rand index are this module's own.
 
