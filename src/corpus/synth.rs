@@ -197,13 +197,20 @@ fn mirror(p: [ArmPose; 2]) -> [ArmPose; 2] {
 
 fn beat_right(u: f64, amp: f64) -> [ArmPose; 2] {
     let b = (3.0 * PI * u).sin().powi(2);
-    [ArmPose::REST, arm(15.0 + 5.0 * b, 12.0, 45.0 + 28.0 * amp * b)]
+    [
+        ArmPose::REST,
+        arm(15.0 + 5.0 * b, 12.0, 45.0 + 28.0 * amp * b),
+    ]
 }
 
 fn raise_left(u: f64, amp: f64) -> [ArmPose; 2] {
     let b = bump(u);
     [
-        arm(10.0 + 55.0 * amp * b, 10.0 + 25.0 * b, 20.0 + 80.0 * amp * b),
+        arm(
+            10.0 + 55.0 * amp * b,
+            10.0 + 25.0 * b,
+            20.0 + 80.0 * amp * b,
+        ),
         ArmPose::REST,
     ]
 }
@@ -249,7 +256,11 @@ pub const PROTOTYPES: [Prototype; 8] = [
         speech: true,
         pose: |u, amp| {
             let p = plateau(u);
-            let a = arm(10.0 + 70.0 * amp * p, 10.0 + 10.0 * amp * p, 20.0 + 60.0 * amp * p);
+            let a = arm(
+                10.0 + 70.0 * amp * p,
+                10.0 + 10.0 * amp * p,
+                20.0 + 60.0 * amp * p,
+            );
             [a, a]
         },
     },
@@ -262,7 +273,11 @@ pub const PROTOTYPES: [Prototype; 8] = [
         speech: true,
         pose: |u, amp| {
             let b = bump(u);
-            let a = arm(10.0 + 25.0 * amp * b, 10.0 + 65.0 * amp * b, 20.0 + 20.0 * amp * b);
+            let a = arm(
+                10.0 + 25.0 * amp * b,
+                10.0 + 65.0 * amp * b,
+                20.0 + 20.0 * amp * b,
+            );
             [a, a]
         },
     },
@@ -275,7 +290,10 @@ pub const PROTOTYPES: [Prototype; 8] = [
         speech: true,
         pose: |u, amp| {
             let p = plateau(u);
-            [ArmPose::REST, arm(10.0 + 80.0 * amp * p, 10.0 + 15.0 * p, 15.0 - 5.0 * p)]
+            [
+                ArmPose::REST,
+                arm(10.0 + 80.0 * amp * p, 10.0 + 15.0 * p, 15.0 - 5.0 * p),
+            ]
         },
     },
     Prototype {
@@ -373,19 +391,54 @@ pub fn skeleton() -> Result<Skeleton, BvhError> {
         offset: Vector3::new(0.0, 15.0, 0.0),
     });
     for (side, x) in [("Left", 1.0), ("Right", -1.0)] {
-        let sh = add(&format!("{side}Shoulder"), Some(spine1), [4.0 * x, 17.0, 0.0], &mut joints);
-        let a = add(&format!("{side}Arm"), Some(sh), [14.0 * x, 0.0, 0.0], &mut joints);
-        let f = add(&format!("{side}ForeArm"), Some(a), [0.0, -28.0, 0.0], &mut joints);
-        let h = add(&format!("{side}Hand"), Some(f), [0.0, -25.0, 0.0], &mut joints);
+        let sh = add(
+            &format!("{side}Shoulder"),
+            Some(spine1),
+            [4.0 * x, 17.0, 0.0],
+            &mut joints,
+        );
+        let a = add(
+            &format!("{side}Arm"),
+            Some(sh),
+            [14.0 * x, 0.0, 0.0],
+            &mut joints,
+        );
+        let f = add(
+            &format!("{side}ForeArm"),
+            Some(a),
+            [0.0, -28.0, 0.0],
+            &mut joints,
+        );
+        let h = add(
+            &format!("{side}Hand"),
+            Some(f),
+            [0.0, -25.0, 0.0],
+            &mut joints,
+        );
         ends.push(EndSite {
             parent: h,
             offset: Vector3::new(0.0, -8.0, 0.0),
         });
     }
     for (side, x) in [("Left", 1.0), ("Right", -1.0)] {
-        let up = add(&format!("{side}UpLeg"), Some(hips), [9.0 * x, -5.0, 0.0], &mut joints);
-        let leg = add(&format!("{side}Leg"), Some(up), [0.0, -45.0, 0.0], &mut joints);
-        let foot = add(&format!("{side}Foot"), Some(leg), [0.0, -42.0, 0.0], &mut joints);
+        let up = add(
+            &format!("{side}UpLeg"),
+            Some(hips),
+            [9.0 * x, -5.0, 0.0],
+            &mut joints,
+        );
+        let leg = add(
+            &format!("{side}Leg"),
+            Some(up),
+            [0.0, -45.0, 0.0],
+            &mut joints,
+        );
+        let foot = add(
+            &format!("{side}Foot"),
+            Some(leg),
+            [0.0, -42.0, 0.0],
+            &mut joints,
+        );
         ends.push(EndSite {
             parent: foot,
             offset: Vector3::new(0.0, -5.0, 10.0),
@@ -417,7 +470,13 @@ fn base_transitions(classes: usize, rng: &mut SeededRng) -> Vec<Vec<f64>> {
     (0..classes)
         .map(|i| {
             (0..classes)
-                .map(|j| if i == j { 0.0 } else { 0.3 + rng.uniform().powi(2) * 2.0 })
+                .map(|j| {
+                    if i == j {
+                        0.0
+                    } else {
+                        0.3 + rng.uniform().powi(2) * 2.0
+                    }
+                })
                 .collect()
         })
         .collect()
@@ -444,26 +503,28 @@ impl AffectCurve {
     }
 
     fn at(&self, t_s: f64) -> [f64; 3] {
-        let mut a = [0.0; 3];
-        for d in 0..3 {
+        std::array::from_fn(|d| {
             let v: f64 = self.terms[d]
                 .iter()
                 .map(|&(amp, period, phase)| amp * (2.0 * PI * t_s / period + phase).sin())
                 .sum();
-            a[d] = (self.base[d] + v).clamp(-0.95, 0.95);
-        }
-        a
+            (self.base[d] + v).clamp(-0.95, 0.95)
+        })
     }
 }
 
 /// The voice of a speaker (`base_f0_hz`) in affect `a`, for a gesture class.
 fn voice_for(base_f0_hz: f64, a: [f64; 3], class: usize) -> Voice {
     let [act, val, dom] = a;
-    let emphatic = matches!(PROTOTYPES[class].name, "raise_both" | "open_arms" | "point_right");
+    let emphatic = matches!(
+        PROTOTYPES[class].name,
+        "raise_both" | "open_arms" | "point_right"
+    );
     Voice {
         base_f0_hz: base_f0_hz * 2f64.powf((2.5 * act + 1.0 * val) / 12.0),
         range_st: (4.0 + 3.0 * act + 1.5 * dom).max(1.5) * if emphatic { 1.3 } else { 1.0 },
-        loudness: (0.35 + 0.15 * act + 0.1 * dom).clamp(0.1, 0.8) * if emphatic { 1.2 } else { 1.0 },
+        loudness: (0.35 + 0.15 * act + 0.1 * dom).clamp(0.1, 0.8)
+            * if emphatic { 1.2 } else { 1.0 },
         syllable_rate_hz: (4.0 + 1.0 * act).max(2.5),
     }
 }
@@ -475,8 +536,14 @@ pub fn synthesise_session(params: &SynthParams, index: usize) -> Result<SynthSes
     let group = index % params.groups;
     // One speaker per group: pitch floors spread over low to high voices.
     let speaker_f0_hz = 90.0 * 2f64.powf(group as f64 / params.groups.max(2) as f64 * 1.3);
-    let mut rng = SeededRng::new(params.seed.wrapping_mul(0x9E37_79B9).wrapping_add(index as u64 + 1));
-    let duration_s = (params.minutes_per_session * 60.0 * clock::FPS as f64).round() / clock::FPS as f64;
+    let mut rng = SeededRng::new(
+        params
+            .seed
+            .wrapping_mul(0x9E37_79B9)
+            .wrapping_add(index as u64 + 1),
+    );
+    let duration_s =
+        (params.minutes_per_session * 60.0 * clock::FPS as f64).round() / clock::FPS as f64;
     let affect = AffectCurve::new(&mut rng);
 
     // Gesture segments.
@@ -519,7 +586,12 @@ pub fn synthesise_session(params: &SynthParams, index: usize) -> Result<SynthSes
     let mocap_frames = (duration_s * MOCAP_FPS).round() as usize;
     let mut bvh = Bvh::rest(skeleton, 1.0 / MOCAP_FPS, mocap_frames)?;
     let idx = |name: &str| bvh.skeleton().index_of(name).unwrap_or(0);
-    let joints = [idx("LeftArm"), idx("LeftForeArm"), idx("RightArm"), idx("RightForeArm")];
+    let joints = [
+        idx("LeftArm"),
+        idx("LeftForeArm"),
+        idx("RightArm"),
+        idx("RightForeArm"),
+    ];
     let spine = idx("Spine1");
     let mut noise = [0.0f64; 6];
     let mut seg = 0;
@@ -584,7 +656,14 @@ pub fn synthesise_session(params: &SynthParams, index: usize) -> Result<SynthSes
             continue;
         }
         let voice = voice_for(speaker_f0_hz, affect.at(s.start_s), s.class);
-        plan_syllables(s.start_s, s.end_s, &voice, &[s.stroke_s()], &mut rng, &mut syllables);
+        plan_syllables(
+            s.start_s,
+            s.end_s,
+            &voice,
+            &[s.stroke_s()],
+            &mut rng,
+            &mut syllables,
+        );
     }
     let utterance = render(&syllables, duration_s, &mut rng);
 
@@ -592,7 +671,9 @@ pub fn synthesise_session(params: &SynthParams, index: usize) -> Result<SynthSes
     let labels = (0..frames)
         .map(|k| {
             let t = clock::frame_centre_s(k as u64);
-            let i = segments.partition_point(|s| s.end_s <= t).min(segments.len() - 1);
+            let i = segments
+                .partition_point(|s| s.end_s <= t)
+                .min(segments.len() - 1);
             segments[i].class as u16
         })
         .collect();
@@ -674,14 +755,20 @@ pub fn write_corpus(dir: &Path, params: &SynthParams) -> Result<Manifest, SynthE
     Ok(manifest)
 }
 
-fn write_session(dir: &Path, params: &SynthParams, index: usize) -> Result<SessionEntry, SynthError> {
+fn write_session(
+    dir: &Path,
+    params: &SynthParams,
+    index: usize,
+) -> Result<SessionEntry, SynthError> {
     let s = synthesise_session(params, index)?;
     let file = |ext: &str| PathBuf::from(format!("{}.{ext}", s.id));
     let bvh_path = dir.join(file("bvh"));
-    s.bvh.write_file(&bvh_path).map_err(|source| SynthError::Write {
-        path: bvh_path.clone(),
-        source,
-    })?;
+    s.bvh
+        .write_file(&bvh_path)
+        .map_err(|source| SynthError::Write {
+            path: bvh_path.clone(),
+            source,
+        })?;
     let wav_path = dir.join(file("wav"));
     write_mono_i16(&wav_path, SPEECH_RATE_HZ, &s.samples).map_err(|source| SynthError::Wav {
         path: wav_path.clone(),
