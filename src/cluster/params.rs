@@ -38,6 +38,15 @@ pub struct ClusterConfig {
     pub kmeans_max_iterations: usize,
     /// Viterbi re-estimation rounds, at most.
     pub max_iterations: usize,
+    /// Whole fits from different initialisations (seeds `seed`, `seed + 1`,
+    /// …); the one with the highest log-likelihood is kept. Hard EM settles
+    /// in local optima (two gestures merged, another split in its phases);
+    /// restarts are the cheap way out.
+    pub restarts: usize,
+    /// Rounds of split–merge moves after EM (Ueda et al. 2000, "SMEM"): the
+    /// closest pair of classes is merged, the largest class split, EM rerun,
+    /// and the move kept if the log-likelihood rises. 0 turns them off.
+    pub split_merge_rounds: usize,
     /// Stop when the total log-likelihood improves by less than this fraction
     /// of its magnitude.
     pub relative_tolerance: f64,
@@ -62,6 +71,8 @@ impl Default for ClusterConfig {
             kmeans_restarts: 4,
             kmeans_max_iterations: 100,
             max_iterations: 30,
+            restarts: 4,
+            split_merge_rounds: 4,
             relative_tolerance: 1e-4,
             variance_floor_ratio: 1e-2,
             seed: 0,
@@ -128,6 +139,9 @@ impl ClusterConfig {
         }
         if self.max_iterations == 0 {
             return Err(invalid("max_iterations", "must be at least 1"));
+        }
+        if self.restarts == 0 {
+            return Err(invalid("restarts", "must be at least 1"));
         }
         if !(self.relative_tolerance.is_finite() && self.relative_tolerance >= 0.0) {
             return Err(invalid("relative_tolerance", "must be finite and ≥ 0"));

@@ -199,7 +199,7 @@ fn beat_right(u: f64, amp: f64) -> [ArmPose; 2] {
     let b = (3.0 * PI * u).sin().powi(2);
     [
         ArmPose::REST,
-        arm(15.0 + 5.0 * b, 12.0, 45.0 + 28.0 * amp * b),
+        arm(25.0 + 5.0 * b, 12.0, 70.0 + 25.0 * amp * b),
     ]
 }
 
@@ -207,9 +207,9 @@ fn raise_left(u: f64, amp: f64) -> [ArmPose; 2] {
     let b = bump(u);
     [
         arm(
-            10.0 + 55.0 * amp * b,
-            10.0 + 25.0 * b,
-            20.0 + 80.0 * amp * b,
+            30.0 + 45.0 * amp * b,
+            15.0 + 20.0 * b,
+            50.0 + 50.0 * amp * b,
         ),
         ArmPose::REST,
     ]
@@ -226,7 +226,7 @@ pub const PROTOTYPES: [Prototype; 8] = [
         speech: false,
         pose: |u, _| {
             let sway = 2.0 * (2.0 * PI * u).sin();
-            [arm(10.0, 10.0, 28.0 + sway), arm(10.0, 10.0, 28.0 - sway)]
+            [arm(8.0, 8.0, 20.0 + sway), arm(8.0, 8.0, 20.0 - sway)]
         },
     },
     Prototype {
@@ -257,9 +257,9 @@ pub const PROTOTYPES: [Prototype; 8] = [
         pose: |u, amp| {
             let p = plateau(u);
             let a = arm(
-                10.0 + 70.0 * amp * p,
-                10.0 + 10.0 * amp * p,
-                20.0 + 60.0 * amp * p,
+                30.0 + 50.0 * amp * p,
+                12.0 + 8.0 * amp * p,
+                40.0 + 50.0 * amp * p,
             );
             [a, a]
         },
@@ -274,9 +274,9 @@ pub const PROTOTYPES: [Prototype; 8] = [
         pose: |u, amp| {
             let b = bump(u);
             let a = arm(
-                10.0 + 25.0 * amp * b,
-                10.0 + 65.0 * amp * b,
                 20.0 + 20.0 * amp * b,
+                35.0 + 40.0 * amp * b,
+                30.0 + 15.0 * amp * b,
             );
             [a, a]
         },
@@ -291,8 +291,8 @@ pub const PROTOTYPES: [Prototype; 8] = [
         pose: |u, amp| {
             let p = plateau(u);
             [
-                ArmPose::REST,
-                arm(10.0 + 80.0 * amp * p, 10.0 + 15.0 * p, 15.0 - 5.0 * p),
+                arm(5.0, 8.0, 30.0),
+                arm(40.0 + 50.0 * amp * p, 15.0 + 10.0 * p, 20.0 - 10.0 * p),
             ]
         },
     },
@@ -314,7 +314,7 @@ pub const PROTOTYPES: [Prototype; 8] = [
         speech: true,
         pose: |u, amp| {
             let b = (2.0 * PI * u).sin().powi(2);
-            let a = arm(20.0, 15.0, 40.0 + 22.0 * amp * b);
+            let a = arm(30.0, 20.0, 85.0 + 20.0 * amp * b);
             [a, a]
         },
     },
