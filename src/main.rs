@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 
 use gestus::audio::wav::WavSource;
 use gestus::config::Config;
+use gestus::corpus::synth::{write_corpus, SynthConfig};
 use gestus::prosody::{ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
 
 #[derive(Parser)]
@@ -36,6 +37,34 @@ enum Command {
         /// Highest F0 searched, Hz (overrides the configuration).
         #[arg(long)]
         f0_max_hz: Option<f32>,
+    },
+    /// Corpora: write a synthetic one.
+    Corpus {
+        #[command(subcommand)]
+        command: CorpusCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum CorpusCommand {
+    /// Writes a synthetic corpus with planted gestures, affect and speech.
+    Synth {
+        /// The folder to write (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = SynthConfig::default().seed)]
+        seed: u64,
+        #[arg(long, default_value_t = SynthConfig::default().sessions)]
+        sessions: usize,
+        /// Minutes per session.
+        #[arg(long, default_value_t = SynthConfig::default().minutes_per_session)]
+        minutes: f64,
+        /// Speaker groups (for leave-one-group-out).
+        #[arg(long, default_value_t = SynthConfig::default().groups)]
+        groups: usize,
+        /// Planted gesture classes (1 to 8).
+        #[arg(long, default_value_t = SynthConfig::default().classes)]
+        classes: usize,
     },
 }
 
@@ -71,6 +100,34 @@ fn run(cli: Cli) -> Result<()> {
             prosody.f0_min_hz = f0_min_hz.unwrap_or(prosody.f0_min_hz);
             prosody.f0_max_hz = f0_max_hz.unwrap_or(prosody.f0_max_hz);
             prosody_csv(&input, ProsodyExtractor::new(prosody.check()?))
+        }
+        Command::Corpus {
+            command:
+                CorpusCommand::Synth {
+                    out,
+                    seed,
+                    sessions,
+                    minutes,
+                    groups,
+                    classes,
+                },
+        } => {
+            let params = SynthConfig {
+                seed,
+                sessions,
+                minutes_per_session: minutes,
+                groups,
+                classes,
+            }
+            .check()?;
+            let manifest = write_corpus(&out, &params)?;
+            eprintln!(
+                "wrote {} sessions ({:.1} minutes) to {}",
+                manifest.sessions.len(),
+                sessions as f64 * minutes,
+                out.join("corpus.toml").display()
+            );
+            Ok(())
         }
     }
 }
