@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 
 use gestus::audio::wav::WavSource;
 use gestus::config::Config;
+use gestus::corpus::import::{import, Layout};
 use gestus::prosody::{ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
 
 #[derive(Parser)]
@@ -36,6 +37,26 @@ enum Command {
         /// Highest F0 searched, Hz (overrides the configuration).
         #[arg(long)]
         f0_max_hz: Option<f32>,
+    },
+    /// Corpus tools.
+    Corpus {
+        #[command(subcommand)]
+        command: CorpusCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum CorpusCommand {
+    /// Writes a corpus.toml for a public dataset folder as distributed.
+    Import {
+        /// The dataset's layout: zeggs, beat or genea (GENEA/Trinity).
+        #[arg(long)]
+        layout: Layout,
+        /// The dataset folder (searched recursively).
+        dir: PathBuf,
+        /// Where to write the manifest (default: DIR/corpus.toml).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 
@@ -72,7 +93,30 @@ fn run(cli: Cli) -> Result<()> {
             prosody.f0_max_hz = f0_max_hz.unwrap_or(prosody.f0_max_hz);
             prosody_csv(&input, ProsodyExtractor::new(prosody.check()?))
         }
+        Command::Corpus {
+            command: CorpusCommand::Import { layout, dir, out },
+        } => corpus_import(layout, &dir, out),
     }
+}
+
+fn corpus_import(layout: Layout, dir: &std::path::Path, out: Option<PathBuf>) -> Result<()> {
+    let out = out.unwrap_or_else(|| dir.join(gestus::corpus::load::MANIFEST_FILE));
+    let out_dir = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let result = import(layout, dir, &out_dir)?;
+    for note in &result.notes {
+        eprintln!("gestus: note: {note}");
+    }
+    std::fs::write(&out, result.manifest.to_toml())
+        .with_context(|| format!("{}: cannot write", out.display()))?;
+    eprintln!(
+        "gestus: wrote {} sessions to {}",
+        result.manifest.sessions.len(),
+        out.display()
+    );
+    Ok(())
 }
 
 fn prosody_csv(input: &PathBuf, mut extractor: ProsodyExtractor) -> Result<()> {

@@ -1,9 +1,18 @@
-//! The corpus side of training (issue 3): the manifest ([`manifest`]), and
-//! the synthetic corpus's speech ([`speech`]) with the seeded generator
-//! every synthetic part shares.
+//! The corpus side of training (issue 3): the manifest ([`manifest`]);
+//! opening, checking and loading a corpus ([`load`]: [`Corpus`],
+//! [`Session`]); affect per frame and the emotion table ([`affect`]);
+//! optional ground truth ([`truth`]); manifests for public datasets
+//! ([`import`]); and the synthetic corpus's speech ([`speech`]) with the
+//! seeded generator every synthetic part shares.
 
+pub mod affect;
+pub mod import;
+pub mod load;
 pub mod manifest;
 pub mod speech;
+pub mod truth;
+
+pub use load::{Corpus, CorpusError, Problem, Session, SessionAffect, SessionData};
 
 use rand_chacha::rand_core::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
