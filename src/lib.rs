@@ -9,6 +9,7 @@
 //! |---|---|---|---|
 //! | audio input | [`audio`] | PCM, any rate/channels → 16 kHz mono | 0 frames (one resampler chunk of buffering) |
 //! | prosody | [`prosody`] | 16 kHz → intensity, F0, confidence, `f^p` (§3.1, §4.1) | 1 + tracker lag (default 4 frames, 100 ms) |
+//! | corpus | [`corpus`] | `corpus.toml` → checked sessions; per session T frames of gesture, prosody, affect (§3.1, §4.1) | offline (training, evaluation) |
 //! | motion capture | [`mocap`] | BVH (any skeleton, any rate) ↔ quaternions; arm joint map; 24-D arm angle + velocity features at 40 fps (§3.1) | offline (training corpus, BVH output) |
 //!
 //! Latency budget of a live stream, audio time to frame out: the prosody
