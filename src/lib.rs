@@ -23,5 +23,6 @@ pub mod clock;
 pub mod cluster;
 pub mod config;
 pub mod corpus;
+pub mod hsmm;
 pub mod mocap;
 pub mod prosody;
