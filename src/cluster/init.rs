@@ -191,6 +191,78 @@ fn split_evenly(alignment: &mut SessionAlignment, segment: RawSegment, states: u
     }
 }
 
+/// Micro-clusters per class before Ward merging.
+const OVER_CLUSTERING: usize = 3;
+
+/// Merges the `k` clusters of `labels` (over the rows of `data`) down to
+/// `target` by Ward's criterion, greedily, and renumbers them `0..target`.
+fn ward_merge(data: ArrayView2<'_, f64>, labels: &[usize], k: usize, target: usize) -> Vec<usize> {
+    let dims = data.ncols();
+    let mut count = vec![0.0f64; k];
+    let mut centre = vec![vec![0.0f64; dims]; k];
+    for (row, &l) in data.rows().into_iter().zip(labels) {
+        count[l] += 1.0;
+        for (c, &x) in centre[l].iter_mut().zip(row) {
+            *c += x;
+        }
+    }
+    for (c, &n) in centre.iter_mut().zip(&count) {
+        c.iter_mut().for_each(|v| *v /= n.max(1.0));
+    }
+    // Union-find style: `parent[i]` is the cluster `i` was merged into.
+    let mut alive: Vec<bool> = count.iter().map(|&n| n > 0.0).collect();
+    let mut parent: Vec<usize> = (0..k).collect();
+    let cost = |a: usize, b: usize, count: &[f64], centre: &[Vec<f64>]| {
+        let d: f64 = centre[a]
+            .iter()
+            .zip(&centre[b])
+            .map(|(x, y)| (x - y).powi(2))
+            .sum();
+        count[a] * count[b] / (count[a] + count[b]) * d
+    };
+    while alive.iter().filter(|&&a| a).count() > target {
+        let mut best = (f64::INFINITY, 0, 0);
+        for a in (0..k).filter(|&a| alive[a]) {
+            for b in (a + 1..k).filter(|&b| alive[b]) {
+                let c = cost(a, b, &count, &centre);
+                if c < best.0 {
+                    best = (c, a, b);
+                }
+            }
+        }
+        let (_, a, b) = best;
+        let n = count[a] + count[b];
+        let merged: Vec<f64> = centre[a]
+            .iter()
+            .zip(&centre[b])
+            .map(|(x, y)| (x * count[a] + y * count[b]) / n)
+            .collect();
+        centre[a] = merged;
+        count[a] = n;
+        alive[b] = false;
+        parent[b] = a;
+    }
+    let root = |mut i: usize| {
+        while parent[i] != i {
+            i = parent[i];
+        }
+        i
+    };
+    let mut number = vec![usize::MAX; k];
+    let mut next = 0;
+    labels
+        .iter()
+        .map(|&l| {
+            let r = root(l);
+            if number[r] == usize::MAX {
+                number[r] = next;
+                next += 1;
+            }
+            number[r]
+        })
+        .collect()
+}
+
 /// The initial alignment of every session (already validated to be at least
 /// one minimum segment long).
 pub(super) fn initial_alignment(
@@ -232,13 +304,19 @@ pub(super) fn initial_alignment(
             segments: all.len(),
         });
     }
-    let labels = kmeans(
-        summaries(standardised, &all, &is_velocity).view(),
-        config.n_classes,
+    let summary = summaries(standardised, &all, &is_velocity);
+    // Over-cluster, then merge by Ward's criterion: k-means straight to M
+    // merges small distinct gestures and splits large varied ones; Ward's
+    // merge cost n_a·n_b/(n_a+n_b)·|c_a − c_b|² keeps small tight groups apart.
+    let micro = (OVER_CLUSTERING * config.n_classes).min(all.len());
+    let fine = kmeans(
+        summary.view(),
+        micro,
         config.kmeans_restarts,
         config.kmeans_max_iterations,
         rng,
     );
+    let labels = ward_merge(summary.view(), &fine, micro, config.n_classes);
     let mut alignments: Vec<SessionAlignment> = sessions
         .iter()
         .map(|f| SessionAlignment {
@@ -263,9 +341,11 @@ pub(super) fn segment_counts(alignments: &[SessionAlignment], n_classes: usize) 
     counts
 }
 
-/// Gives every class without segments half of the largest class (by frames,
-/// among classes of at least two segments), split by 2-means on the segment
-/// summaries. Returns how many classes were re-seeded.
+/// Gives every class without segments half of the class with the largest
+/// scatter (the summed squared deviation of its standardised frames from its
+/// mean, among classes of at least two segments: a class that holds two
+/// gestures scatters most, whatever its size), split by 2-means on the
+/// segment summaries. Returns how many classes were re-seeded.
 pub(super) fn reseed_empty_classes(
     params: &ClusterParams,
     alignments: &mut [SessionAlignment],
@@ -281,13 +361,10 @@ pub(super) fn reseed_empty_classes(
         if counts[empty] > 0 {
             continue;
         }
-        let mut frames = vec![0usize; config.n_classes];
-        for segment in alignments.iter().flat_map(|a| &a.segments) {
-            frames[segment.class] += segment.end - segment.start;
-        }
+        let scatter = class_scatter(alignments, standardised, config.n_classes);
         let Some(donor) = (0..config.n_classes)
             .filter(|&c| counts[c] >= 2)
-            .max_by(|&a, &b| frames[a].cmp(&frames[b]).then(b.cmp(&a)))
+            .max_by(|&a, &b| scatter[a].total_cmp(&scatter[b]).then(b.cmp(&a)))
         else {
             return reseeded;
         };
@@ -321,6 +398,37 @@ pub(super) fn reseed_empty_classes(
         reseeded += 1;
     }
     reseeded
+}
+
+/// Per class, Σ over its frames of the squared distance of the standardised
+/// features from the class mean.
+fn class_scatter(
+    alignments: &[SessionAlignment],
+    standardised: &[Array2<f64>],
+    n_classes: usize,
+) -> Vec<f64> {
+    let dims = standardised.first().map_or(0, |z| z.ncols());
+    let mut sum = vec![vec![0.0f64; dims]; n_classes];
+    let mut sum_sq = vec![vec![0.0f64; dims]; n_classes];
+    let mut n = vec![0usize; n_classes];
+    for (a, z) in alignments.iter().zip(standardised) {
+        for segment in &a.segments {
+            for row in z.slice(s![segment.start..segment.end, ..]).rows() {
+                for (d, &x) in row.iter().enumerate() {
+                    sum[segment.class][d] += x;
+                    sum_sq[segment.class][d] += x * x;
+                }
+            }
+            n[segment.class] += segment.end - segment.start;
+        }
+    }
+    (0..n_classes)
+        .map(|c| {
+            (0..dims)
+                .map(|d| sum_sq[c][d] - sum[c][d] * sum[c][d] / n[c].max(1) as f64)
+                .sum()
+        })
+        .collect()
 }
 
 #[cfg(test)]

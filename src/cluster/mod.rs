@@ -154,6 +154,22 @@ pub struct ClusterFit {
 }
 
 impl ClusterFit {
+    /// The segments with consecutive segments of one class (a branch that
+    /// re-entered itself) joined: the gesture segments of the HSMM, whose A
+    /// has no self-transitions (§3.1), so a repeated pass is one longer stay.
+    pub fn gestures(&self) -> Vec<GestureSegment> {
+        let mut out: Vec<GestureSegment> = Vec::with_capacity(self.segments.len());
+        for s in &self.segments {
+            match out.last_mut() {
+                Some(last) if last.session == s.session && last.class == s.class => {
+                    last.end_frame = s.end_frame;
+                }
+                _ => out.push(*s),
+            }
+        }
+        out
+    }
+
     /// How many distinct classes the segments use (M unless re-seeding failed).
     pub fn classes_used(&self) -> usize {
         let mut used = vec![false; self.model.n_classes()];

@@ -191,15 +191,21 @@ fn arm(flex_deg: f64, abduct_deg: f64, elbow_deg: f64) -> ArmPose {
     }
 }
 
-fn mirror(p: [ArmPose; 2]) -> [ArmPose; 2] {
-    [p[1], p[0]]
-}
-
 fn beat_right(u: f64, amp: f64) -> [ArmPose; 2] {
-    let b = (3.0 * PI * u).sin().powi(2);
+    let b = bump(u);
     [
         ArmPose::REST,
         arm(25.0 + 5.0 * b, 12.0, 70.0 + 25.0 * amp * b),
+    ]
+}
+
+/// Beats out to the side: not a mirror of the right beat, so the two left
+/// gestures (this and the raise) differ in more than one joint.
+fn beat_left(u: f64, amp: f64) -> [ArmPose; 2] {
+    let b = bump(u);
+    [
+        arm(15.0, 45.0 + 5.0 * b, 55.0 + 25.0 * amp * b),
+        ArmPose::REST,
     ]
 }
 
@@ -231,21 +237,21 @@ pub const PROTOTYPES: [Prototype; 8] = [
     },
     Prototype {
         name: "beat_right",
-        mean_duration_s: 0.9,
-        sd_duration_s: 0.2,
+        mean_duration_s: 0.6,
+        sd_duration_s: 0.12,
         affinity: [0.3, 0.0, 0.0],
-        stroke_u: 1.0 / 6.0,
+        stroke_u: 0.5,
         speech: true,
         pose: beat_right,
     },
     Prototype {
         name: "beat_left",
-        mean_duration_s: 0.9,
-        sd_duration_s: 0.2,
+        mean_duration_s: 0.6,
+        sd_duration_s: 0.12,
         affinity: [0.3, 0.0, 0.0],
-        stroke_u: 1.0 / 6.0,
+        stroke_u: 0.5,
         speech: true,
-        pose: |u, amp| mirror(beat_right(u, amp)),
+        pose: beat_left,
     },
     Prototype {
         name: "raise_both",
@@ -307,13 +313,13 @@ pub const PROTOTYPES: [Prototype; 8] = [
     },
     Prototype {
         name: "beat_both",
-        mean_duration_s: 1.0,
-        sd_duration_s: 0.2,
+        mean_duration_s: 0.7,
+        sd_duration_s: 0.12,
         affinity: [0.8, 0.0, 0.5],
-        stroke_u: 0.25,
+        stroke_u: 0.5,
         speech: true,
         pose: |u, amp| {
-            let b = (2.0 * PI * u).sin().powi(2);
+            let b = bump(u);
             let a = arm(30.0, 20.0, 85.0 + 20.0 * amp * b);
             [a, a]
         },
@@ -556,7 +562,7 @@ pub fn synthesise_session(params: &SynthParams, index: usize) -> Result<SynthSes
         let len = lognormal(&mut rng, p.mean_duration_s, p.sd_duration_s) * (1.0 - 0.15 * a[0]);
         let len = len.clamp(0.4, 4.5);
         let end = (t + len).min(duration_s);
-        let amplitude = (0.75 + 0.25 * a[0] + 0.15 * a[2]).clamp(0.4, 1.3);
+        let amplitude = (0.85 + 0.15 * a[0] + 0.1 * a[2]).clamp(0.6, 1.15);
         segments.push(PlantedSegment {
             start_s: t,
             end_s: end,
