@@ -69,8 +69,10 @@
 //! 2000: merge the closest pair of classes, re-seed the emptied class by
 //! splitting the largest, rerun EM, keep the move if the log-likelihood
 //! rises; `split_merge_rounds`), and whole restarts from different
-//! initialisations (`restarts`), keeping the best. On the synthetic corpus
-//! they lift the adjusted Rand index at M = K from 0.66–0.87 to 0.91–0.99.
+//! initialisations (`restarts`), keeping the best. With the Ward
+//! initialisation (`init.rs`) they took the adjusted Rand index at M = K on
+//! the synthetic corpus from 0.64–0.87 to 0.76–0.99 over six corpus seeds;
+//! the remaining failures split a plateau gesture into its phases.
 //!
 //! # Libraries
 //! k-means is written here (`kmeans.rs` says why); progress uses indicatif,
@@ -370,7 +372,7 @@ impl ClusterParams {
 }
 
 /// Merge candidates tried per split–merge round.
-const SPLIT_MERGE_CANDIDATES: usize = 4;
+const SPLIT_MERGE_CANDIDATES: usize = 3;
 
 /// The `count` closest pairs of classes `(keep, merged)`: distance between
 /// their state-averaged means, in units of each column's global spread.
