@@ -12,6 +12,8 @@
 //! | corpus | [`corpus`] | `corpus.toml` → checked sessions; per session T frames of gesture, prosody, affect (§3.1, §4.1) | offline (training, evaluation) |
 //! | motion capture | [`mocap`] | BVH (any skeleton, any rate) ↔ quaternions; arm joint map; 24-D arm angle + velocity features at 40 fps (§3.1) | offline (training corpus, BVH output) |
 //! | gesture clustering (training) | [`cluster`] | per-session arm features (T × 24: rotations, velocities) → gesture segments with M classes, parallel-branch HMM (§3.1) | offline |
+//! | HSMM | [`hsmm`] | Λ = (A, B, D, Π) over M gesture classes (§3.1–3.2, §4.2) | — |
+//! | training | [`train`] | gesture segments → Π, A, D (eq. 1) | offline |
 //!
 //! Latency budget of a live stream, audio time to frame out: the prosody
 //! look-ahead (100 ms by default) plus the audio stage's chunk (10 ms; 20 ms
@@ -26,3 +28,4 @@ pub mod corpus;
 pub mod hsmm;
 pub mod mocap;
 pub mod prosody;
+pub mod train;
