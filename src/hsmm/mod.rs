@@ -7,8 +7,13 @@
 //! - [`Hsmm`]: Π, A, D in the log domain, with the duration survival
 //!   function precomputed (the decoders need it for a segment still open).
 //!
+//! - [`decode`]: the offline Viterbi decoder (eq. 2) and the fixed-lag
+//!   streaming decoder, from per-frame log emission scores.
+//!
 //! Not a streaming stage itself; the decoders built on it report their own
 //! delays.
+
+pub mod decode;
 
 use ndarray::{Array1, Array2, ArrayView1, ArrayView2};
 

@@ -1,0 +1,352 @@
+//! The recursion of eq. (2) that both decoders run, one frame at a time, in
+//! O(M² + M·D) per frame and O(M·D) memory: ring buffers of the last D
+//! entering scores and the running emission sums (see the parent module for
+//! the formulation). Backpointers are written into buffers the caller owns,
+//! so the offline decoder keeps all of them and the streaming one a window.
+
+use super::DecodeError;
+use crate::hsmm::Hsmm;
+
+/// The best path over the frames seen so far, ending in a segment still open
+/// at the latest frame (scored with the survival function).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct OpenBest {
+    pub class: usize,
+    /// Frames the open segment has lasted, including the latest one.
+    pub elapsed_frames: usize,
+    pub log_score: f64,
+}
+
+#[derive(Clone, Debug)]
+pub(super) struct Lattice {
+    states: usize,
+    max_duration_frames: usize,
+    log_initial: Vec<f64>,
+    /// log a_ji at `[i·M + j]`: row `i` holds every way into `i`.
+    log_into: Vec<f64>,
+    /// log d_i(τ) at `[i·D + D − τ]`, reversed to line up with the window of
+    /// entry scores (oldest entry point = longest duration first).
+    log_duration_rev: Vec<f64>,
+    /// log S_i(τ), laid out like `log_duration_rev`.
+    log_survival_rev: Vec<f64>,
+    /// `ε_s(i) − C_s(i)` for the last D entry points `s` (`s = −1` is the
+    /// start, entered with log π), M rows of 2D: entry point `s` is at
+    /// `p = (s + 1) mod D` and again at `p + D`, so the window of the last D
+    /// entry points is one contiguous slice.
+    entry_minus_sum: Vec<f64>,
+    /// C_t(i): the finite log emissions of state `i` summed since the last
+    /// renormalisation.
+    emission_sum: Vec<f64>,
+    /// The frame after state `i`'s latest −∞ emission: its segments cannot
+    /// start before it.
+    possible_from: Vec<usize>,
+    frames: usize,
+    /// What renormalisation has taken out of every score.
+    log_offset: f64,
+    open: Option<OpenBest>,
+    next_emission_sum: Vec<f64>,
+    next_possible_from: Vec<usize>,
+    psi: Vec<f64>,
+    open_scores: Vec<f64>,
+}
+
+/// `max_k a[k] + b[k]`; −∞ when empty. Eight independent lanes so that the
+/// compiler can vectorise the reduction (max is exact, so the order does not
+/// change the result).
+#[inline]
+fn max_plus(a: &[f64], b: &[f64]) -> f64 {
+    const LANES: usize = 8;
+    let mut lanes = [f64::NEG_INFINITY; LANES];
+    let split = a.len().min(b.len()) / LANES * LANES;
+    for (x, y) in a[..split]
+        .chunks_exact(LANES)
+        .zip(b[..split].chunks_exact(LANES))
+    {
+        for l in 0..LANES {
+            let v = x[l] + y[l];
+            lanes[l] = if v > lanes[l] { v } else { lanes[l] };
+        }
+    }
+    for (x, y) in a[split..].iter().zip(&b[split..]) {
+        let v = x + y;
+        lanes[0] = if v > lanes[0] { v } else { lanes[0] };
+    }
+    lanes
+        .iter()
+        .fold(f64::NEG_INFINITY, |m, &v| if v > m { v } else { m })
+}
+
+/// The first `k` with `a[k] + b[k] == best` (0 if none).
+#[inline]
+fn position_of(a: &[f64], b: &[f64], best: f64) -> usize {
+    a.iter()
+        .zip(b)
+        .position(|(x, y)| x + y == best)
+        .unwrap_or(0)
+}
+
+impl Lattice {
+    pub fn new(hsmm: &Hsmm) -> Self {
+        let m = hsmm.states();
+        let d = hsmm.max_duration_frames();
+        let reversed = |table: ndarray::ArrayView2<'_, f64>| -> Vec<f64> {
+            (0..m)
+                .flat_map(|i| (0..d).rev().map(move |c| table[[i, c]]))
+                .collect()
+        };
+        let a = hsmm.log_transition();
+        let mut lattice = Lattice {
+            states: m,
+            max_duration_frames: d,
+            log_initial: hsmm.log_initial().to_vec(),
+            log_into: (0..m)
+                .flat_map(|i| (0..m).map(move |j| a[[j, i]]))
+                .collect(),
+            log_duration_rev: reversed(hsmm.log_duration()),
+            log_survival_rev: reversed(hsmm.log_survival()),
+            entry_minus_sum: vec![f64::NEG_INFINITY; m * 2 * d],
+            emission_sum: vec![0.0; m],
+            possible_from: vec![0; m],
+            frames: 0,
+            log_offset: 0.0,
+            open: None,
+            next_emission_sum: vec![0.0; m],
+            next_possible_from: vec![0; m],
+            psi: vec![0.0; m],
+            open_scores: vec![0.0; m],
+        };
+        lattice.reset();
+        lattice
+    }
+
+    /// Back to before the first frame.
+    pub fn reset(&mut self) {
+        let d = self.max_duration_frames;
+        self.entry_minus_sum.fill(f64::NEG_INFINITY);
+        for (i, &log_pi) in self.log_initial.iter().enumerate() {
+            // Entry point s = −1, at slot 0 and its copy D; C_{−1} = 0.
+            self.entry_minus_sum[i * 2 * d] = log_pi;
+            self.entry_minus_sum[i * 2 * d + d] = log_pi;
+        }
+        self.emission_sum.fill(0.0);
+        self.possible_from.fill(0);
+        self.frames = 0;
+        self.log_offset = 0.0;
+        self.open = None;
+    }
+
+    pub fn states(&self) -> usize {
+        self.states
+    }
+
+    pub fn max_duration_frames(&self) -> usize {
+        self.max_duration_frames
+    }
+
+    /// Frames taken so far.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// The best open-ended path after the latest frame taken with
+    /// `open = true`; `None` before that.
+    pub fn open(&self) -> Option<OpenBest> {
+        self.open
+    }
+
+    /// Takes frame `t = self.frames()`. Writes, for each state `i`, the
+    /// duration of the best segment of `i` ending at `t` into
+    /// `duration_back[i]` and the best state to enter `i` from after `t`
+    /// into `entry_from[i]`. With `open`, also finds the best path whose last
+    /// segment is still open at `t` ([`Lattice::open`]) and refuses the frame
+    /// ([`DecodeError::ImpossibleFrame`]) if there is none. A refused frame
+    /// (bad input or impossible) leaves the state as it was.
+    pub fn step(
+        &mut self,
+        log_emissions: &[f64],
+        open: bool,
+        duration_back: &mut [u32],
+        entry_from: &mut [u32],
+    ) -> Result<(), DecodeError> {
+        let (m, d, t) = (self.states, self.max_duration_frames, self.frames);
+        if log_emissions.len() != m {
+            return Err(DecodeError::WrongLength {
+                frame: t,
+                got: log_emissions.len(),
+                want: m,
+            });
+        }
+        if let Some((state, &value)) = log_emissions
+            .iter()
+            .enumerate()
+            .find(|(_, v)| v.is_nan() || **v == f64::INFINITY)
+        {
+            return Err(DecodeError::BadEmission {
+                frame: t,
+                state,
+                value,
+            });
+        }
+        // Window of entry points s = t − D .. t − 1 (τ = D .. 1).
+        let base = (t + 1) % d;
+        for (i, &e) in log_emissions.iter().enumerate() {
+            let (sum, from) = if e == f64::NEG_INFINITY {
+                (self.emission_sum[i], t + 1)
+            } else {
+                (self.emission_sum[i] + e, self.possible_from[i])
+            };
+            self.next_emission_sum[i] = sum;
+            self.next_possible_from[i] = from;
+            // Durations up to `longest` start after the start of the stream
+            // and after the state's latest impossible frame.
+            let longest = (t + 1 - from).min(d);
+            let first = d - longest;
+            let window = &self.entry_minus_sum[i * 2 * d + base + first..i * 2 * d + base + d];
+            let durations = &self.log_duration_rev[i * d + first..(i + 1) * d];
+            let best = max_plus(window, durations);
+            self.psi[i] = sum + best;
+            duration_back[i] = (longest - position_of(window, durations, best)) as u32;
+            if open {
+                let survival = &self.log_survival_rev[i * d + first..(i + 1) * d];
+                self.open_scores[i] = sum + max_plus(window, survival);
+            }
+        }
+        let open_best = if open {
+            let (class, score) = self.open_scores.iter().enumerate().fold(
+                (0, f64::NEG_INFINITY),
+                |(bi, bv), (i, &v)| if v > bv { (i, v) } else { (bi, bv) },
+            );
+            if score == f64::NEG_INFINITY {
+                return Err(DecodeError::ImpossibleFrame { frame: t });
+            }
+            let longest = (t + 1 - self.next_possible_from[class]).min(d);
+            let first = d - longest;
+            let window =
+                &self.entry_minus_sum[class * 2 * d + base + first..class * 2 * d + base + d];
+            let survival = &self.log_survival_rev[class * d + first..(class + 1) * d];
+            let best = max_plus(window, survival);
+            Some(OpenBest {
+                class,
+                elapsed_frames: longest - position_of(window, survival, best),
+                log_score: self.log_offset + score,
+            })
+        } else {
+            None
+        };
+
+        // The frame is taken: commit it.
+        std::mem::swap(&mut self.emission_sum, &mut self.next_emission_sum);
+        std::mem::swap(&mut self.possible_from, &mut self.next_possible_from);
+        self.open = open_best;
+        // ε_t(i) overwrites entry point t − D, which no later frame needs.
+        for (i, (into, from_slot)) in self
+            .log_into
+            .chunks_exact(m)
+            .zip(entry_from.iter_mut())
+            .enumerate()
+        {
+            let (from, entry) = self.psi.iter().zip(into).enumerate().fold(
+                (0, f64::NEG_INFINITY),
+                |(bj, bv), (j, (p, a))| {
+                    let v = p + a;
+                    if v > bv {
+                        (j, v)
+                    } else {
+                        (bj, bv)
+                    }
+                },
+            );
+            *from_slot = from as u32;
+            let g = entry - self.emission_sum[i];
+            self.entry_minus_sum[i * 2 * d + base] = g;
+            self.entry_minus_sum[i * 2 * d + base + d] = g;
+        }
+        self.frames = t + 1;
+        if self.frames % d == 0 {
+            self.renormalise();
+        }
+        Ok(())
+    }
+
+    /// Moves the best ψ of the latest frame into the offset and restarts the
+    /// emission sums at zero, leaving every path's score unchanged.
+    fn renormalise(&mut self) {
+        let d = self.max_duration_frames;
+        let level = self.psi.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let level = if level.is_finite() { level } else { 0.0 };
+        for (i, sum) in self.emission_sum.iter_mut().enumerate() {
+            let shift = *sum - level;
+            for g in &mut self.entry_minus_sum[i * 2 * d..(i + 1) * 2 * d] {
+                *g += shift;
+            }
+            *sum = 0.0;
+        }
+        self.log_offset += level;
+    }
+}
+
+/// Walks the best path back from `open` (its open segment ends at
+/// `last_frame`), calling `segment(class, start_frame, duration_frames)` from
+/// the last segment backwards until one starts at or before `stop_frame`.
+/// `back(s)` gives the `duration_back` and `entry_from` rows of frame `s`;
+/// only frames `s ≥ stop_frame` are asked for.
+pub(super) fn trace_back<'a>(
+    open: OpenBest,
+    last_frame: usize,
+    stop_frame: usize,
+    back: impl Fn(usize) -> (&'a [u32], &'a [u32]),
+    mut segment: impl FnMut(usize, usize, usize),
+) {
+    let (mut class, mut end, mut duration) = (open.class, last_frame, open.elapsed_frames);
+    loop {
+        debug_assert!(duration >= 1 && duration <= end + 1);
+        let start = end + 1 - duration;
+        segment(class, start, duration);
+        if start <= stop_frame {
+            return;
+        }
+        let s = start - 1;
+        let (durations, entries) = back(s);
+        class = entries[class] as usize;
+        duration = durations[class] as usize;
+        end = s;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn max_plus_and_position_match_a_plain_loop() {
+        let mut x = 0.37f64;
+        let mut next = || {
+            x = (x * 3.9 * (1.0 - x)).clamp(1e-9, 1.0 - 1e-9);
+            x
+        };
+        for n in 0..40 {
+            let a: Vec<f64> = (0..n)
+                .map(|_| {
+                    if next() < 0.2 {
+                        f64::NEG_INFINITY
+                    } else {
+                        next()
+                    }
+                })
+                .collect();
+            let b: Vec<f64> = (0..n).map(|_| -next()).collect();
+            let plain = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| x + y)
+                .fold(f64::NEG_INFINITY, f64::max);
+            let best = max_plus(&a, &b);
+            assert_eq!(best, plain, "n = {n}");
+            let k = position_of(&a, &b, best);
+            if plain > f64::NEG_INFINITY {
+                assert_eq!(a[k] + b[k], plain);
+                assert!((0..k).all(|j| a[j] + b[j] < plain));
+            }
+        }
+    }
+}

@@ -1,0 +1,74 @@
+//! Decoding gesture classes from per-frame log emission scores with the
+//! HSMM's Π, A and D (paper §3.2, eq. 2): which class is active at each
+//! frame and for how long.
+//!
+//! - [`viterbi`]: offline, the best segmentation of a whole sequence.
+//!   Delay: the whole sequence.
+//! - [`FixedLagDecoder`]: streaming, commits the label of frame `t − L` when
+//!   frame `t` arrives, and gives a provisional (class, elapsed, expected
+//!   remaining duration) for frame `t`. Delay: `L` frames
+//!   ([`FixedLagDecoder::lag_frames`]).
+//!
+//! Both take one `log b_i(f_t)` per state per frame, so they do not depend on
+//! the emission structure. −∞ is allowed (the state cannot emit that frame);
+//! NaN and +∞ are rejected with [`DecodeError::BadEmission`].
+//!
+//! # The recursion
+//!
+//! Eq. (2) in the log domain,
+//! `ψ_t(i) = max_{τ,j} ψ_{t−τ}(j) + log a_ji + log d_i(τ) + Σ_{k=t−τ+1..t} log b_i(f_k)`,
+//! where the first segment enters with `log π_i` instead of `ψ + log a`.
+//! It is evaluated as `ψ_t(i) = C_t(i) + max_τ [ε_{t−τ}(i) − C_{t−τ}(i) + log d_i(τ)]`
+//! with `C` the cumulative emission sums of state `i` (a segment's emission
+//! score is one subtraction) and `ε_s(i) = max_j ψ_s(j) + log a_ji` the score
+//! of entering `i` after frame `s`, computed once per frame. Cost per frame:
+//! O(M² + M·D). −∞ emissions are kept out of `C` (so that −∞ − −∞ never
+//! happens): instead the durations a segment may have are cut at the latest
+//! frame its state cannot emit.
+//!
+//! **The last segment is right-censored**: it is scored with the survival
+//! function `log S_i(τ) = log P(duration ≥ τ)` instead of `log d_i(τ)`,
+//! because the gesture may go on after the stream (or, for the streaming
+//! decoder, the frames seen so far) ends. Both decoders use exactly this rule,
+//! and the streaming decoder's best partial path at `t` is the best path whose
+//! open segment is scored this way.
+//!
+//! Scores are renormalised every D frames (the running maximum is moved into
+//! an offset and each state's emission sum restarts at zero), so they never
+//! drift towards ±∞ over hours of audio. Both decoders run the same recursion
+//! with the same renormalisation schedule, so a fixed-lag decoder whose lag
+//! covers the whole stream gives the offline path bit for bit. Ties are broken
+//! the same way in both: the longest duration, then the lowest state index.
+//!
+//! Written by hand: no crate does explicit-duration HSMM decoding.
+
+mod fixed_lag;
+mod lattice;
+mod offline;
+
+pub use fixed_lag::{Committed, FixedLagDecoder, Provisional};
+pub use offline::{viterbi, Segment, ViterbiPath};
+
+/// Why a sequence of log emission scores cannot be decoded.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum DecodeError {
+    #[error("decoder: frame {frame} has {got} log emission scores, the HSMM has {want} states")]
+    WrongLength {
+        frame: usize,
+        got: usize,
+        want: usize,
+    },
+    #[error(
+        "decoder: frame {frame}, state {state}: log emission {value} (want a finite number or −∞)"
+    )]
+    BadEmission {
+        frame: usize,
+        state: usize,
+        value: f64,
+    },
+    #[error("decoder: no segmentation of the sequence has a finite score (emissions of −∞, or a single state whose longest duration is shorter than the sequence)")]
+    NoPath,
+    #[error("decoder: frame {frame} ends every path (its emissions rule out every class the model allows there); the frame was not taken")]
+    ImpossibleFrame { frame: usize },
+}
