@@ -50,39 +50,90 @@ pub(super) struct Lattice {
     open_scores: Vec<f64>,
 }
 
-/// `max_k a[k] + b[k]`; −∞ when empty. Eight independent lanes so that the
-/// compiler can vectorise the reduction (max is exact, so the order does not
-/// change the result).
+const LANES: usize = 4;
+
+/// Reduces per-lane maxima to the overall one, and the first position
+/// reaching it (lanes hold their own first positions).
 #[inline]
-fn max_plus(a: &[f64], b: &[f64]) -> f64 {
-    const LANES: usize = 8;
-    let mut lanes = [f64::NEG_INFINITY; LANES];
-    let split = a.len().min(b.len()) / LANES * LANES;
-    for (x, y) in a[..split]
+fn first_max(best: [f64; LANES], at: [usize; LANES]) -> (f64, usize) {
+    (1..LANES).fold((best[0], at[0]), |(bv, bk), l| {
+        if best[l] > bv || (best[l] == bv && at[l] < bk) {
+            (best[l], at[l])
+        } else {
+            (bv, bk)
+        }
+    })
+}
+
+/// `max_k a[k] + b[k]` and the first `k` reaching it (−∞ and 0 when empty
+/// or all −∞). Independent lanes so that the compiler can vectorise the
+/// reduction; max is exact, so the result does not depend on the order.
+#[inline]
+fn max_plus_first(a: &[f64], b: &[f64]) -> (f64, usize) {
+    let n = a.len().min(b.len());
+    let split = n / LANES * LANES;
+    let (mut best, mut at) = ([f64::NEG_INFINITY; LANES], [0; LANES]);
+    for (c, (x, y)) in a[..split]
         .chunks_exact(LANES)
         .zip(b[..split].chunks_exact(LANES))
+        .enumerate()
     {
         for l in 0..LANES {
             let v = x[l] + y[l];
-            lanes[l] = if v > lanes[l] { v } else { lanes[l] };
+            if v > best[l] {
+                best[l] = v;
+                at[l] = c * LANES + l;
+            }
         }
     }
-    for (x, y) in a[split..].iter().zip(&b[split..]) {
-        let v = x + y;
-        lanes[0] = if v > lanes[0] { v } else { lanes[0] };
+    // The tail's positions come after every lane's, so lane 0 may take it.
+    for k in split..n {
+        let v = a[k] + b[k];
+        if v > best[0] {
+            best[0] = v;
+            at[0] = k;
+        }
     }
-    lanes
-        .iter()
-        .fold(f64::NEG_INFINITY, |m, &v| if v > m { v } else { m })
+    first_max(best, at)
 }
 
-/// The first `k` with `a[k] + b[k] == best` (0 if none).
+/// [`max_plus_first`] of `(a, b)` and the max of `a + c`, in one pass over
+/// `a`.
 #[inline]
-fn position_of(a: &[f64], b: &[f64], best: f64) -> usize {
-    a.iter()
-        .zip(b)
-        .position(|(x, y)| x + y == best)
-        .unwrap_or(0)
+fn max_plus_first_and_max(a: &[f64], b: &[f64], c: &[f64]) -> ((f64, usize), f64) {
+    let n = a.len().min(b.len()).min(c.len());
+    let split = n / LANES * LANES;
+    let (mut best, mut at) = ([f64::NEG_INFINITY; LANES], [0; LANES]);
+    let mut other = [f64::NEG_INFINITY; LANES];
+    for (k, ((x, y), z)) in a[..split]
+        .chunks_exact(LANES)
+        .zip(b[..split].chunks_exact(LANES))
+        .zip(c[..split].chunks_exact(LANES))
+        .enumerate()
+    {
+        for l in 0..LANES {
+            let v = x[l] + y[l];
+            if v > best[l] {
+                best[l] = v;
+                at[l] = k * LANES + l;
+            }
+            let w = x[l] + z[l];
+            other[l] = if w > other[l] { w } else { other[l] };
+        }
+    }
+    for k in split..n {
+        let v = a[k] + b[k];
+        if v > best[0] {
+            best[0] = v;
+            at[0] = k;
+        }
+        let w = a[k] + c[k];
+        other[0] = if w > other[0] { w } else { other[0] };
+    }
+    let max_other = other
+        .iter()
+        .fold(f64::NEG_INFINITY, |m, &v| if v > m { v } else { m });
+    (first_max(best, at), max_other)
 }
 
 impl Lattice {
@@ -203,13 +254,16 @@ impl Lattice {
             let first = d - longest;
             let window = &self.entry_minus_sum[i * 2 * d + base + first..i * 2 * d + base + d];
             let durations = &self.log_duration_rev[i * d + first..(i + 1) * d];
-            let best = max_plus(window, durations);
-            self.psi[i] = sum + best;
-            duration_back[i] = (longest - position_of(window, durations, best)) as u32;
-            if open {
+            let (best, k) = if open {
                 let survival = &self.log_survival_rev[i * d + first..(i + 1) * d];
-                self.open_scores[i] = sum + max_plus(window, survival);
-            }
+                let (ending, still_open) = max_plus_first_and_max(window, durations, survival);
+                self.open_scores[i] = sum + still_open;
+                ending
+            } else {
+                max_plus_first(window, durations)
+            };
+            self.psi[i] = sum + best;
+            duration_back[i] = (longest - k) as u32;
         }
         let open_best = if open {
             let (class, score) = self.open_scores.iter().enumerate().fold(
@@ -224,10 +278,9 @@ impl Lattice {
             let window =
                 &self.entry_minus_sum[class * 2 * d + base + first..class * 2 * d + base + d];
             let survival = &self.log_survival_rev[class * d + first..(class + 1) * d];
-            let best = max_plus(window, survival);
             Some(OpenBest {
                 class,
-                elapsed_frames: longest - position_of(window, survival, best),
+                elapsed_frames: longest - max_plus_first(window, survival).1,
                 log_score: self.log_offset + score,
             })
         } else {
@@ -318,7 +371,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn max_plus_and_position_match_a_plain_loop() {
+    fn max_plus_reductions_match_a_plain_loop() {
         let mut x = 0.37f64;
         let mut next = || {
             x = (x * 3.9 * (1.0 - x)).clamp(1e-9, 1.0 - 1e-9);
@@ -334,19 +387,26 @@ mod tests {
                     }
                 })
                 .collect();
-            let b: Vec<f64> = (0..n).map(|_| -next()).collect();
-            let plain = a
-                .iter()
-                .zip(&b)
-                .map(|(x, y)| x + y)
-                .fold(f64::NEG_INFINITY, f64::max);
-            let best = max_plus(&a, &b);
-            assert_eq!(best, plain, "n = {n}");
-            let k = position_of(&a, &b, best);
-            if plain > f64::NEG_INFINITY {
-                assert_eq!(a[k] + b[k], plain);
-                assert!((0..k).all(|j| a[j] + b[j] < plain));
+            // Repeated values, so that ties occur.
+            let b: Vec<f64> = (0..n).map(|_| -(next() * 4.0).round()).collect();
+            let c: Vec<f64> = (0..n).map(|_| -next()).collect();
+            let plain = |b: &[f64]| {
+                a.iter()
+                    .zip(b)
+                    .map(|(x, y)| x + y)
+                    .fold(f64::NEG_INFINITY, f64::max)
+            };
+            let (best, k) = max_plus_first(&a, &b);
+            assert_eq!(best, plain(&b), "n = {n}");
+            if best > f64::NEG_INFINITY {
+                assert_eq!(a[k] + b[k], best);
+                assert!((0..k).all(|j| a[j] + b[j] < best), "n = {n}: not the first");
+            } else {
+                assert_eq!(k, 0);
             }
+            let (fused, other) = max_plus_first_and_max(&a, &b, &c);
+            assert_eq!(fused, (best, k));
+            assert_eq!(other, plain(&c));
         }
     }
 }
