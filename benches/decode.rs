@@ -1,0 +1,112 @@
+//! Decoder cost at the paper's size, M = 40 classes and D = 200 frames, on
+//! random log emissions: the fixed-lag decoder per pushed frame (L = 40, one
+//! second) and the offline Viterbi decoder per frame of a 60 s sequence.
+//! Prints criterion's report and then the per-frame figures. Run with
+//! `cargo bench --bench decode`.
+
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, Criterion, Throughput};
+use gestus::hsmm::decode::{viterbi, FixedLagDecoder};
+use gestus::hsmm::{Hsmm, D_MAX_FRAMES};
+use ndarray::Array2;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const STATES: usize = 40;
+const LAG_FRAMES: usize = 40;
+const FRAMES: usize = 2400;
+
+/// A random HSMM with every transition and duration possible.
+fn model(rng: &mut ChaCha8Rng) -> Hsmm {
+    let (m, d) = (STATES, D_MAX_FRAMES);
+    let mut pmf = |n: usize| {
+        let w: Vec<f64> = (0..n).map(|_| 0.1 + rng.random::<f64>()).collect();
+        let s: f64 = w.iter().sum();
+        w.into_iter().map(|p| p / s).collect::<Vec<_>>()
+    };
+    let initial = ndarray::Array1::from(pmf(m));
+    let mut transition = Array2::zeros((m, m));
+    for i in 0..m {
+        let row = pmf(m - 1);
+        for (k, p) in row.into_iter().enumerate() {
+            transition[[i, if k < i { k } else { k + 1 }]] = p;
+        }
+    }
+    let mut duration = Array2::zeros((m, d));
+    for i in 0..m {
+        for (c, p) in pmf(d).into_iter().enumerate() {
+            duration[[i, c]] = p;
+        }
+    }
+    Hsmm::new(initial.view(), transition.view(), duration.view()).unwrap()
+}
+
+fn setup() -> (Hsmm, Array2<f64>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(40);
+    let hsmm = model(&mut rng);
+    let e = Array2::from_shape_fn((FRAMES, STATES), |_| -10.0 * rng.random::<f64>());
+    (hsmm, e)
+}
+
+fn bench(c: &mut Criterion) {
+    let (hsmm, e) = setup();
+    let mut g = c.benchmark_group("decode");
+    g.sample_size(20).measurement_time(Duration::from_secs(5));
+    g.throughput(Throughput::Elements(1));
+    let mut dec = FixedLagDecoder::new(&hsmm, LAG_FRAMES);
+    let rows: Vec<&[f64]> = e
+        .rows()
+        .into_iter()
+        .map(|r| r.to_slice().unwrap())
+        .collect();
+    let mut t = 0;
+    g.bench_function("fixed_lag_push_m40_d200_l40", |b| {
+        b.iter(|| {
+            t = (t + 1) % FRAMES;
+            dec.push(rows[t]).unwrap()
+        })
+    });
+    g.throughput(Throughput::Elements(FRAMES as u64));
+    g.bench_function("offline_viterbi_m40_d200_60s", |b| {
+        b.iter(|| viterbi(&hsmm, e.view()).unwrap().log_score)
+    });
+    g.finish();
+}
+
+/// The per-frame figures, measured directly.
+fn summary() {
+    let (hsmm, e) = setup();
+    let mut dec = FixedLagDecoder::new(&hsmm, LAG_FRAMES);
+    let reps = 3;
+    let start = Instant::now();
+    let mut committed = 0;
+    for _ in 0..reps {
+        for row in e.rows() {
+            committed += usize::from(dec.push(row.to_slice().unwrap()).unwrap().is_some());
+        }
+        dec.finish(|_| committed += 1);
+    }
+    let per_frame = start.elapsed().as_secs_f64() / (reps * FRAMES) as f64;
+    println!(
+        "decode fixed-lag (M = {STATES}, D = {D_MAX_FRAMES}, L = {LAG_FRAMES}): {:.2} µs per frame ({:.0}× real time at 40 fps), {committed} labels",
+        per_frame * 1e6,
+        0.025 / per_frame
+    );
+    let start = Instant::now();
+    let path = viterbi(&hsmm, e.view()).unwrap();
+    let per_frame = start.elapsed().as_secs_f64() / FRAMES as f64;
+    println!(
+        "decode offline Viterbi (M = {STATES}, D = {D_MAX_FRAMES}, T = {FRAMES}): {:.2} µs per frame, {} segments",
+        per_frame * 1e6,
+        path.segments.len()
+    );
+}
+
+criterion_group!(benches, bench);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    summary();
+}
