@@ -1,5 +1,6 @@
 //! A small k-means (Lloyd iterations, k-means++ seeding, best of several
-//! restarts) for the initial grouping of segment summaries.
+//! restarts) for the initial grouping of segment summaries, and for the
+//! initialisation of the HSMM's emission GMMs (`hsmm::gmm`).
 //!
 //! Written here rather than taken from linfa-clustering because its current
 //! release (0.8) is built on ndarray 0.16 while gestus uses ndarray 0.17, and
@@ -124,7 +125,7 @@ fn lloyd(
 
 /// Clusters the rows of `data` (n ≥ k ≥ 1) into `k` non-empty groups; the
 /// labels of the restart with the lowest inertia.
-pub(super) fn kmeans(
+pub(crate) fn kmeans(
     data: ArrayView2<'_, f64>,
     k: usize,
     restarts: usize,

@@ -80,7 +80,7 @@
 mod ari;
 mod error;
 mod init;
-mod kmeans;
+pub(crate) mod kmeans;
 mod model;
 mod params;
 mod viterbi;

@@ -6,9 +6,17 @@
 //!
 //! - [`Hsmm`]: Π, A, D in the log domain, with the duration survival
 //!   function precomputed (the decoders need it for a segment still open).
+//! - [`emission`]: B — the emission structures `p`, `a`, `ap`, `p|a`,
+//!   `p|ahat` and the affect-subset conditionals, one [`emission::EmissionModel`]
+//!   per structure, writing log b_i(frame) for all classes per frame.
+//! - [`gmm`]: the Gaussian mixtures under them (EM, allocation-free
+//!   densities, the conditional GMM of eq. 6–10).
 //!
 //! Not a streaming stage itself; the decoders built on it report their own
 //! delays.
+
+pub mod emission;
+pub mod gmm;
 
 use ndarray::{Array1, Array2, ArrayView1, ArrayView2};
 
