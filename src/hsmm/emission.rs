@@ -598,6 +598,13 @@ impl EmissionModel {
             .iter()
             .map(|f| f.features(structure))
             .collect();
+        for (class, data) in features.iter().enumerate() {
+            if let Some(((frame, column), _)) = data.indexed_iter().find(|(_, v)| !v.is_finite()) {
+                return Err(EmissionError::InvalidFrames(format!(
+                    "class {class}, frame {frame}: feature {column} of `{structure}` is not finite"
+                )));
+            }
+        }
         let views: Vec<ArrayView2<'_, f64>> = features.iter().map(|f| f.view()).collect();
         let pooled = ndarray::concatenate(Axis(0), &views)
             .map_err(|e| EmissionError::InvalidFrames(e.to_string()))?;
@@ -923,6 +930,10 @@ mod tests {
         assert!(out.iter().all(|v| v.is_finite()));
         let empty = vec![ClassFrames::default(); 2];
         assert!(EmissionModel::fit(Structure::Prosody, &empty, 2, 0).is_err());
+        let mut nan = planted_frames(2, 50, 4);
+        nan[1].affect[3][2] = f32::NAN;
+        let error = EmissionModel::fit(Structure::Joint, &nan, 2, 0).unwrap_err();
+        assert!(error.to_string().contains("class 1, frame 3"), "{error}");
     }
 
     #[test]

@@ -892,7 +892,9 @@ impl GmmParams {
                 taken.push(worst);
                 let estimate = &mut components[c];
                 estimate.mean = [0.0; MAX_DIMS];
-                estimate.mean[..d].copy_from_slice(data.row(worst).as_slice().unwrap_or(&[]));
+                for (m, x) in estimate.mean.iter_mut().zip(data.row(worst)) {
+                    *m = *x;
+                }
                 estimate.covariance = broad_covariance(&broad_variance);
                 estimate.mass = n as f64 / initial_components as f64;
                 reseeds_left -= 1;
