@@ -760,13 +760,6 @@ impl GmmParams {
         GmmParams { config }
     }
 
-    /// The same settings with another covariance form.
-    pub fn with_covariance(&self, covariance: Covariance) -> GmmParams {
-        let mut config = self.config.clone();
-        config.covariance = covariance;
-        GmmParams { config }
-    }
-
     /// Fits a mixture to the rows of `data` (n frames × d, n ≥ d), flooring
     /// variances relative to the data's own per-dimension variance.
     pub fn fit(&self, data: ArrayView2<'_, f64>) -> Result<(Gmm, FitReport), GmmError> {
