@@ -1,0 +1,533 @@
+//! ε-support-vector regression with an RBF kernel (§4.1, §5.1; the paper
+//! uses libsvm, its reference [46]): the trained model ([`SvrModel`], plain
+//! vectors for the model bundle) and its SMO solver ([`fit`]).
+//!
+//! Written by hand rather than taken from `linfa-svm`: linfa's predictions
+//! agree with scikit-learn's (RMS difference 1·10⁻⁵ at tolerance 10⁻⁵), but
+//! it holds the whole dense n × n kernel matrix (3.2 GB at n = 20 000) and
+//! took 35 s for n = 3000 where libsvm takes 3 s. This solver follows
+//! libsvm's `Solver` for ε-SVR (Chang & Lin 2011, §4.1.2; Fan, Chen & Lin
+//! 2005 for the working set):
+//! - the dual over 2n variables α = [α⁺; α⁻] with signs y = [+1…; −1…],
+//!   `min ½ αᵀQα + pᵀα`, `yᵀα = 0`, `0 ≤ α ≤ C`, where `Q_ij = y_i y_j
+//!   K(x_i, x_j)` and `p = [ε − y; ε + y]`;
+//! - WSS2: `i` maximises the violation `−y_i ∇_i`, `j` minimises the
+//!   second-order objective decrease `−(grad_diff)² / quad_coef`;
+//! - stop when the maximal violation `m(α) − M(α) < tolerance` (libsvm's
+//!   `-e`, default 10⁻³); no shrinking (it changes only the speed);
+//! - kernel rows in an LRU cache bounded by `kernel_cache_mb`;
+//! - bias from the free support vectors' mean, or the middle of the
+//!   feasible interval if none is free (libsvm's `calculate_rho`).
+//!
+//! The prediction is `f(x) = Σ_s coef_s · exp(−γ‖x_s − x‖²) + bias`; its cost
+//! is linear in the number of support vectors.
+//!
+//! Delay: 0 frames (a per-frame function of its input).
+
+use serde::{Deserialize, Serialize};
+
+use super::AffectError;
+
+/// libsvm's τ: the curvature used when a pair's is not positive.
+const TAU: f64 = 1e-12;
+
+/// A trained ε-SVR in plain form (what the model bundle stores).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SvrModel {
+    /// Input dimension.
+    pub dims: usize,
+    /// γ of the RBF kernel `exp(−γ‖x − x'‖²)`, per squared input unit.
+    pub gamma: f64,
+    /// Added to the kernel sum (libsvm's −ρ).
+    pub bias: f64,
+    /// Support vectors, row-major, `dual_coef.len() × dims`.
+    pub support_vectors: Vec<f64>,
+    /// `α⁺ − α⁻` of each support vector, in `[−C, C]`.
+    pub dual_coef: Vec<f64>,
+}
+
+/// Solver settings; checked by the affect stage's params.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SvrSettings {
+    /// Penalty C.
+    pub c: f64,
+    /// Half-width ε of the insensitive tube.
+    pub epsilon: f64,
+    /// γ of the RBF kernel.
+    pub gamma: f64,
+    /// Stopping tolerance on the maximal KKT violation.
+    pub tolerance: f64,
+    /// Memory for cached kernel rows, MB (at least two rows are kept).
+    pub kernel_cache_mb: usize,
+    /// Iteration limit; past it training fails rather than return a
+    /// solution that is not optimal.
+    pub max_iterations: usize,
+}
+
+impl SvrModel {
+    /// The regression value at `x` (`x.len() == dims`, not checked here:
+    /// [`SvrModel::validate`] and the caller's input checks do that).
+    pub fn predict(&self, x: &[f64]) -> f64 {
+        let mut sum = self.bias;
+        for (sv, &coef) in self
+            .support_vectors
+            .chunks_exact(self.dims)
+            .zip(&self.dual_coef)
+        {
+            sum += coef * (-self.gamma * squared_distance(sv, x)).exp();
+        }
+        sum
+    }
+
+    /// Support vectors kept.
+    pub fn support_vector_count(&self) -> usize {
+        self.dual_coef.len()
+    }
+
+    /// Checks shapes and that every number is finite; `what` names the
+    /// model in the error.
+    pub fn validate(&self, what: &'static str) -> Result<(), AffectError> {
+        let bad = |problem: String| Err(AffectError::InvalidModel { what, problem });
+        if self.dims == 0 {
+            return bad("input dimension is 0".into());
+        }
+        if self.support_vectors.len() != self.dual_coef.len() * self.dims {
+            return bad(format!(
+                "{} support-vector values for {} coefficients of dimension {}",
+                self.support_vectors.len(),
+                self.dual_coef.len(),
+                self.dims
+            ));
+        }
+        if !(self.gamma.is_finite() && self.gamma > 0.0) {
+            return bad(format!(
+                "gamma = {} must be finite and positive",
+                self.gamma
+            ));
+        }
+        if !self.bias.is_finite() {
+            return bad("bias is not finite".into());
+        }
+        if let Some(i) = self
+            .support_vectors
+            .iter()
+            .chain(&self.dual_coef)
+            .position(|v| !v.is_finite())
+        {
+            return bad(format!(
+                "value {i} of the support vectors/coefficients is not finite"
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn squared_distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// Kernel rows `K(x_i, ·)` over the n training points, least recently used
+/// evicted first.
+struct KernelCache<'a> {
+    x: &'a [f64],
+    dims: usize,
+    n: usize,
+    gamma: f64,
+    /// `slots × n` values.
+    rows: Vec<f64>,
+    /// Which point's row each slot holds.
+    slot_point: Vec<Option<usize>>,
+    slot_used: Vec<u64>,
+    point_slot: Vec<Option<usize>>,
+    clock: u64,
+}
+
+impl<'a> KernelCache<'a> {
+    fn new(x: &'a [f64], dims: usize, gamma: f64, cache_mb: usize) -> Self {
+        let n = x.len() / dims;
+        let slots = (cache_mb * 1024 * 1024 / (8 * n.max(1))).clamp(2, n.max(2));
+        KernelCache {
+            x,
+            dims,
+            n,
+            gamma,
+            rows: vec![0.0; slots * n],
+            slot_point: vec![None; slots],
+            slot_used: vec![0; slots],
+            point_slot: vec![None; n],
+            clock: 0,
+        }
+    }
+
+    /// The slot holding point `i`'s row, computing it if needed.
+    fn load(&mut self, i: usize) -> usize {
+        self.clock += 1;
+        if let Some(s) = self.point_slot[i] {
+            self.slot_used[s] = self.clock;
+            return s;
+        }
+        let s = (0..self.slot_used.len())
+            .min_by_key(|&s| self.slot_used[s])
+            .unwrap_or(0);
+        if let Some(old) = self.slot_point[s] {
+            self.point_slot[old] = None;
+        }
+        let xi = &self.x[i * self.dims..(i + 1) * self.dims];
+        let row = &mut self.rows[s * self.n..(s + 1) * self.n];
+        for (k, xk) in self.x.chunks_exact(self.dims).enumerate() {
+            row[k] = (-self.gamma * squared_distance(xi, xk)).exp();
+        }
+        self.slot_point[s] = Some(i);
+        self.point_slot[i] = Some(s);
+        self.slot_used[s] = self.clock;
+        s
+    }
+
+    fn row(&self, slot: usize) -> &[f64] {
+        &self.rows[slot * self.n..(slot + 1) * self.n]
+    }
+}
+
+/// Fits an ε-SVR to `n` points `x` (row-major, `n × dims`) and targets `y`.
+/// Inputs must be finite and non-empty (the affect stage checks them).
+pub fn fit(
+    x: &[f64],
+    dims: usize,
+    y: &[f64],
+    settings: &SvrSettings,
+) -> Result<SvrModel, AffectError> {
+    let n = y.len();
+    if n == 0 || dims == 0 || x.len() != n * dims {
+        return Err(AffectError::EmptyTrainingSet);
+    }
+    let c = settings.c;
+    let mut cache = KernelCache::new(x, dims, settings.gamma, settings.kernel_cache_mb);
+    // Variable t < n is α⁺_t (sign +1), t ≥ n is α⁻_{t−n} (sign −1).
+    let sign = |t: usize| if t < n { 1.0 } else { -1.0 };
+    let mut alpha = vec![0.0f64; 2 * n];
+    let mut grad: Vec<f64> = (0..2 * n)
+        .map(|t| {
+            if t < n {
+                settings.epsilon - y[t]
+            } else {
+                settings.epsilon + y[t - n]
+            }
+        })
+        .collect();
+    // K(x, x) = 1 for the RBF kernel, so every diagonal entry of Q is 1.
+    let q_diag = 1.0;
+    let mut iterations = 0usize;
+    loop {
+        // WSS2, first index: the maximal violator.
+        let mut g_max = f64::NEG_INFINITY;
+        let mut i_sel = None;
+        for t in 0..2 * n {
+            let v = if t < n {
+                (alpha[t] < c).then(|| -grad[t])
+            } else {
+                (alpha[t] > 0.0).then(|| grad[t])
+            };
+            if let Some(v) = v {
+                if v >= g_max {
+                    g_max = v;
+                    i_sel = Some(t);
+                }
+            }
+        }
+        let Some(i) = i_sel else { break };
+        let yi = sign(i);
+        let si = cache.load(i % n);
+        // Second index: the largest second-order decrease.
+        let mut g_max2 = f64::NEG_INFINITY;
+        let mut j_sel = None;
+        let mut obj_diff_min = f64::INFINITY;
+        {
+            let ki = cache.row(si);
+            for t in 0..2 * n {
+                let (movable, grad_diff, yt_g) = if t < n {
+                    (alpha[t] > 0.0, g_max + grad[t], grad[t])
+                } else {
+                    (alpha[t] < c, g_max - grad[t], -grad[t])
+                };
+                if !movable {
+                    continue;
+                }
+                g_max2 = g_max2.max(yt_g);
+                if grad_diff > 0.0 {
+                    // Q_it · y_i = y_t K(i, t); quad = Q_ii + Q_tt − 2 y_i y_t Q_it.
+                    let quad = 2.0 * q_diag - 2.0 * ki[t % n];
+                    let quad = if quad > 0.0 { quad } else { TAU };
+                    let obj_diff = -(grad_diff * grad_diff) / quad;
+                    if obj_diff <= obj_diff_min {
+                        obj_diff_min = obj_diff;
+                        j_sel = Some(t);
+                    }
+                }
+            }
+        }
+        let j = match j_sel {
+            Some(j) if g_max + g_max2 >= settings.tolerance => j,
+            _ => break,
+        };
+        iterations += 1;
+        if iterations > settings.max_iterations {
+            return Err(AffectError::NotConverged {
+                iterations: settings.max_iterations,
+            });
+        }
+        let yj = sign(j);
+        let sj = cache.load(j % n);
+        let si = cache.load(i % n);
+        let (ki, kj) = (cache.row(si), cache.row(sj));
+        let q_ij = yi * yj * ki[j % n];
+        let (old_i, old_j) = (alpha[i], alpha[j]);
+        // libsvm's two-variable update, clipped to the box.
+        if yi != yj {
+            let quad = 2.0 * q_diag + 2.0 * q_ij;
+            let quad = if quad > 0.0 { quad } else { TAU };
+            let delta = (-grad[i] - grad[j]) / quad;
+            let diff = alpha[i] - alpha[j];
+            alpha[i] += delta;
+            alpha[j] += delta;
+            if diff > 0.0 {
+                if alpha[j] < 0.0 {
+                    alpha[j] = 0.0;
+                    alpha[i] = diff;
+                }
+            } else if alpha[i] < 0.0 {
+                alpha[i] = 0.0;
+                alpha[j] = -diff;
+            }
+            if diff > 0.0 {
+                if alpha[i] > c {
+                    alpha[i] = c;
+                    alpha[j] = c - diff;
+                }
+            } else if alpha[j] > c {
+                alpha[j] = c;
+                alpha[i] = c + diff;
+            }
+        } else {
+            let quad = 2.0 * q_diag - 2.0 * q_ij;
+            let quad = if quad > 0.0 { quad } else { TAU };
+            let delta = (grad[i] - grad[j]) / quad;
+            let sum = alpha[i] + alpha[j];
+            alpha[i] -= delta;
+            alpha[j] += delta;
+            if sum > c {
+                if alpha[i] > c {
+                    alpha[i] = c;
+                    alpha[j] = sum - c;
+                }
+            } else if alpha[j] < 0.0 {
+                alpha[j] = 0.0;
+                alpha[i] = sum;
+            }
+            if sum > c {
+                if alpha[j] > c {
+                    alpha[j] = c;
+                    alpha[i] = sum - c;
+                }
+            } else if alpha[i] < 0.0 {
+                alpha[i] = 0.0;
+                alpha[j] = sum;
+            }
+        }
+        // ∇_t += Q_ti Δα_i + Q_tj Δα_j, with Q_ti = y_t y_i K(t, i).
+        let wi = yi * (alpha[i] - old_i);
+        let wj = yj * (alpha[j] - old_j);
+        let (g_plus, g_minus) = grad.split_at_mut(n);
+        for k in 0..n {
+            let a = wi * ki[k] + wj * kj[k];
+            g_plus[k] += a;
+            g_minus[k] -= a;
+        }
+    }
+    Ok(solution(x, dims, &alpha, &grad, c, settings.gamma))
+}
+
+/// The support vectors, coefficients and bias of a solved dual.
+fn solution(x: &[f64], dims: usize, alpha: &[f64], grad: &[f64], c: f64, gamma: f64) -> SvrModel {
+    let n = alpha.len() / 2;
+    // libsvm's calculate_rho over y_t ∇_t.
+    let (mut ub, mut lb) = (f64::INFINITY, f64::NEG_INFINITY);
+    let (mut free, mut sum_free) = (0usize, 0.0);
+    for t in 0..2 * n {
+        let positive = t < n;
+        let yg = if positive { grad[t] } else { -grad[t] };
+        if alpha[t] >= c {
+            if positive {
+                lb = lb.max(yg);
+            } else {
+                ub = ub.min(yg);
+            }
+        } else if alpha[t] <= 0.0 {
+            if positive {
+                ub = ub.min(yg);
+            } else {
+                lb = lb.max(yg);
+            }
+        } else {
+            free += 1;
+            sum_free += yg;
+        }
+    }
+    let rho = if free > 0 {
+        sum_free / free as f64
+    } else {
+        (ub + lb) / 2.0
+    };
+    let mut support_vectors = Vec::new();
+    let mut dual_coef = Vec::new();
+    for k in 0..n {
+        let coef = alpha[k] - alpha[k + n];
+        if coef != 0.0 {
+            support_vectors.extend_from_slice(&x[k * dims..(k + 1) * dims]);
+            dual_coef.push(coef);
+        }
+    }
+    SvrModel {
+        dims,
+        gamma,
+        bias: -rho,
+        support_vectors,
+        dual_coef,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings(gamma: f64) -> SvrSettings {
+        SvrSettings {
+            c: 10.0,
+            epsilon: 0.1,
+            gamma,
+            tolerance: 1e-6,
+            kernel_cache_mb: 1,
+            max_iterations: 1_000_000,
+        }
+    }
+
+    /// sin on [0, 2π], 200 points.
+    fn sine() -> (Vec<f64>, Vec<f64>) {
+        let x: Vec<f64> = (0..200)
+            .map(|i| i as f64 * 2.0 * std::f64::consts::PI / 199.0)
+            .collect();
+        let y = x.iter().map(|v| v.sin()).collect();
+        (x, y)
+    }
+
+    #[test]
+    fn sine_is_fit_within_the_tube() {
+        let (x, y) = sine();
+        let model = fit(&x, 1, &y, &settings(1.0)).unwrap();
+        let worst = x
+            .iter()
+            .zip(&y)
+            .map(|(&xi, &yi)| (model.predict(&[xi]) - yi).abs())
+            .fold(0.0, f64::max);
+        assert!(worst <= 0.1 + 1e-3, "worst residual {worst}");
+        // A smooth function inside a 0.1 tube needs few support vectors.
+        assert!(
+            model.support_vector_count() < 40,
+            "{}",
+            model.support_vector_count()
+        );
+        // Between the training points too.
+        for i in 0..100 {
+            let t = 0.05 + i as f64 * 0.062;
+            assert!(
+                (model.predict(&[t]) - t.sin()).abs() <= 0.1 + 5e-3,
+                "at {t}"
+            );
+        }
+    }
+
+    #[test]
+    fn kkt_conditions_hold_at_the_solution() {
+        // Noisy targets so that some coefficients reach the bound C.
+        let mut rng = crate::corpus::SeededRng::new(3);
+        let (x, y): (Vec<f64>, Vec<f64>) = (0..300)
+            .map(|i| {
+                let t = i as f64 / 30.0;
+                (t, t.sin() + 0.5 * rng.normal())
+            })
+            .unzip();
+        let s = SvrSettings {
+            c: 1.0,
+            ..settings(2.0)
+        };
+        let model = fit(&x, 1, &y, &s).unwrap();
+        let sv: Vec<f64> = model.support_vectors.clone();
+        let mut at_bound = 0;
+        let mut free = 0;
+        for (&xs, &coef) in sv.iter().zip(&model.dual_coef) {
+            assert!(coef.abs() <= s.c + 1e-12, "|coef| {coef} > C");
+            let k = x.iter().position(|&v| v == xs).unwrap();
+            let r = y[k] - model.predict(&[xs]);
+            if coef.abs() < s.c - 1e-9 {
+                // Free: on the tube's edge, on the side of its sign.
+                free += 1;
+                assert!((r.abs() - s.epsilon).abs() < 1e-4, "free SV residual {r}");
+                assert!(r * coef > 0.0);
+            } else {
+                // At the bound: on or outside the tube.
+                at_bound += 1;
+                assert!(r.abs() >= s.epsilon - 1e-4, "bounded SV residual {r}");
+            }
+        }
+        assert!(free > 0 && at_bound > 0, "free {free}, at bound {at_bound}");
+        // Points that are not support vectors lie inside the tube.
+        for (&xi, &yi) in x.iter().zip(&y) {
+            if !sv.contains(&xi) {
+                assert!((yi - model.predict(&[xi])).abs() <= s.epsilon + 1e-4);
+            }
+        }
+        // The equality constraint Σ (α⁺ − α⁻) = 0.
+        assert!(model.dual_coef.iter().sum::<f64>().abs() < 1e-9);
+    }
+
+    #[test]
+    fn training_is_deterministic_and_the_cache_size_does_not_matter() {
+        let (x, y) = sine();
+        let a = fit(&x, 1, &y, &settings(1.0)).unwrap();
+        let b = fit(&x, 1, &y, &settings(1.0)).unwrap();
+        let c = fit(
+            &x,
+            1,
+            &y,
+            &SvrSettings {
+                kernel_cache_mb: 50,
+                ..settings(1.0)
+            },
+        )
+        .unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a, c);
+    }
+
+    #[test]
+    fn validate_catches_bad_models() {
+        let (x, y) = sine();
+        let good = fit(&x, 1, &y, &settings(1.0)).unwrap();
+        assert!(good.validate("m").is_ok());
+        let mut m = good.clone();
+        m.dual_coef.pop();
+        assert!(matches!(
+            m.validate("m"),
+            Err(AffectError::InvalidModel { .. })
+        ));
+        let mut m = good.clone();
+        m.support_vectors[0] = f64::NAN;
+        assert!(m.validate("m").is_err());
+        let mut m = good;
+        m.gamma = 0.0;
+        assert!(m.validate("m").is_err());
+        assert_eq!(
+            fit(&[], 1, &[], &settings(1.0)),
+            Err(AffectError::EmptyTrainingSet)
+        );
+    }
+}
