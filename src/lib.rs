@@ -11,7 +11,7 @@
 //! | prosody | [`prosody`] | 16 kHz → intensity, F0, confidence, `f^p` (§3.1, §4.1) | 1 + tracker lag (default 4 frames, 100 ms) |
 //! | corpus | [`corpus`] | `corpus.toml` → checked sessions; per session T frames of gesture, prosody, affect (§3.1, §4.1) | offline (training, evaluation) |
 //! | motion capture | [`mocap`] | BVH (any skeleton, any rate) ↔ quaternions; arm joint map; 24-D arm angle + velocity features at 40 fps (§3.1) | offline (training corpus, BVH output) |
-//! | affect | [`affect`] | `f^p` → [A, V, D] in [−1, 1]: one ε-SVR per attribute, RBF, C = 10, ε = 0.1 (§4.1, §5.1) | window centre + smoother (default 99.5 + 39.5 frames) |
+//! | affect | [`affect`] | `f^p` → [A, V, D] in [−1, 1]: one ε-SVR per attribute, RBF, C = 10, ε = 0.1 (§4.1, §5.1) | 119 frames by default (5 s causal window's centre 99.5 + smoother 19.5) |
 //! | gesture clustering (training) | [`cluster`] | per-session arm features (T × 24: rotations, velocities) → gesture segments with M classes, parallel-branch HMM (§3.1) | offline |
 //!
 //! Latency budget of a live stream, audio time to frame out: the prosody

@@ -2,7 +2,47 @@
 //! valence, dominance), RBF kernel, C = 10, ε = 0.1 as in the paper, from
 //! the normalised prosody features `f^p`; the estimate `f^â` in [−1, 1].
 //!
-//! Choices and their measurements are listed below.
+//! Choices, each measured on the synthetic corpus (6 sessions × 2 min, 3
+//! speakers, leave-one-speaker-out, pooled; `cargo run --release --example
+//! affect_eval -- contexts|caps|smoothing`):
+//! - **Solver**: our own SMO ([`svr`]), libsvm's ε-SVR; against
+//!   scikit-learn's `SVR` on the same data (`bench/svr_vs_sklearn.py`) the
+//!   predictions differ by RMS 2·10⁻⁴ at tolerance 10⁻³ and 6·10⁻⁶ at 10⁻⁶.
+//! - **γ**: scikit-learn's `gamma = 'scale'`, `1 / (dims · var(X))` over the
+//!   (subsampled) training inputs, unless set.
+//! - **Context**: the SVR sees [`Context::CausalStats`] over the last 200
+//!   frames (5 s): mean and standard deviation of each `f^p` component
+//!   (12-D). Activation Pearson / MSE: frame `f^p` (the paper's input) 0.54 /
+//!   0.068; causal mean 1 s 0.57 / 0.066, 5 s 0.43 / 0.082; mean + spread 1 s
+//!   0.70 / 0.049, **5 s 0.78 / 0.038**, 10 s 0.71 / 0.049. The online
+//!   normaliser (10 s) removes the slow level shifts the voice makes with
+//!   affect, so a single frame says little; the spread over seconds (pitch
+//!   range, loudness swings, syllable rate) is what survives.
+//! - **Cap**: 2000 training frames per attribute, one drawn from each equal
+//!   stretch of every session (seeded). Activation r / SVs per attribute /
+//!   training s: 500 frames 0.79 / 329 / 0.3; 1000 0.78 / 625 / 0.8; 2000
+//!   0.78 / 1210 / 2; 4000 0.77 / 2332 / 9; all (≈ 9600) 0.75 / 10 266 / 132.
+//!   Neighbouring frames are near duplicates under a 5 s window, so the cap
+//!   costs nothing here; prediction at 2000 is ≈ 50 µs per frame for all
+//!   three attributes.
+//! - **Smoothing**: a one-pole low-pass on the clamped SVR outputs, τ =
+//!   0.5 s (delay 19.5 frames). Over the 5 s window it changes little
+//!   (activation r 0.78 at τ = 0, 0.5, 1 s; 0.74 at 4 s) but removes the
+//!   frame-to-frame jitter of the sliding window's edges.
+//! - **Delay**: the window's centre (99.5 frames) plus the smoother (19.5):
+//!   119 frames, 3 s, behind the prosody frame. Affect here is a mood, with
+//!   periods of 15–90 s in the synthetic corpus.
+//!
+//! Scores (held-out speaker, test `tests/affect.rs`; the paper's §5.1 on
+//! CreativeIT in parentheses): activation MSE 0.043, Pearson 0.76 (0.045,
+//! 0.40); valence 0.359, 0.02 (0.125, 0.29); dominance 0.228, 0.45 (0.112,
+//! 0.29). Pooled over all three held-out speakers: activation 0.038 / 0.78,
+//! valence 0.282 / −0.45, dominance 0.133 / 0.28. Valence is not recoverable
+//! from this corpus: its only cue is +1 semitone of pitch level per unit
+//! (`corpus::synth::voice_for`), which the normaliser removes, so the SVR
+//! learns session accidents. To make it recoverable, `voice_for` should tie
+//! valence to a cue `f^p` keeps, e.g. pitch range (`range_st += 1.5·val`) or
+//! periodicity (breathier, lower-confidence voicing for negative valence).
 //!
 //! - [`svr`]: the model in plain form and the SMO solver (libsvm's ε-SVR).
 //! - [`context`]: the SVR input window and the output smoother.
@@ -315,5 +355,59 @@ impl AffectEstimator {
     pub fn reset(&mut self) {
         self.window.reset();
         self.smoother.reset();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stratified_sample_covers_every_session_evenly() {
+        let keep = stratified_sample(&[1000, 3000], Some(400), 5);
+        assert_eq!(keep.len(), 400);
+        assert_eq!(keep.iter().filter(|&&k| k < 1000).count(), 100);
+        // One frame in each stretch of 10 frames, strictly increasing.
+        assert!(keep.windows(2).all(|w| w[0] < w[1]));
+        assert!(keep.iter().enumerate().all(|(i, &k)| k / 10 == i));
+        assert_eq!(keep, stratified_sample(&[1000, 3000], Some(400), 5));
+        assert_ne!(keep, stratified_sample(&[1000, 3000], Some(400), 6));
+        assert_eq!(
+            stratified_sample(&[3, 4], Some(100), 5),
+            (0..7).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn causal_window_gives_mean_and_spread_of_what_it_has_seen() {
+        let mut w = ContextWindow::new(Context::CausalStats { frames: 2 });
+        let mut out = [0.0; 12];
+        w.push(&[1.0; 6], &mut out);
+        assert_eq!(
+            out,
+            [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        );
+        w.push(&[3.0; 6], &mut out);
+        assert_eq!(&out[..7], &[2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 1.0]);
+        w.push(&[7.0; 6], &mut out);
+        assert_eq!(&out[..7], &[5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 2.0]);
+    }
+
+    #[test]
+    fn smoother_step_response_and_delay() {
+        let mut s = Smoother::new(1.0);
+        // 40 frames of τ = 1 s: the step reaches 1 − e⁻¹.
+        s.push([0.0; 3]);
+        let mut y = [0.0; 3];
+        for _ in 0..40 {
+            y = s.push([1.0; 3]);
+        }
+        assert!((y[0] - (1.0 - (-1.0f64).exp())).abs() < 1e-9);
+        assert!(
+            (s.delay_frames() - 39.5).abs() < 0.01,
+            "{}",
+            s.delay_frames()
+        );
+        assert_eq!(Smoother::new(0.0).delay_frames(), 0.0);
     }
 }

@@ -39,7 +39,7 @@ impl Default for AffectConfig {
             gamma: None,
             context: Context::CausalStats { frames: 200 },
             max_training_frames: Some(2000),
-            smoothing_time_constant_s: 1.0,
+            smoothing_time_constant_s: 0.5,
             tolerance: 1e-3,
             kernel_cache_mb: 100,
             max_iterations: 10_000_000,
