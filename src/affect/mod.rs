@@ -200,21 +200,22 @@ impl AffectModel {
             kernel_cache_mb: params.kernel_cache_mb,
             max_iterations: params.max_iterations,
         };
-        let mut fitted = targets
+        let fitted: Vec<SvrModel> = targets
             .par_iter()
             .map(|t| {
                 let y: Vec<f64> = keep.iter().map(|&k| t[k]).collect();
                 svr::fit(&x, dims, &y, &settings)
             })
-            .collect::<Result<Vec<_>, _>>()?
-            .into_iter();
-        let mut next = || fitted.next().ok_or(AffectError::EmptyTrainingSet);
+            .collect::<Result<_, _>>()?;
+        let [activation, valence, dominance]: [SvrModel; 3] = fitted
+            .try_into()
+            .map_err(|_| AffectError::EmptyTrainingSet)?;
         Ok(AffectModel {
             context,
             smoothing_time_constant_s: params.smoothing_time_constant_s,
-            activation: next()?,
-            valence: next()?,
-            dominance: next()?,
+            activation,
+            valence,
+            dominance,
         })
     }
 
