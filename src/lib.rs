@@ -30,5 +30,6 @@ pub mod config;
 pub mod corpus;
 pub mod hsmm;
 pub mod mocap;
+pub mod model;
 pub mod prosody;
 pub mod train;
