@@ -620,3 +620,30 @@ fn corpus_import_command_writes_a_manifest_and_fails_with_one_line() {
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
     assert!(stderr.contains("no beat sessions found"), "{stderr}");
 }
+
+#[test]
+fn a_non_finite_offset_is_reported() {
+    let f = Fixture::new();
+    f.manifest(&format!(
+        "version = 1\n{S1}emotion = \"sad\"\noffset_s = nan\n"
+    ));
+    let p = f.problems();
+    assert!(
+        p.iter().any(|p| matches!(p, Problem::BadOffset { .. })),
+        "{p:?}"
+    );
+}
+
+#[test]
+fn a_session_shorter_than_one_frame_is_reported() {
+    let f = Fixture::new();
+    // One 60 fps frame (17 ms) of mocap and as much audio: no whole 25 ms frame.
+    f.write("s1.bvh", &bvh_text(ARMS, 1, 60.0));
+    wav(&f.path("s1.wav"), 16_000, 1.0 / 60.0, 0.0);
+    f.manifest(&format!("version = 1\n{S1}emotion = \"sad\"\n"));
+    let p = f.problems();
+    assert!(
+        p.iter().any(|p| matches!(p, Problem::TooShort { .. })),
+        "{p:?}"
+    );
+}
