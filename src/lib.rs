@@ -16,6 +16,7 @@
 //! | HSMM | [`hsmm`] | Λ = (A, B, D, Π) over M gesture classes (§3.1–3.2, §4.2) | — |
 //! | HSMM decoding | [`hsmm::decode`] | per-frame log emission scores (M) → committed gesture class of frame t − L, provisional class + expected remaining duration; offline: eq. (2) Viterbi segments (§3.2) | L frames (configurable); offline: whole sequence |
 //! | training | [`train`] | gesture segments → Π, A, D (eq. 1) | offline |
+//! | animation | [`animation`] | committed class + predicted remaining duration, affect, speech flag → one arm pose per frame: unit selection (eq. 16–17), slerp resampling, exponential boundary blend, rest pose (§3.3, §4.4) | 0 frames (causal blend); offline: whole sequence (DP) |
 //!
 //! Latency budget of a live stream, audio time to frame out: the prosody
 //! look-ahead (100 ms by default) plus the audio stage's chunk (10 ms; 20 ms
@@ -23,6 +24,7 @@
 //! resampler chunks).
 
 pub mod affect;
+pub mod animation;
 pub mod audio;
 pub mod clock;
 pub mod cluster;

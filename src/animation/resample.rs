@@ -1,0 +1,66 @@
+//! A unit stretched or compressed to a duration (paper §3.3: "resampled to
+//! fit the synthesized duration τ̂"), by quaternion slerp between the two
+//! nearest source frames, at 40 fps. Not Euler interpolation: slerp follows
+//! the shortest rotation between frames whatever the Euler order. Delay: 0.
+//!
+//! Slerp is evaluated as `a·(a⁻¹b)^t` through the rotation vector
+//! ([`scale_rotation`]), exact at any angle, rather than with
+//! [`crate::mocap::rotation::slerp`], whose normalised-lerp fallback below
+//! ~3.6° is not constant-speed — and consecutive mocap frames at 40 fps are
+//! mostly closer than that.
+//!
+//! Output frame k of d maps to the source position
+//! `phase = k·(n − 1)/(d − 1)` (frames, n the unit's length), so the first
+//! and last output frames are the unit's first and last poses exactly; a
+//! one-frame output is the first pose. Streaming plays the same positions
+//! through [`sample_into`] with a phase it advances itself.
+
+use nalgebra::UnitQuaternion;
+
+use super::{identity_pose, Pose, UnitPool};
+
+/// The source position (frames) of output frame `k` of `duration_frames`
+/// for a unit of `unit_frames` frames.
+pub fn phase_at(k: usize, duration_frames: usize, unit_frames: usize) -> f64 {
+    if duration_frames <= 1 {
+        0.0
+    } else {
+        (k * (unit_frames - 1)) as f64 / (duration_frames - 1) as f64
+    }
+}
+
+/// The unit's pose at source position `phase_frames` (clamped to the unit),
+/// written into `out`'s first `pool.bones()` slots.
+pub fn sample_into(pool: &UnitPool, unit: usize, phase_frames: f64, out: &mut Pose) {
+    let last = pool.duration_frames(unit) - 1;
+    let phase = phase_frames.clamp(0.0, last as f64);
+    let i = (phase.floor() as usize).min(last);
+    let frac = phase - i as f64;
+    let a = pool.pose(unit, i);
+    if frac == 0.0 || i == last {
+        out[..a.len()].copy_from_slice(a);
+        return;
+    }
+    let b = pool.pose(unit, i + 1);
+    for ((o, x), y) in out.iter_mut().zip(a).zip(b) {
+        *o = x * scale_rotation(&(x.inverse() * y), frac);
+    }
+}
+
+/// The unit resampled to `duration_frames` frames (0 gives none).
+pub fn resample(pool: &UnitPool, unit: usize, duration_frames: usize) -> Vec<Pose> {
+    let n = pool.duration_frames(unit);
+    (0..duration_frames)
+        .map(|k| {
+            let mut pose = identity_pose();
+            sample_into(pool, unit, phase_at(k, duration_frames, n), &mut pose);
+            pose
+        })
+        .collect()
+}
+
+/// The rotation `offset^w` (the same axis, `w` times the angle, the short
+/// way), exactly.
+pub(crate) fn scale_rotation(offset: &UnitQuaternion<f64>, w: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_scaled_axis(offset.scaled_axis() * w)
+}

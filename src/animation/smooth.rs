@@ -1,0 +1,130 @@
+//! Smoothing across unit boundaries (paper §3.3, Fig. 1: "an exponential
+//! smoothing function … over a temporal window at gesture segment transition
+//! boundaries") and the settle into the rest pose. Delay: 0 frames — the
+//! blend is causal, it never looks ahead.
+//!
+//! At a boundary (a new unit starts, or the input turns silent or speaks
+//! again) the gap between the last pose sent, `p`, and the new source's first
+//! pose, `s₀`, is kept per bone as the offset `o = s₀⁻¹·p`, and frame k ≥ 1
+//! after the boundary (k = 1 is the boundary frame itself) is sent as
+//! `s_k · o^{w(k)}`: the new source's own motion, with the gap decaying by
+//!
+//! `w(k) = (e^{−kΔ/τ} − e^{−W/τ}) / (1 − e^{−W/τ})` for `kΔ < W`, else 0,
+//!
+//! Δ = 25 ms, an exponential truncated and shifted so that it reaches 0
+//! exactly at the window's end W (no step at the window's end). Defaults:
+//! between units W = 300 ms (12 frames), τ = 100 ms; into and out of rest
+//! W = 600 ms (24 frames), τ = 200 ms, so the arms settle rather than snap.
+//!
+//! **Bound.** The geodesic distance is bi-invariant, so between consecutive
+//! frames a bone moves at most `step(s) + |w(k) − w(k+1)|·gap`, with
+//! `gap = angle(p, s₀)` and `step(s)` the source's own largest step. The
+//! largest weight drop is the first, `1 − w(1)` ([`BlendWindow::max_weight_step`]:
+//! 0.233 between units, 0.124 into rest), so a boundary moves a joint at most
+//! `step(s) + (1 − w(1))·gap` per frame instead of `gap`. Into rest the
+//! source is still (`step = 0`), and the angle to rest is `w(k)·gap`:
+//! decreasing, 0 after W, along the geodesic from the last pose to rest.
+
+use super::resample::scale_rotation;
+use super::{identity_pose, Pose};
+use crate::clock::HOP_S;
+
+/// An exponential blend window; see the module doc.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BlendWindow {
+    /// W, seconds.
+    pub window_s: f64,
+    /// τ, seconds.
+    pub tau_s: f64,
+}
+
+impl BlendWindow {
+    /// Between units: W = 300 ms, τ = 100 ms.
+    pub const BOUNDARY: BlendWindow = BlendWindow {
+        window_s: 0.3,
+        tau_s: 0.1,
+    };
+    /// Into and out of the rest pose: W = 600 ms, τ = 200 ms.
+    pub const REST: BlendWindow = BlendWindow {
+        window_s: 0.6,
+        tau_s: 0.2,
+    };
+
+    /// w(k) for frame k after the boundary (k = 0 is the last pose before
+    /// it, weight 1).
+    pub fn weight(&self, k: usize) -> f64 {
+        let t_s = k as f64 * HOP_S;
+        if t_s >= self.window_s || self.window_s <= 0.0 {
+            return if k == 0 { 1.0 } else { 0.0 };
+        }
+        let tau_s = self.tau_s.max(1e-9);
+        let floor = (-self.window_s / tau_s).exp();
+        ((-t_s / tau_s).exp() - floor) / (1.0 - floor)
+    }
+
+    /// Frames after the boundary until the weight is 0.
+    pub fn frames(&self) -> usize {
+        (0..).find(|&k| k > 0 && self.weight(k) == 0.0).unwrap_or(1)
+    }
+
+    /// The largest drop of w between consecutive frames.
+    pub fn max_weight_step(&self) -> f64 {
+        (0..self.frames())
+            .map(|k| self.weight(k) - self.weight(k + 1))
+            .fold(0.0, f64::max)
+    }
+}
+
+/// The per-frame blender shared by the offline and streaming animators.
+#[derive(Clone, Debug)]
+pub(crate) struct Blender {
+    bones: usize,
+    offset: Pose,
+    /// Frames since the boundary; the blend is over once `window.weight` is 0.
+    age_frames: usize,
+    window: BlendWindow,
+    last: Pose,
+}
+
+impl Blender {
+    /// A blender whose "last pose" is `start` (the rest pose: a stream's
+    /// first unit blends in from rest).
+    pub(crate) fn new(bones: usize, start: &Pose) -> Self {
+        Blender {
+            bones,
+            offset: identity_pose(),
+            age_frames: usize::MAX,
+            window: BlendWindow::BOUNDARY,
+            last: *start,
+        }
+    }
+
+    /// The pose to send for `source` (the current source's pose this frame);
+    /// `boundary` starts a blend over `window` from the last pose sent.
+    pub(crate) fn push(&mut self, source: &Pose, boundary: Option<BlendWindow>) -> &Pose {
+        if let Some(window) = boundary {
+            let pairs = self.offset.iter_mut().zip(source).zip(&self.last);
+            for ((o, s), l) in pairs.take(self.bones) {
+                *o = s.inverse() * l;
+            }
+            self.window = window;
+            self.age_frames = 0;
+        }
+        self.age_frames = self.age_frames.saturating_add(1);
+        let w = self.window.weight(self.age_frames);
+        let pairs = self.last.iter_mut().zip(source).zip(&self.offset);
+        for ((l, s), o) in pairs.take(self.bones) {
+            *l = if w > 0.0 {
+                s * scale_rotation(o, w)
+            } else {
+                *s
+            };
+        }
+        &self.last
+    }
+
+    /// The last pose sent.
+    pub(crate) fn last(&self) -> &Pose {
+        &self.last
+    }
+}

@@ -1,0 +1,147 @@
+//! Zero heap allocations per frame: a counting global allocator watches the
+//! streaming animator and the output frame over a minute of frames with
+//! changing classes, changing duration predictions and silences.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+use gestus::animation::{AnimatorInput, Frame, StreamingAnimator, UnitPool};
+use gestus::mocap::ArmBone;
+use gestus::model::{JointSpec, PoolSegment, SkeletonSpec};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static WATCHING: Cell<bool> = const { Cell::new(false) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if WATCHING.with(|w| w.get()) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if WATCHING.with(|w| w.get()) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations made by `f` on this thread.
+fn allocations_in(f: impl FnOnce()) -> u64 {
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    WATCHING.with(|w| w.set(true));
+    f();
+    WATCHING.with(|w| w.set(false));
+    ALLOCATIONS.load(Ordering::Relaxed) - before
+}
+
+fn skeleton() -> SkeletonSpec {
+    let joint = |name: &str, parent| JointSpec {
+        name: name.into(),
+        parent,
+        offset: [0.0, 1.0, 0.0],
+        channels: ["Zrotation", "Xrotation", "Yrotation"]
+            .map(String::from)
+            .to_vec(),
+    };
+    SkeletonSpec {
+        joints: vec![
+            joint("Hips", None),
+            joint("LeftArm", Some(0)),
+            joint("LeftForeArm", Some(1)),
+            joint("RightArm", Some(0)),
+            joint("RightForeArm", Some(3)),
+        ],
+        end_sites: Vec::new(),
+        arm_bones: vec![
+            (ArmBone::LeftUpperArm, 1),
+            (ArmBone::LeftLowerArm, 2),
+            (ArmBone::RightUpperArm, 3),
+            (ArmBone::RightLowerArm, 4),
+        ],
+        units: "cm".into(),
+        up_axis: "y".into(),
+    }
+}
+
+/// Segment `i` of class `i % 5`, rotating about a class-dependent axis.
+fn segment(i: usize) -> PoolSegment {
+    let frames = 10 + (i * 7) % 50;
+    let rotations = (0..frames)
+        .map(|f| {
+            (0..4)
+                .map(|b| {
+                    let half = 0.5 * (0.02 * f as f32 + 0.3 * b as f32 + 0.1 * i as f32);
+                    let (s, c) = half.sin_cos();
+                    match i % 3 {
+                        0 => [s, 0.0, 0.0, c],
+                        1 => [0.0, s, 0.0, c],
+                        _ => [0.0, 0.0, s, c],
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    PoolSegment {
+        class: i % 5,
+        session: "s".into(),
+        start_frame: 0,
+        mean_affect: [0.1 * (i % 7) as f32 - 0.3, 0.0, 0.2],
+        rotations,
+    }
+}
+
+#[test]
+fn no_allocation_per_frame() {
+    assert_eq!(
+        allocations_in(|| drop(std::hint::black_box(vec![1u8; 64]))),
+        1
+    );
+    let sk = skeleton();
+    let pool: Vec<PoolSegment> = (0..60).map(segment).collect();
+    let pool = Arc::new(UnitPool::new(&pool, &sk, 64).unwrap());
+    let mut animator = StreamingAnimator::new(Arc::clone(&pool));
+    let mut frame = Frame::new(&sk).unwrap();
+    let frames = 2400u64;
+    let mut checksum = 0.0f32;
+    let allocations = allocations_in(|| {
+        let (mut class, mut left) = (0usize, 0usize);
+        for k in 0..frames {
+            if left == 0 {
+                class = (class + 3) % 6; // class 5 has no units: the fallback
+                left = 5 + (k as usize * 13) % 60;
+            }
+            left -= 1;
+            // The prediction wanders around the truth, as a decoder's does.
+            let remaining = left as f64 * (1.0 + 0.3 * ((k as f64) * 0.1).sin());
+            let input = AnimatorInput {
+                class,
+                remaining_frames: remaining,
+                speech_active: (k / 200) % 4 != 3,
+                affect: [((k as f64) * 0.01).sin(), 0.0, 0.1],
+            };
+            if k == 1200 {
+                animator.reset();
+            }
+            let pose = animator.push(&input).unwrap();
+            frame.fill(k, class, pose);
+            checksum += frame.bones[0].rotation_xyzw[0];
+        }
+    });
+    assert_eq!(allocations, 0, "allocations over {frames} frames");
+    assert!(checksum.is_finite());
+    assert_eq!(animator.frames(), frames - 1200);
+}
