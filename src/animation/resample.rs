@@ -4,7 +4,7 @@
 //! the shortest rotation between frames whatever the Euler order. Delay: 0.
 //!
 //! Slerp is evaluated as `a·(a⁻¹b)^t` through the rotation vector
-//! ([`scale_rotation`]), exact at any angle, rather than with
+//! (`scale_rotation`), exact at any angle, rather than with
 //! [`crate::mocap::rotation::slerp`], whose normalised-lerp fallback below
 //! ~3.6° is not constant-speed — and consecutive mocap frames at 40 fps are
 //! mostly closer than that.
