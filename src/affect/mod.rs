@@ -105,6 +105,7 @@ pub enum AffectError {
 /// stores): the input context, the output smoothing and one SVR per
 /// attribute.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AffectModel {
     pub context: Context,
     /// Time constant of the one-pole output smoother, s (0: none).

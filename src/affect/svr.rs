@@ -33,6 +33,7 @@ const TAU: f64 = 1e-12;
 
 /// A trained ε-SVR in plain form (what the model bundle stores).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SvrModel {
     /// Input dimension.
     pub dims: usize,
