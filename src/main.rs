@@ -10,6 +10,7 @@ use gestus::audio::wav::WavSource;
 use gestus::config::Config;
 use gestus::corpus::import::{import, Layout};
 use gestus::corpus::synth::{write_corpus, SynthConfig};
+use gestus::model::Model;
 use gestus::prosody::{ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
 
 #[derive(Parser)]
@@ -43,6 +44,23 @@ enum Command {
     Corpus {
         #[command(subcommand)]
         command: CorpusCommand,
+    },
+    /// Model bundle tools.
+    Model {
+        #[command(subcommand)]
+        command: ModelCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum ModelCommand {
+    /// A summary of a model file, or (--json) the whole model as JSON.
+    Inspect {
+        /// The model file (gzip-compressed JSON, see proto/model.schema.json).
+        model: PathBuf,
+        /// Print the whole model as its documented JSON form instead.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -144,7 +162,32 @@ fn run(cli: Cli) -> Result<()> {
         Command::Corpus {
             command: CorpusCommand::Import { layout, dir, out },
         } => corpus_import(layout, &dir, out),
+        Command::Model {
+            command: ModelCommand::Inspect { model, json },
+        } => model_inspect(&model, json),
     }
+}
+
+fn model_inspect(path: &std::path::Path, json: bool) -> Result<()> {
+    let model = Model::load(path)?;
+    let stdout = std::io::stdout();
+    let mut out = BufWriter::new(stdout.lock());
+    if json {
+        writeln!(out, "{}", model.to_json_string()?)
+    } else {
+        let bytes = std::fs::metadata(path)
+            .with_context(|| format!("{}: cannot read", path.display()))?
+            .len();
+        write!(out, "{}", model.summary()).and_then(|()| {
+            writeln!(
+                out,
+                "file size: {:.2} MB ({bytes} bytes)",
+                bytes as f64 / 1e6
+            )
+        })
+    }
+    .and_then(|()| out.flush())
+    .or_else(ignore_broken_pipe)
 }
 
 fn corpus_import(layout: Layout, dir: &std::path::Path, out: Option<PathBuf>) -> Result<()> {
