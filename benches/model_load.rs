@@ -10,8 +10,22 @@ use std::time::Instant;
 use gestus::model::Model;
 
 fn main() {
+    // All seventeen structures stored, and the usual `p`, `a`, `ap` (the
+    // rest derived at load).
+    for size in [
+        fixture::FULL,
+        fixture::Size {
+            all_structures: false,
+            ..fixture::FULL
+        },
+    ] {
+        measure(&size);
+    }
+}
+
+fn measure(size: &fixture::Size) {
     let t = Instant::now();
-    let model = fixture::model(&fixture::FULL, 7);
+    let model = fixture::model(size, 7);
     let built = t.elapsed();
     let dir = tempfile::tempdir().expect("temporary folder");
     let path = dir.path().join("full.gestus");
@@ -51,7 +65,7 @@ fn main() {
         best[2] = best[2].min(t.elapsed().as_secs_f64());
     }
     println!(
-        "load (best of 10): {:.1} ms = gunzip {:.1} ms + parse + validate {:.1} ms",
+        "load (best of 10): {:.1} ms, of which gunzip {:.1} ms, validate {:.1} ms, the rest JSON parsing",
         best[0] * 1e3,
         best[1] * 1e3,
         best[2] * 1e3

@@ -20,6 +20,14 @@
 //! the bad value (`pool[3].rotations[17][1]: invalid type: null, …`).
 //! Loading then runs [`Model::validate`]; saving runs it first, so every
 //! file written loads.
+//!
+//! Load time (`cargo bench --bench model_load`, 2 shared cores under load):
+//! M = 40, K = 4, 16 minutes of pool × 6 bones, 3 × 1200 support vectors —
+//! with `p`, `a`, `ap` stored (12.5 MB of JSON, 5.3 MB file) 79 ms: gunzip
+//! 32, JSON 46, validation 1; with all seventeen structures stored (16.7 MB,
+//! 6.7 MB) 106 ms. The pool's random test rotations are the worst case for
+//! size; gzip is `zlib-rs` (pure Rust), 25 % faster to inflate than
+//! `miniz_oxide` here.
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
