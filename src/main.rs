@@ -6,12 +6,16 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
+use gestus::affect::AffectEstimator;
 use gestus::audio::wav::WavSource;
 use gestus::config::Config;
 use gestus::corpus::import::{import, Layout};
 use gestus::corpus::synth::{write_corpus, SynthConfig};
+use gestus::corpus::Corpus;
+use gestus::hsmm::emission::Structure;
 use gestus::model::Model;
 use gestus::prosody::{ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
+use gestus::train::{train, TrainConfig};
 
 #[derive(Parser)]
 #[command(
@@ -39,6 +43,33 @@ enum Command {
         /// Highest F0 searched, Hz (overrides the configuration).
         #[arg(long)]
         f0_max_hz: Option<f32>,
+    },
+    /// Affect (activation, valence, dominance) estimated from a speech file, as CSV.
+    Affect {
+        /// The speech file (WAV).
+        input: PathBuf,
+        /// A model bundle (default: the built-in model).
+        #[arg(long)]
+        model: Option<PathBuf>,
+    },
+    /// Trains a model (every structure, the SVRs, the gesture pool) from a corpus.
+    Train {
+        /// The corpus folder (with corpus.toml) or the manifest itself.
+        corpus: PathBuf,
+        /// Where to write the model bundle.
+        #[arg(long)]
+        out: PathBuf,
+        /// Gesture classes M.
+        #[arg(long, default_value_t = TrainConfig::default().classes)]
+        classes: usize,
+        /// Gaussian components per class K.
+        #[arg(long, default_value_t = TrainConfig::default().mixtures)]
+        mixtures: usize,
+        /// Structures to train, comma-separated (p, a, ap, p|a, p|ahat, p|A, …).
+        #[arg(long, value_delimiter = ',', default_value = "p,a,ap,p|a,p|ahat")]
+        structures: Vec<Structure>,
+        #[arg(long, default_value_t = TrainConfig::default().seed)]
+        seed: u64,
     },
     /// Corpus tools: write a synthetic corpus, import a public dataset.
     Corpus {
@@ -131,6 +162,48 @@ fn run(cli: Cli) -> Result<()> {
             prosody.f0_max_hz = f0_max_hz.unwrap_or(prosody.f0_max_hz);
             prosody_csv(&input, ProsodyExtractor::new(prosody.check()?))
         }
+        Command::Affect { input, model } => {
+            let model = match model {
+                Some(path) => Model::load(&path)?,
+                None => Model::default_model()?,
+            };
+            affect_csv(&input, &model)
+        }
+        Command::Train {
+            corpus,
+            out,
+            classes,
+            mixtures,
+            structures,
+            seed,
+        } => {
+            let corpus = Corpus::open(&corpus)?;
+            let config = TrainConfig {
+                classes,
+                mixtures,
+                structures,
+                seed,
+                progress: true,
+                ..TrainConfig::default()
+            };
+            let (model, report) = train(&corpus, &config)?;
+            model.save(&out)?;
+            eprintln!(
+                "trained on {} sessions ({:.1} min, {} gestures) in {:.1} s \
+                 (load {:.1} s, clustering {:.1} s, emissions + SVRs {:.1} s); \
+                 peak memory {}; wrote {}",
+                report.sessions,
+                report.frames as f64 / 2400.0,
+                report.gestures,
+                report.total.as_secs_f64(),
+                report.load.as_secs_f64(),
+                report.cluster.as_secs_f64(),
+                report.emissions_and_affect.as_secs_f64(),
+                peak_memory(),
+                out.display()
+            );
+            Ok(())
+        }
         Command::Corpus {
             command:
                 CorpusCommand::Synth {
@@ -188,6 +261,52 @@ fn model_inspect(path: &std::path::Path, json: bool) -> Result<()> {
     }
     .and_then(|()| out.flush())
     .or_else(ignore_broken_pipe)
+}
+
+fn affect_csv(input: &PathBuf, model: &Model) -> Result<()> {
+    let mut extractor = ProsodyExtractor::new(model.prosody.clone().check()?);
+    let mut estimator = AffectEstimator::new(model.affect.clone())?;
+    let mut source = WavSource::open(input)?;
+    let mut audio = source.audio_input()?;
+    let mut rows: Vec<(f64, [f32; 3])> = Vec::new();
+    let mut failure = None;
+    let mut on_frame = |f: &ProsodyFrame| match estimator.process(f) {
+        Ok(avd) => rows.push((f.t_s(), avd)),
+        Err(e) => failure = Some(e),
+    };
+    source.stream_into(&mut audio, &mut |s| extractor.process(s, &mut on_frame))?;
+    extractor.finish(&mut on_frame);
+    if let Some(e) = failure {
+        return Err(e).with_context(|| format!("{}: affect", input.display()));
+    }
+    if rows.is_empty() {
+        anyhow::bail!(
+            "{}: too short: less than one 25 ms frame of audio",
+            input.display()
+        );
+    }
+    let stdout = std::io::stdout();
+    let mut out = BufWriter::new(stdout.lock());
+    let mut write = || -> std::io::Result<()> {
+        writeln!(out, "t,activation,valence,dominance")?;
+        for (t, [a, v, d]) in &rows {
+            writeln!(out, "{t:.3},{a:.4},{v:.4},{d:.4}")?;
+        }
+        out.flush()
+    };
+    write().or_else(ignore_broken_pipe)
+}
+
+/// Peak resident memory of this process (Linux), for people.
+fn peak_memory() -> String {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .map(|l| l[6..].trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
 }
 
 fn corpus_import(layout: Layout, dir: &std::path::Path, out: Option<PathBuf>) -> Result<()> {

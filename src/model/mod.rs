@@ -516,3 +516,17 @@ impl SkeletonSpec {
         Ok(skeleton)
     }
 }
+
+/// The default model's file, built into the binary so `gestus` works from
+/// any folder with no `--model`. It is rebuilt by
+/// `gestus corpus synth --out /tmp/synthetic --seed 1 &&
+/// gestus train /tmp/synthetic --out models/default.gmodel` (the default
+/// synthetic corpus; training is seeded).
+const DEFAULT_MODEL_FILE: &[u8] = include_bytes!("../../models/default.gmodel");
+
+impl Model {
+    /// The default model (trained on the default synthetic corpus).
+    pub fn default_model() -> Result<Model, ModelError> {
+        Model::from_file_bytes(DEFAULT_MODEL_FILE)
+    }
+}

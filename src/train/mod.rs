@@ -27,12 +27,9 @@ use crate::cluster::{ClusterConfig, ClusterError, GestureSegment};
 use crate::corpus::{Corpus, CorpusError, SessionData};
 use crate::hsmm::emission::{frames_by_class, EmissionError, EmissionModel, Structure};
 use crate::hsmm::{HsmmError, D_MAX_FRAMES};
-use crate::mocap::bvh::{Channel, Skeleton};
+use crate::mocap::bvh::Skeleton;
 use crate::mocap::joints::{ArmBone, JointMap};
-use crate::mocap::rotation::Axis;
-use crate::model::{
-    EndSiteSpec, HsmmParameters, JointSpec, Model, PoolSegment, SkeletonSpec, MODEL_VERSION,
-};
+use crate::model::{HsmmParameters, Model, PoolSegment, SkeletonSpec, MODEL_VERSION};
 use crate::prosody::ProsodyConfig;
 
 /// What to train.
@@ -274,18 +271,11 @@ fn pool_bones(corpus: &Corpus) -> Vec<ArmBone> {
         .collect()
 }
 
-fn channel_name(c: &Channel) -> String {
-    let axis = |a: &Axis| a.letter();
-    match c {
-        Channel::Position(a) => format!("{}position", axis(a)),
-        Channel::Rotation(a) => format!("{}rotation", axis(a)),
-    }
-}
-
-/// The bundle's form of a skeleton and its arm map. BVH says nothing of
-/// units or up axis; they are read off the spine (the joints named spine,
-/// neck or head): the axis their offsets mostly follow is up, and a spine
-/// longer than 5 units is taken to be in centimetres.
+/// The bundle's form of a skeleton, with the animated bones in the pool's
+/// order. BVH says nothing of units or up axis; they are read off the spine
+/// (the joints named spine, neck or head): the axis their offsets mostly
+/// follow is up, and a spine longer than 5 units is taken to be in
+/// centimetres.
 fn skeleton_spec(skeleton: &Skeleton, map: &JointMap, bones: &[ArmBone]) -> SkeletonSpec {
     let mut spine = [0.0f64; 3];
     for j in skeleton.joints() {
@@ -299,31 +289,15 @@ fn skeleton_spec(skeleton: &Skeleton, map: &JointMap, bones: &[ArmBone]) -> Skel
     let up = (0..3)
         .max_by(|&a, &b| spine[a].total_cmp(&spine[b]))
         .unwrap_or(1);
-    let length: f64 = spine.iter().sum();
-    SkeletonSpec {
-        joints: skeleton
-            .joints()
-            .iter()
-            .map(|j| JointSpec {
-                name: j.name.clone(),
-                parent: j.parent,
-                offset: [j.offset.x, j.offset.y, j.offset.z],
-                channels: j.channels.iter().map(channel_name).collect(),
-            })
-            .collect(),
-        end_sites: skeleton
-            .end_sites()
-            .iter()
-            .map(|e| EndSiteSpec {
-                parent: e.parent,
-                offset: [e.offset.x, e.offset.y, e.offset.z],
-            })
-            .collect(),
-        arm_bones: bones
-            .iter()
-            .filter_map(|&b| map.joint(b).map(|j| (b, j)))
-            .collect(),
-        units: if length > 5.0 { "cm" } else { "m" }.into(),
-        up_axis: ["x", "y", "z"][up].into(),
-    }
+    let units = if spine.iter().sum::<f64>() > 5.0 {
+        "cm"
+    } else {
+        "m"
+    };
+    let mut spec = SkeletonSpec::from_skeleton(skeleton, map, units, ["x", "y", "z"][up]);
+    spec.arm_bones = bones
+        .iter()
+        .filter_map(|&b| map.joint(b).map(|j| (b, j)))
+        .collect();
+    spec
 }

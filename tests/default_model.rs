@@ -1,0 +1,104 @@
+//! The shipped default model loads with the current code, and the commands
+//! built on models work end to end: `gestus train` writes a model that loads,
+//! `gestus affect` estimates affect with the default model or a given one.
+
+use std::process::Command;
+
+use gestus::corpus::synth::{write_corpus, SynthConfig};
+use gestus::model::Model;
+
+fn gestus(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_gestus"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn the_shipped_default_model_loads() {
+    let m = Model::default_model().unwrap();
+    assert_eq!(m.classes(), 40);
+    assert!(m.structures().len() >= 5);
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.gmodel");
+    assert_eq!(Model::load(file).unwrap(), m);
+}
+
+#[test]
+fn train_writes_a_model_that_affect_uses() {
+    let dir = tempfile::tempdir().unwrap();
+    let corpus = dir.path().join("corpus");
+    let params = SynthConfig {
+        seed: 4,
+        sessions: 2,
+        minutes_per_session: 0.5,
+        groups: 2,
+        classes: 4,
+    }
+    .check()
+    .unwrap();
+    write_corpus(&corpus, &params).unwrap();
+    let model = dir.path().join("m.gmodel");
+    let (code, _, stderr) = gestus(&[
+        "train",
+        corpus.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
+        "--classes",
+        "4",
+        "--mixtures",
+        "2",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stderr.contains("peak memory"), "{stderr}");
+    let loaded = Model::load(&model).unwrap();
+    assert_eq!(loaded.classes(), 4);
+
+    let wav = corpus.join("s01.wav");
+    for args in [
+        vec!["affect", wav.to_str().unwrap()],
+        vec![
+            "affect",
+            wav.to_str().unwrap(),
+            "--model",
+            model.to_str().unwrap(),
+        ],
+    ] {
+        let (code, stdout, stderr) = gestus(&args);
+        assert_eq!(code, 0, "{stderr}");
+        let mut lines = stdout.lines();
+        assert_eq!(lines.next(), Some("t,activation,valence,dominance"));
+        let rows: Vec<Vec<f64>> = lines
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len(), 1200, "30 s at 40 fps");
+        assert!(rows
+            .iter()
+            .all(|r| r[1..].iter().all(|v| (-1.0..=1.0).contains(v))));
+    }
+}
+
+#[test]
+fn model_commands_give_one_line_errors_on_bad_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.gmodel");
+    std::fs::write(&bad, b"not a model").unwrap();
+    let wav = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
+    for args in [
+        vec!["affect", wav, "--model", bad.to_str().unwrap()],
+        vec![
+            "train",
+            dir.path().to_str().unwrap(),
+            "--out",
+            bad.to_str().unwrap(),
+        ],
+    ] {
+        let (code, _, stderr) = gestus(&args);
+        assert_eq!(code, 1, "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    }
+}
