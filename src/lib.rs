@@ -15,13 +15,16 @@
 //! | gesture clustering (training) | [`cluster`] | per-session arm features (T × 24: rotations, velocities) → gesture segments with M classes, parallel-branch HMM (§3.1) | offline |
 //! | HSMM | [`hsmm`] | Λ = (A, B, D, Π) over M gesture classes (§3.1–3.2, §4.2) | — |
 //! | HSMM decoding | [`hsmm::decode`] | per-frame log emission scores (M) → committed gesture class of frame t − L, provisional class + expected remaining duration; offline: eq. (2) Viterbi segments (§3.2) | L frames (configurable); offline: whole sequence |
-//! | training | [`train`] | gesture segments → Π, A, D (eq. 1) | offline |
+//! | training | [`train`] | corpus → clustering → Π, A, D (eq. 1), emissions, SVRs, gesture pool | offline |
+//! | model bundle | [`model`] | everything `synth`/`serve` need, one versioned gzip-JSON file; a default built in | — |
 //! | animation | [`animation`] | committed class + predicted remaining duration, affect, speech flag → one arm pose per frame: unit selection (eq. 16–17), slerp resampling, exponential boundary blend, rest pose (§3.3, §4.4) | 0 frames (causal blend); offline: whole sequence (DP) |
 //!
-//! Latency budget of a live stream, audio time to frame out: the prosody
-//! look-ahead (100 ms by default) plus the audio stage's chunk (10 ms; 20 ms
-//! at 22.05 kHz and 40 ms at 11.025 kHz, where the rate ratio needs longer
-//! resampler chunks).
+//! Latency budget of a live stream, audio time to frame out: the audio
+//! stage's chunk (10 ms; 20 ms at 22.05 kHz and 40 ms at 11.025 kHz, where
+//! the rate ratio needs longer resampler chunks), plus the prosody
+//! look-ahead (100 ms by default), plus the decoder's lag L (set per
+//! stream). Affect lags its cause by about 3 s but holds nothing back: it is
+//! a slow input to the emissions, not a stage frames wait for.
 
 pub mod affect;
 pub mod animation;
