@@ -1,5 +1,5 @@
 //! ε-support-vector regression with an RBF kernel (§4.1, §5.1; the paper
-//! uses libsvm, its reference [46]): the trained model ([`SvrModel`], plain
+//! uses libsvm, its reference \[46\]): the trained model ([`SvrModel`], plain
 //! vectors for the model bundle) and its SMO solver ([`fit`]).
 //!
 //! Written by hand rather than taken from `linfa-svm`: linfa's predictions

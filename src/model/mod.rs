@@ -7,7 +7,7 @@
 //! probabilities, not logs), so the JSON form documented in
 //! `proto/model.schema.json` can be read by other tools.
 //!
-//! # The file ([`file`])
+//! # The file ([`file`](mod@file))
 //! Gzip-compressed JSON: any tool can read it (`zcat m.gestus | jq`), it is
 //! a few MB for a full model, and JSON keeps every `f64` and `f32` exact
 //! (shortest round-trip printing). The JSON object opens with
