@@ -36,5 +36,6 @@ pub mod corpus;
 pub mod hsmm;
 pub mod mocap;
 pub mod model;
+pub mod pipeline;
 pub mod prosody;
 pub mod train;

@@ -7,13 +7,16 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use gestus::affect::AffectEstimator;
+use gestus::animation::Frame;
 use gestus::audio::wav::WavSource;
 use gestus::config::Config;
 use gestus::corpus::import::{import, Layout};
 use gestus::corpus::synth::{write_corpus, SynthConfig};
 use gestus::corpus::Corpus;
 use gestus::hsmm::emission::Structure;
+use gestus::mocap::bvh::Bvh;
 use gestus::model::Model;
+use gestus::pipeline::{Pipeline, PipelineConfig};
 use gestus::prosody::{ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
 use gestus::train::{train, TrainConfig};
 
@@ -43,6 +46,35 @@ enum Command {
         /// Highest F0 searched, Hz (overrides the configuration).
         #[arg(long)]
         f0_max_hz: Option<f32>,
+    },
+    /// Speech file → arm animation, through the streaming pipeline the server runs.
+    Synth {
+        /// The speech file (WAV).
+        input: PathBuf,
+        /// The BVH to write: the model's skeleton, arms animated, the rest at rest.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write every frame as JSON lines (the wire protocol's `frame`).
+        #[arg(long)]
+        frames: Option<PathBuf>,
+        /// Also write the gesture class per frame as CSV (`frame,t,class`).
+        #[arg(long)]
+        labels: Option<PathBuf>,
+        /// Emission structure: p, a, ap, p|a, p|ahat, p|A, …
+        #[arg(long, default_value = "p|ahat")]
+        structure: Structure,
+        /// Decoder lag, milliseconds.
+        #[arg(long, default_value_t = 1000)]
+        lag_ms: u64,
+        /// Decode the whole file at once (the offline Viterbi path).
+        #[arg(long)]
+        offline: bool,
+        /// Affect to use instead of the estimate, as A,V,D in [-1, 1].
+        #[arg(long, value_delimiter = ',', num_args = 3)]
+        affect: Option<Vec<f32>>,
+        /// A model bundle (default: the built-in model).
+        #[arg(long)]
+        model: Option<PathBuf>,
     },
     /// Affect (activation, valence, dominance) estimated from a speech file, as CSV.
     Affect {
@@ -162,6 +194,32 @@ fn run(cli: Cli) -> Result<()> {
             prosody.f0_max_hz = f0_max_hz.unwrap_or(prosody.f0_max_hz);
             prosody_csv(&input, ProsodyExtractor::new(prosody.check()?))
         }
+        Command::Synth {
+            input,
+            out,
+            frames,
+            labels,
+            structure,
+            lag_ms,
+            offline,
+            affect,
+            model,
+        } => {
+            let model = match model {
+                Some(path) => Model::load(&path)?,
+                None => Model::default_model()?,
+            };
+            let affect = match affect.as_deref() {
+                None => None,
+                Some(&[a, v, d]) if [a, v, d].iter().all(|x| (-1.0..=1.0).contains(x)) => {
+                    Some([a, v, d])
+                }
+                Some(_) => anyhow::bail!("--affect takes three values in [-1, 1]"),
+            };
+            synth(
+                &input, &model, structure, lag_ms, offline, affect, &out, frames, labels,
+            )
+        }
         Command::Affect { input, model } => {
             let model = match model {
                 Some(path) => Model::load(&path)?,
@@ -261,6 +319,105 @@ fn model_inspect(path: &std::path::Path, json: bool) -> Result<()> {
     }
     .and_then(|()| out.flush())
     .or_else(ignore_broken_pipe)
+}
+
+/// One frame's arm joints: BVH joint name and `[x, y, z, w]`.
+type BonePoses = Vec<(String, [f32; 4])>;
+
+#[allow(clippy::too_many_arguments)]
+fn synth(
+    input: &PathBuf,
+    model: &Model,
+    structure: Structure,
+    lag_ms: u64,
+    offline: bool,
+    affect: Option<[f32; 3]>,
+    out: &PathBuf,
+    frames_path: Option<PathBuf>,
+    labels_path: Option<PathBuf>,
+) -> Result<()> {
+    let mut source = WavSource::open(input)?;
+    let total_frames = gestus::clock::frames_in(source.duration_s()) as usize;
+    let lag_frames = if offline {
+        total_frames + 1
+    } else {
+        (lag_ms as usize).div_ceil(25)
+    };
+    let config = PipelineConfig {
+        sample_rate_hz: source.sample_rate_hz(),
+        channels: source.channels(),
+        structure,
+        lag_frames,
+        affect,
+    };
+    let mut pipeline = Pipeline::new(model, &config)?;
+    let mut jsonl = Vec::new();
+    let mut poses: Vec<(usize, BonePoses)> = Vec::with_capacity(total_frames);
+    let mut on_frame = |f: &Frame| {
+        if frames_path.is_some() {
+            jsonl.push(serde_json::to_string(f).unwrap_or_default());
+        }
+        poses.push((
+            f.class,
+            f.bones
+                .iter()
+                .map(|b| (b.joint.clone(), b.rotation_xyzw))
+                .collect(),
+        ));
+    };
+    let mut failure = None;
+    source.stream_pcm(&mut |pcm| {
+        if failure.is_none() {
+            failure = pipeline.push_f32(pcm, &mut on_frame).err();
+        }
+    })?;
+    if let Some(e) = failure {
+        return Err(e).with_context(|| input.display().to_string());
+    }
+    pipeline
+        .finish(&mut on_frame)
+        .with_context(|| input.display().to_string())?;
+    if poses.is_empty() {
+        anyhow::bail!(
+            "{}: too short: less than one 25 ms frame of audio",
+            input.display()
+        );
+    }
+    let skeleton = model.skeleton.to_skeleton()?;
+    let mut bvh = Bvh::rest(skeleton, 1.0 / gestus::clock::FPS as f64, poses.len())?;
+    for (k, (_, bones)) in poses.iter().enumerate() {
+        for (joint, [x, y, z, w]) in bones {
+            if let Some(j) = bvh.skeleton().index_of(joint) {
+                let q = nalgebra::Quaternion::new(*w as f64, *x as f64, *y as f64, *z as f64);
+                bvh.rotations_mut(k)[j] = nalgebra::UnitQuaternion::from_quaternion(q);
+            }
+        }
+    }
+    bvh.write_file(out)
+        .with_context(|| format!("{}: cannot write", out.display()))?;
+    if let Some(path) = &frames_path {
+        std::fs::write(path, jsonl.join("\n") + "\n")
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+    }
+    if let Some(path) = &labels_path {
+        let mut csv = String::from("frame,t,class\n");
+        for (k, (class, _)) in poses.iter().enumerate() {
+            csv.push_str(&format!(
+                "{k},{:.3},{class}\n",
+                gestus::clock::frame_centre_s(k as u64)
+            ));
+        }
+        std::fs::write(path, csv).with_context(|| format!("{}: cannot write", path.display()))?;
+    }
+    eprintln!(
+        "gestus: {} frames ({:.2} s), structure {structure}, lag {} frames{}; wrote {}",
+        poses.len(),
+        poses.len() as f64 / 40.0,
+        lag_frames,
+        if offline { " (offline)" } else { "" },
+        out.display()
+    );
+    Ok(())
 }
 
 fn affect_csv(input: &PathBuf, model: &Model) -> Result<()> {

@@ -136,25 +136,42 @@ impl WavSource {
         input: &mut AudioInput,
         emit: &mut impl FnMut(&[f32]),
     ) -> Result<(), WavError> {
-        let expected = self.reader.len() as u64;
-        let mut read = 0u64;
         let path = self.path.clone();
         let audio_err = |source| WavError::Audio {
             path: path.clone(),
             source,
         };
+        let mut failure = None;
+        self.stream_pcm(&mut |block| {
+            if failure.is_none() {
+                failure = input.process_f32(block, emit).err();
+            }
+        })?;
+        if let Some(e) = failure {
+            return Err(audio_err(e));
+        }
+        input.finish(emit).map_err(audio_err)
+    }
+
+    /// Hands the file's interleaved samples, as `f32` in [-1, 1], to `emit`
+    /// block by block (for a caller with its own [`AudioInput`]).
+    pub fn stream_pcm(&mut self, emit: &mut impl FnMut(&[f32])) -> Result<(), WavError> {
+        let expected = self.reader.len() as u64;
+        let mut read = 0u64;
         loop {
             self.block.clear();
             self.fill_block(&mut read, expected)?;
             if self.block.is_empty() {
                 break;
             }
-            input.process_f32(&self.block, emit).map_err(audio_err)?;
+            emit(&self.block);
         }
         if read == 0 {
-            return Err(WavError::Empty { path: path.clone() });
+            return Err(WavError::Empty {
+                path: self.path.clone(),
+            });
         }
-        input.finish(emit).map_err(audio_err)
+        Ok(())
     }
 
     fn fill_block(&mut self, read: &mut u64, expected: u64) -> Result<(), WavError> {

@@ -1,0 +1,227 @@
+//! The whole synthesis path of one stream, the one `synth` runs (and the
+//! server will run per session): PCM → [`AudioInput`] → [`ProsodyExtractor`]
+//! → [`AffectEstimator`] (or the client's affect) → the structure's
+//! [`EmissionModel`] → [`FixedLagDecoder`] → [`StreamingAnimator`] →
+//! [`Frame`], one frame per 25 ms of audio.
+//!
+//! Delay: the prosody look-ahead plus the decoder's lag `L`; frame `k`
+//! leaves when prosody frame `k + L` is decoded. With `L` at least the
+//! stream's length the decoder's labels are exactly the offline Viterbi path
+//! (eq. 2) — `synth --offline` uses that.
+//!
+//! Speech activity for the animator (silence settles the arms to rest): a
+//! frame is speech if a voiced frame came within the last
+//! `SPEECH_HANGOVER_FRAMES` (0.5 s), so the pauses between syllables do not
+//! count as silence.
+//!
+//! Allocation: everything is allocated in `new`; `finish` collects the
+//! frames still in the decoder's window.
+
+use std::sync::Arc;
+
+use crate::affect::{AffectError, AffectEstimator};
+use crate::animation::{
+    predicted_remaining_frames, AnimationError, AnimatorInput, Frame, StreamingAnimator, UnitPool,
+};
+use crate::audio::{AudioError, AudioInput};
+use crate::hsmm::decode::{Committed, DecodeError, FixedLagDecoder};
+use crate::hsmm::emission::{EmissionModel, Structure};
+use crate::model::{Model, ModelError};
+use crate::prosody::{ProsodyExtractor, ProsodyFrame};
+
+/// Frames after the last voiced frame that still count as speech (0.5 s).
+const SPEECH_HANGOVER_FRAMES: usize = 20;
+/// Candidates per class for streaming unit selection.
+const CANDIDATES_PER_CLASS: usize = 64;
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PipelineError {
+    #[error(transparent)]
+    Audio(#[from] AudioError),
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("affect: {0}")]
+    Affect(#[from] AffectError),
+    #[error("decoder: {0}")]
+    Decode(#[from] DecodeError),
+    #[error("animation: {0}")]
+    Animation(#[from] AnimationError),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Per-stream settings.
+#[derive(Clone, Debug)]
+pub struct PipelineConfig {
+    pub sample_rate_hz: u32,
+    pub channels: u16,
+    pub structure: Structure,
+    pub lag_frames: usize,
+    /// The client's [A, V, D], replacing the estimate.
+    pub affect: Option<[f32; 3]>,
+}
+
+#[derive(Clone, Copy, Default)]
+struct Pending {
+    affect: [f64; 3],
+    speech: bool,
+}
+
+/// One stream's synthesis state.
+pub struct Pipeline {
+    audio: AudioInput,
+    prosody: ProsodyExtractor,
+    stages: Stages,
+}
+
+/// Everything after prosody (split from it so each stage's callback can
+/// borrow the next stages while the previous one is running).
+struct Stages {
+    affect: AffectEstimator,
+    affect_override: Option<[f32; 3]>,
+    emission: EmissionModel,
+    decoder: FixedLagDecoder,
+    animator: StreamingAnimator,
+    frame: Frame,
+    scores: Vec<f64>,
+    pending: Vec<Pending>,
+    since_voiced: usize,
+    error: Option<PipelineError>,
+}
+
+impl Pipeline {
+    pub fn new(model: &Model, config: &PipelineConfig) -> Result<Self, PipelineError> {
+        let emission = model.emission_model(config.structure)?;
+        let pool = Arc::new(UnitPool::new(
+            &model.pool,
+            &model.skeleton,
+            CANDIDATES_PER_CLASS,
+        )?);
+        let hsmm = model.hsmm()?;
+        let prosody = model
+            .prosody
+            .clone()
+            .check()
+            .map_err(|e| PipelineError::Invalid(e.to_string()))?;
+        Ok(Pipeline {
+            audio: AudioInput::new(config.sample_rate_hz, config.channels)?,
+            prosody: ProsodyExtractor::new(prosody),
+            stages: Stages {
+                affect: AffectEstimator::new(model.affect.clone())?,
+                affect_override: config.affect,
+                scores: vec![0.0; model.classes()],
+                decoder: FixedLagDecoder::new(&hsmm, config.lag_frames),
+                animator: StreamingAnimator::new(pool),
+                frame: Frame::new(&model.skeleton)?,
+                emission,
+                pending: vec![Pending::default(); config.lag_frames.saturating_add(1).min(1 << 20)],
+                since_voiced: usize::MAX,
+                error: None,
+            },
+        })
+    }
+
+    /// Frames of audio after a frame's centre before it leaves.
+    pub fn delay_frames(&self) -> usize {
+        self.prosody.lookahead_frames() + self.stages.decoder.lag_frames()
+    }
+
+    /// Pushes interleaved `f32` PCM; `emit` receives every finished frame.
+    pub fn push_f32(
+        &mut self,
+        pcm: &[f32],
+        emit: &mut impl FnMut(&Frame),
+    ) -> Result<(), PipelineError> {
+        let (prosody, stages) = (&mut self.prosody, &mut self.stages);
+        self.audio.process_f32(pcm, &mut |s| {
+            prosody.process(s, &mut |f| stages.on_prosody(f, emit))
+        })?;
+        stages.take_error()
+    }
+
+    /// Ends the stream: every remaining frame leaves.
+    pub fn finish(&mut self, emit: &mut impl FnMut(&Frame)) -> Result<(), PipelineError> {
+        let (prosody, stages) = (&mut self.prosody, &mut self.stages);
+        self.audio
+            .finish(&mut |s| prosody.process(s, &mut |f| stages.on_prosody(f, emit)))?;
+        prosody.finish(&mut |f| stages.on_prosody(f, emit));
+        stages.take_error()?;
+        stages.flush(emit)
+    }
+}
+
+impl Stages {
+    fn take_error(&mut self) -> Result<(), PipelineError> {
+        self.error.take().map_or(Ok(()), Err)
+    }
+
+    fn on_prosody(&mut self, f: &ProsodyFrame, emit: &mut impl FnMut(&Frame)) {
+        if self.error.is_some() {
+            return;
+        }
+        if let Err(e) = self.step(f, emit) {
+            self.error = Some(e);
+        }
+    }
+
+    fn step(
+        &mut self,
+        f: &ProsodyFrame,
+        emit: &mut impl FnMut(&Frame),
+    ) -> Result<(), PipelineError> {
+        let estimate = self.affect.process(f)?;
+        let affect = self.affect_override.unwrap_or(estimate);
+        self.since_voiced = if f.is_voiced() {
+            0
+        } else {
+            self.since_voiced.saturating_add(1)
+        };
+        let k = f.index as usize;
+        let n = self.pending.len();
+        self.pending[k % n] = Pending {
+            affect: affect.map(f64::from),
+            speech: self.since_voiced <= SPEECH_HANGOVER_FRAMES,
+        };
+        self.emission
+            .log_likelihoods(&f.features, &affect, &mut self.scores);
+        if let Some(c) = self.decoder.push(&self.scores)? {
+            let remaining = predicted_remaining_frames(c, &self.decoder.provisional(), k);
+            self.animate(c, remaining, emit)?;
+        }
+        Ok(())
+    }
+
+    fn animate(
+        &mut self,
+        c: Committed,
+        remaining_frames: f64,
+        emit: &mut impl FnMut(&Frame),
+    ) -> Result<(), PipelineError> {
+        let p = self.pending[c.frame % self.pending.len()];
+        let pose = self.animator.push(&AnimatorInput {
+            class: c.class,
+            remaining_frames,
+            speech_active: p.speech,
+            affect: p.affect,
+        })?;
+        self.frame.fill(c.frame as u64, c.class, pose);
+        emit(&self.frame);
+        Ok(())
+    }
+
+    /// The frames still in the decoder's window, along its final path; each
+    /// knows its exact remaining duration now.
+    fn flush(&mut self, emit: &mut impl FnMut(&Frame)) -> Result<(), PipelineError> {
+        let mut rest = Vec::new();
+        self.decoder.finish(|c| rest.push(c));
+        for (i, c) in rest.iter().enumerate() {
+            let remaining = rest[i + 1..]
+                .iter()
+                .take_while(|d| d.class == c.class)
+                .count();
+            self.animate(*c, remaining as f64, emit)?;
+        }
+        Ok(())
+    }
+}

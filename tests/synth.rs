@@ -1,0 +1,194 @@
+//! `gestus synth` and the `Pipeline` under it: one frame per audio frame,
+//! a loadable BVH, identical frames whatever the chunking, different frames
+//! for different speech, and bounded joint motion between frames.
+
+use std::process::Command;
+
+use gestus::animation::Frame;
+use gestus::corpus::speech::{synthesise, Voice};
+use gestus::hsmm::emission::Structure;
+use gestus::mocap::bvh::Bvh;
+use gestus::model::Model;
+use gestus::pipeline::{Pipeline, PipelineConfig};
+
+/// Largest rotation of any arm joint between consecutive frames, degrees:
+/// the boundary blend's bound (0.233 of the gap between two units, plus the
+/// unit's own step) at up to 4× playback speed.
+const MAX_JOINT_STEP_DEG: f64 = 45.0;
+
+fn run(samples: &[f32], chunks: &[usize], structure: &str) -> Vec<String> {
+    let model = Model::default_model().unwrap();
+    let config = PipelineConfig {
+        sample_rate_hz: 16_000,
+        channels: 1,
+        structure: structure.parse::<Structure>().unwrap(),
+        lag_frames: 20,
+        affect: None,
+    };
+    let mut p = Pipeline::new(&model, &config).unwrap();
+    let mut out = Vec::new();
+    let mut rest = samples;
+    let mut i = 0;
+    while !rest.is_empty() {
+        let n = chunks[i % chunks.len()].min(rest.len());
+        p.push_f32(&rest[..n], &mut |f: &Frame| {
+            out.push(serde_json::to_string(f).unwrap())
+        })
+        .unwrap();
+        rest = &rest[n..];
+        i += 1;
+    }
+    p.finish(&mut |f: &Frame| out.push(serde_json::to_string(f).unwrap()))
+        .unwrap();
+    out
+}
+
+fn quats(frame: &str) -> Vec<[f64; 4]> {
+    let v: serde_json::Value = serde_json::from_str(frame).unwrap();
+    v["bones"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|q| {
+            let a = q.as_array().unwrap();
+            [0, 1, 2, 3].map(|i| a[i].as_f64().unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn one_frame_per_audio_frame_whatever_the_chunking() {
+    let u = synthesise(8.0, &Voice::default(), &[], 11);
+    let whole = run(&u.samples, &[usize::MAX], "p|ahat");
+    assert_eq!(whole.len(), 320);
+    for (k, f) in whole.iter().enumerate() {
+        let v: serde_json::Value = serde_json::from_str(f).unwrap();
+        assert_eq!(v["seq"].as_u64(), Some(k as u64));
+    }
+    assert_eq!(run(&u.samples, &[1, 7, 333, 4000, 17], "p|ahat"), whole);
+}
+
+#[test]
+fn different_speech_moves_the_arms_differently_and_the_same_speech_the_same() {
+    let a = synthesise(10.0, &Voice::default(), &[], 1);
+    let loud = Voice {
+        base_f0_hz: 220.0,
+        range_st: 9.0,
+        loudness: 0.8,
+        syllable_rate_hz: 5.0,
+    };
+    let b = synthesise(10.0, &loud, &[], 2);
+    let fa = run(&a.samples, &[640], "p");
+    let fb = run(&b.samples, &[640], "p");
+    assert_eq!(fa, run(&a.samples, &[640], "p"), "not deterministic");
+    let differing = fa.iter().zip(&fb).filter(|(x, y)| x != y).count();
+    assert!(
+        differing > fa.len() / 2,
+        "only {differing} of {} frames differ",
+        fa.len()
+    );
+    // The arms move over time: not a constant output.
+    let first = quats(&fa[0]);
+    assert!(fa.iter().any(|f| quats(f) != first));
+}
+
+#[test]
+fn no_joint_jumps_between_consecutive_frames() {
+    let u = synthesise(30.0, &Voice::default(), &[], 5);
+    let frames = run(&u.samples, &[400], "p|ahat");
+    let mut worst = 0.0f64;
+    for w in frames.windows(2) {
+        for (p, q) in quats(&w[0]).iter().zip(quats(&w[1])) {
+            let dot: f64 = p
+                .iter()
+                .zip(&q)
+                .map(|(a, b)| a * b)
+                .sum::<f64>()
+                .abs()
+                .min(1.0);
+            worst = worst.max(2.0 * dot.acos().to_degrees());
+        }
+    }
+    println!("largest joint step between frames: {worst:.1}°");
+    assert!(worst <= MAX_JOINT_STEP_DEG, "{worst:.1}° in one frame");
+}
+
+#[test]
+fn synth_writes_a_bvh_labels_and_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
+    let bvh = dir.path().join("arms.bvh");
+    let labels = dir.path().join("labels.csv");
+    let frames = dir.path().join("frames.jsonl");
+    let out = Command::new(env!("CARGO_BIN_EXE_gestus"))
+        .args(["synth", sample, "--out", bvh.to_str().unwrap()])
+        .args([
+            "--labels",
+            labels.to_str().unwrap(),
+            "--frames",
+            frames.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let motion = Bvh::from_file(&bvh).unwrap();
+    assert_eq!(motion.frames(), 240, "six seconds at 40 fps");
+    assert!((motion.frame_time_s() - 0.025).abs() < 1e-6);
+    let csv = std::fs::read_to_string(&labels).unwrap();
+    assert!(csv.starts_with("frame,t,class\n"));
+    assert_eq!(csv.lines().count(), 241);
+    assert_eq!(
+        std::fs::read_to_string(&frames).unwrap().lines().count(),
+        240
+    );
+    // Offline decoding writes the same number of frames.
+    let out = Command::new(env!("CARGO_BIN_EXE_gestus"))
+        .args(["synth", sample, "--out", bvh.to_str().unwrap(), "--offline"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert_eq!(Bvh::from_file(&bvh).unwrap().frames(), 240);
+}
+
+#[test]
+fn synth_refuses_bad_input_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let bvh = dir.path().join("arms.bvh");
+    let missing = dir.path().join("missing.wav");
+    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
+    for args in [
+        vec![
+            "synth",
+            missing.to_str().unwrap(),
+            "--out",
+            bvh.to_str().unwrap(),
+        ],
+        vec![
+            "synth",
+            sample,
+            "--out",
+            bvh.to_str().unwrap(),
+            "--affect",
+            "2,0,0",
+        ],
+        vec![
+            "synth",
+            sample,
+            "--out",
+            bvh.to_str().unwrap(),
+            "--structure",
+            "p|x",
+        ],
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_gestus"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{args:?}");
+        assert_ne!(out.status.code(), Some(101), "{args:?} panicked");
+    }
+}
