@@ -11,7 +11,7 @@
 //! | prosody | [`prosody`] | 16 kHz → intensity, F0, confidence, `f^p` (§3.1, §4.1) | 1 + tracker lag (default 4 frames, 100 ms) |
 //! | corpus | [`corpus`] | `corpus.toml` → checked sessions; per session T frames of gesture, prosody, affect (§3.1, §4.1) | offline (training, evaluation) |
 //! | motion capture | [`mocap`] | BVH (any skeleton, any rate) ↔ quaternions; arm joint map; 24-D arm angle + velocity features at 40 fps (§3.1) | offline (training corpus, BVH output) |
-//! | affect | [`affect`] | `f^p` → [A, V, D] in [−1, 1]: one ε-SVR per attribute, RBF, C = 10, ε = 0.1 (§4.1, §5.1) | 119 frames by default (5 s causal window's centre 99.5 + smoother 19.5) |
+//! | affect | [`affect`] | `f^p` → [A, V, D] in [−1, 1]: one ε-SVR per attribute, RBF, C = 10, ε = 0.1 (§4.1, §5.1) | 120.5 frames by default (5 s causal window's centre 99.5 + SVR hold 1.5 + smoother 19.5) |
 //! | gesture clustering (training) | [`cluster`] | per-session arm features (T × 24: rotations, velocities) → gesture segments with M classes, parallel-branch HMM (§3.1) | offline |
 //! | HSMM | [`hsmm`] | Λ = (A, B, D, Π) over M gesture classes (§3.1–3.2, §4.2) | — |
 //! | HSMM decoding | [`hsmm::decode`] | per-frame log emission scores (M) → committed gesture class of frame t − L, provisional class + expected remaining duration; offline: eq. (2) Viterbi segments (§3.2) | L frames (configurable); offline: whole sequence |

@@ -124,9 +124,10 @@ fn streaming_equals_batch_and_training_is_deterministic() {
         live.process(&probe.prosody[0]).unwrap().as_slice(),
         batch.row(0).as_slice().unwrap()
     );
-    // Window centre (39 / 2) plus the 0.5 s smoother (19.5 frames).
+    // Window centre (39 / 2), the hold between SVR evaluations (3 / 2) and
+    // the 0.5 s smoother (19.5 frames).
     assert!(
-        (live.delay_frames() - 39.0).abs() < 0.01,
+        (live.delay_frames() - 40.5).abs() < 0.01,
         "{}",
         live.delay_frames()
     );

@@ -306,6 +306,11 @@ fn scale_gamma(x: &[f64], dims: usize) -> f64 {
     }
 }
 
+/// The SVRs are evaluated every this many frames (100 ms) and their output
+/// held in between: affect moves over seconds, the window spans 5 s, and
+/// the SVRs are most of a stream's per-frame cost. Adds 1.5 frames of delay.
+pub const SVR_EVERY_FRAMES: u64 = 4;
+
 /// The streaming affect stage: one [`ProsodyFrame`] in, [A, V, D] in
 /// [−1, 1] out. Allocates in `new` only.
 #[derive(Clone, Debug)]
@@ -314,6 +319,8 @@ pub struct AffectEstimator {
     window: ContextWindow,
     smoother: Smoother,
     input: Vec<f64>,
+    raw: [f64; 3],
+    frames: u64,
 }
 
 impl AffectEstimator {
@@ -324,6 +331,8 @@ impl AffectEstimator {
             window: ContextWindow::new(model.context),
             smoother: Smoother::new(model.smoothing_time_constant_s),
             input: vec![0.0; model.context.dims()],
+            raw: [0.0; 3],
+            frames: 0,
             model,
         })
     }
@@ -332,10 +341,12 @@ impl AffectEstimator {
         &self.model
     }
 
-    /// The estimate's delay behind the prosody, frames: the window's centre
-    /// plus the smoother's group delay.
+    /// The estimate's delay behind the prosody, frames: the window's centre,
+    /// the hold between SVR evaluations and the smoother's group delay.
     pub fn delay_frames(&self) -> f64 {
-        (self.model.context.frames() - 1) as f64 / 2.0 + self.smoother.delay_frames()
+        (self.model.context.frames() - 1) as f64 / 2.0
+            + (SVR_EVERY_FRAMES - 1) as f64 / 2.0
+            + self.smoother.delay_frames()
     }
 
     /// The next frame's [A, V, D]. A frame with a non-finite feature is
@@ -348,15 +359,19 @@ impl AffectEstimator {
             });
         }
         self.window.push(&frame.features, &mut self.input);
-        let svrs = self.model.svrs();
-        let raw: [f64; 3] = std::array::from_fn(|d| svrs[d].predict(&self.input).clamp(-1.0, 1.0));
-        Ok(self.smoother.push(raw).map(|v| v as f32))
+        if self.frames % SVR_EVERY_FRAMES == 0 {
+            let svrs = self.model.svrs();
+            self.raw = std::array::from_fn(|d| svrs[d].predict(&self.input).clamp(-1.0, 1.0));
+        }
+        self.frames += 1;
+        Ok(self.smoother.push(self.raw).map(|v| v as f32))
     }
 
     /// Forgets the stream.
     pub fn reset(&mut self) {
         self.window.reset();
         self.smoother.reset();
+        self.frames = 0;
     }
 }
 
