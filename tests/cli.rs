@@ -4,21 +4,8 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-use common::{tone, SR};
-
-fn gestus(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gestus"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use common::{gestus, tone, SR};
 
 fn write_wav(path: &Path, spec: hound::WavSpec, samples: &[f32]) {
     let mut w = hound::WavWriter::create(path, spec).unwrap();

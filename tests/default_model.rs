@@ -2,22 +2,11 @@
 //! built on models work end to end: `gestus train` writes a model that loads,
 //! `gestus affect` estimates affect with the default model or a given one.
 
-use std::process::Command;
+mod common;
+use common::gestus;
 
 use gestus::corpus::synth::{write_corpus, SynthConfig};
 use gestus::model::Model;
-
-fn gestus(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gestus"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 #[test]
 fn the_shipped_default_model_loads() {

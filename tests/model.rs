@@ -7,8 +7,9 @@
 #[path = "common/model.rs"]
 mod fixture;
 
+mod common;
+use common::gestus;
 use std::path::Path;
-use std::process::Command;
 use std::sync::OnceLock;
 
 use gestus::hsmm::emission::Structure;
@@ -355,18 +356,6 @@ fn the_json_form_matches_the_schema() {
     wrong = instance;
     wrong.as_object_mut().unwrap().remove("skeleton");
     assert!(!validator.is_valid(&wrong));
-}
-
-fn gestus(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gestus"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 #[test]

@@ -69,3 +69,16 @@ pub fn prosody(x: &[f32]) -> Vec<ProsodyFrame> {
 pub fn interior(frames: &[ProsodyFrame]) -> &[ProsodyFrame] {
     &frames[2..frames.len() - 2]
 }
+
+/// Runs the built `gestus` binary: (exit code, stdout, stderr).
+pub fn gestus(args: &[&str]) -> (i32, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gestus"))
+        .args(args)
+        .output()
+        .expect("run gestus");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
