@@ -127,15 +127,18 @@ fn runs(labels: &[usize]) -> Vec<(usize, usize)> {
 fn the_same_seed_writes_the_same_corpus() {
     let a = tempfile::tempdir().unwrap();
     let b = tempfile::tempdir().unwrap();
-    let params = SynthConfig {
-        seed: 9,
-        sessions: 2,
-        minutes_per_session: 0.2,
-        groups: 2,
-        classes: 5,
-    }
-    .check()
-    .unwrap();
+    let small = |seed| {
+        SynthConfig {
+            seed,
+            sessions: 2,
+            minutes_per_session: 0.2,
+            groups: 2,
+            classes: 5,
+        }
+        .check()
+        .unwrap()
+    };
+    let params = small(9);
     write_corpus(a.path(), &params).unwrap();
     write_corpus(b.path(), &params).unwrap();
     let mut names: Vec<_> = std::fs::read_dir(a.path())
@@ -150,16 +153,7 @@ fn the_same_seed_writes_the_same_corpus() {
         assert!(x == y, "{n:?} differs");
     }
     let other = tempfile::tempdir().unwrap();
-    let params = SynthConfig {
-        seed: 10,
-        sessions: 2,
-        minutes_per_session: 0.2,
-        groups: 2,
-        classes: 5,
-    }
-    .check()
-    .unwrap();
-    write_corpus(other.path(), &params).unwrap();
+    write_corpus(other.path(), &small(10)).unwrap();
     assert_ne!(
         std::fs::read(a.path().join("s01.bvh")).unwrap(),
         std::fs::read(other.path().join("s01.bvh")).unwrap()

@@ -320,17 +320,10 @@ mod tests {
             "Threatening",
             "Tired",
         ];
-        let beat = [
-            "neutral",
-            "happiness",
-            "anger",
-            "sadness",
-            "contempt",
-            "surprise",
-            "fear",
-            "disgust",
-        ];
-        for label in zeggs.iter().chain(beat.iter()) {
+        for label in zeggs
+            .iter()
+            .chain(crate::corpus::import::BEAT_EMOTIONS.iter())
+        {
             let avd = emotion_avd(label).unwrap_or_else(|| panic!("{label} missing"));
             assert!(
                 avd.iter().all(|x| (-1.0..=1.0).contains(x)),
