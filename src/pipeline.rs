@@ -90,14 +90,32 @@ struct Stages {
     error: Option<PipelineError>,
 }
 
+/// The gesture pool as pipelines of `model` use it. A server builds it once
+/// per model and hands it to every session ([`Pipeline::with_pool`]): the
+/// pool caches unit-selection bounds as streams meet class pairs, so shared,
+/// each pair is computed once per process instead of once per session.
+pub fn unit_pool(model: &Model) -> Result<Arc<UnitPool>, PipelineError> {
+    Ok(Arc::new(UnitPool::new(
+        &model.pool,
+        &model.skeleton,
+        CANDIDATES_PER_CLASS,
+    )?))
+}
+
 impl Pipeline {
+    /// A stream of `model` with a gesture pool of its own.
     pub fn new(model: &Model, config: &PipelineConfig) -> Result<Self, PipelineError> {
+        Pipeline::with_pool(model, unit_pool(model)?, config)
+    }
+
+    /// A stream of `model` sharing `pool`, which must be [`unit_pool`] of
+    /// the same model.
+    pub fn with_pool(
+        model: &Model,
+        pool: Arc<UnitPool>,
+        config: &PipelineConfig,
+    ) -> Result<Self, PipelineError> {
         let emission = model.emission_model(config.structure)?;
-        let pool = Arc::new(UnitPool::new(
-            &model.pool,
-            &model.skeleton,
-            CANDIDATES_PER_CLASS,
-        )?);
         let hsmm = model.hsmm()?;
         let prosody = model
             .prosody

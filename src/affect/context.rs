@@ -72,15 +72,29 @@ impl ContextWindow {
     /// Adds a frame and writes the SVR input (`context.dims()` values) to
     /// `out`. Until W frames have arrived the window is what has arrived.
     pub fn push(&mut self, features: &[f32; 6], out: &mut [f64]) {
+        self.add(features);
+        self.input(out);
+    }
+
+    /// Adds a frame without computing the input (a stream that evaluates
+    /// the SVRs only on some frames skips the window sums on the others).
+    pub fn add(&mut self, features: &[f32; 6]) {
         let w = self.ring.len();
         self.ring[self.next] = features.map(f64::from);
         self.next = (self.next + 1) % w;
         self.filled = (self.filled + 1).min(w);
+    }
+
+    /// The SVR input after the frames added so far (at least one), written
+    /// to `out`: exactly what [`ContextWindow::push`] of the latest frame
+    /// wrote.
+    pub fn input(&self, out: &mut [f64]) {
         if self.context == Context::Frame {
-            out[..6].copy_from_slice(&features.map(f64::from));
+            let latest = (self.next + self.ring.len() - 1) % self.ring.len();
+            out[..6].copy_from_slice(&self.ring[latest]);
             return;
         }
-        // Summed afresh each frame (W · 6 additions) so that no rounding
+        // Summed afresh each time (W · 6 additions) so that no rounding
         // drift accumulates over a long stream.
         let mut sum = [0.0f64; 6];
         let mut sum_sq = [0.0f64; 6];

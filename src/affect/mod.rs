@@ -65,7 +65,7 @@ use crate::corpus::{SeededRng, SessionData};
 use crate::prosody::ProsodyFrame;
 pub use context::{Context, ContextWindow, Smoother};
 pub use params::{AffectConfig, AffectParams};
-pub use svr::SvrModel;
+pub use svr::{SvrModel, SvrSet};
 
 /// The attributes, in the order of every `[A, V, D]` array.
 pub const ATTRIBUTES: [&str; 3] = ["activation", "valence", "dominance"];
@@ -316,6 +316,7 @@ pub const SVR_EVERY_FRAMES: u64 = 4;
 #[derive(Clone, Debug)]
 pub struct AffectEstimator {
     model: AffectModel,
+    svrs: SvrSet,
     window: ContextWindow,
     smoother: Smoother,
     input: Vec<f64>,
@@ -328,6 +329,7 @@ impl AffectEstimator {
     pub fn new(model: AffectModel) -> Result<Self, AffectError> {
         model.validate()?;
         Ok(AffectEstimator {
+            svrs: SvrSet::new(&model.svrs()),
             window: ContextWindow::new(model.context),
             smoother: Smoother::new(model.smoothing_time_constant_s),
             input: vec![0.0; model.context.dims()],
@@ -358,10 +360,11 @@ impl AffectEstimator {
                 column,
             });
         }
-        self.window.push(&frame.features, &mut self.input);
+        self.window.add(&frame.features);
         if self.frames % SVR_EVERY_FRAMES == 0 {
-            let svrs = self.model.svrs();
-            self.raw = std::array::from_fn(|d| svrs[d].predict(&self.input).clamp(-1.0, 1.0));
+            self.window.input(&mut self.input);
+            self.svrs.predict(&self.input, &mut self.raw);
+            self.raw = self.raw.map(|v| v.clamp(-1.0, 1.0));
         }
         self.frames += 1;
         Ok(self.smoother.push(self.raw).map(|v| v as f32))

@@ -20,7 +20,12 @@
 //!   feasible interval if none is free (libsvm's `calculate_rho`).
 //!
 //! The prediction is `f(x) = Σ_s coef_s · exp(−γ‖x_s − x‖²) + bias`; its cost
-//! is linear in the number of support vectors.
+//! is linear in the number of support vectors. [`SvrSet`] evaluates several
+//! SVRs at one input with one kernel row: the affect SVRs are trained on the
+//! same frames, so their support vectors mostly coincide, and each distinct
+//! one's kernel value is computed once (support vectors stored
+//! dimension-major so that the distance loop vectorises), then each model
+//! sums its own terms in its own order — bit for bit [`SvrModel::predict`].
 //!
 //! Delay: 0 frames (a per-frame function of its input).
 
@@ -120,6 +125,104 @@ impl SvrModel {
             ));
         }
         Ok(())
+    }
+}
+
+/// Several SVRs evaluated at the same input, sharing the kernel values of
+/// their common support vectors (see the module doc). Allocates in `new`
+/// only; [`SvrSet::predict`] gives exactly what each model's
+/// [`SvrModel::predict`] gives.
+#[derive(Clone, Debug)]
+pub struct SvrSet {
+    dims: usize,
+    /// The distinct (γ, support vector) pairs, dimension-major: value `d` of
+    /// pair `u` at `[d · len + u]`.
+    columns: Vec<f64>,
+    /// −γ of each distinct pair.
+    neg_gamma: Vec<f64>,
+    /// Per model: its bias, and for each of its support vectors in order the
+    /// index of its pair and its coefficient.
+    models: Vec<(f64, Vec<(u32, f64)>)>,
+    /// Scratch: the kernel value of each pair at the latest input.
+    kernel: Vec<f64>,
+}
+
+impl SvrSet {
+    /// The set of `models`, which must share one input dimension (the
+    /// caller validates them).
+    pub fn new(models: &[&SvrModel]) -> SvrSet {
+        let dims = models.first().map_or(1, |m| m.dims);
+        let mut index = std::collections::HashMap::new();
+        let mut rows: Vec<&[f64]> = Vec::new();
+        let mut neg_gamma = Vec::new();
+        let members = models
+            .iter()
+            .map(|m| {
+                let terms = m
+                    .support_vectors
+                    .chunks_exact(dims)
+                    .zip(&m.dual_coef)
+                    .map(|(sv, &coef)| {
+                        let key: Vec<u64> = std::iter::once(m.gamma)
+                            .chain(sv.iter().copied())
+                            .map(f64::to_bits)
+                            .collect();
+                        let u = *index.entry(key).or_insert_with(|| {
+                            rows.push(sv);
+                            neg_gamma.push(-m.gamma);
+                            rows.len() - 1
+                        });
+                        (u as u32, coef)
+                    })
+                    .collect();
+                (m.bias, terms)
+            })
+            .collect();
+        let len = rows.len();
+        let mut columns = vec![0.0; dims * len];
+        for (u, row) in rows.iter().enumerate() {
+            for (d, &v) in row.iter().enumerate() {
+                columns[d * len + u] = v;
+            }
+        }
+        SvrSet {
+            dims,
+            columns,
+            neg_gamma,
+            models: members,
+            kernel: vec![0.0; len],
+        }
+    }
+
+    /// Distinct support vectors over all models (the kernel row's length).
+    pub fn distinct_support_vectors(&self) -> usize {
+        self.kernel.len()
+    }
+
+    /// Every model's regression value at `x` (`x.len()` the shared
+    /// dimension), written to `out` in model order.
+    pub fn predict(&mut self, x: &[f64], out: &mut [f64]) {
+        let len = self.kernel.len();
+        let k = &mut self.kernel[..];
+        k.fill(0.0);
+        // ‖x_s − x‖², summed over the dimensions in order as
+        // `squared_distance` does.
+        for (column, &xd) in self.columns.chunks_exact(len.max(1)).zip(&x[..self.dims]) {
+            for (acc, &v) in k.iter_mut().zip(column) {
+                let diff = v - xd;
+                *acc += diff * diff;
+            }
+        }
+        for (acc, &g) in k.iter_mut().zip(&self.neg_gamma) {
+            *acc = (g * *acc).exp();
+        }
+        for (o, (bias, terms)) in out.iter_mut().zip(&self.models) {
+            let mut sum = *bias;
+            for &(u, coef) in terms {
+                sum += coef * k[u as usize];
+            }
+            *o = sum;
+        }
     }
 }
 
@@ -507,6 +610,53 @@ mod tests {
         .unwrap();
         assert_eq!(a, b);
         assert_eq!(a, c);
+    }
+
+    #[test]
+    fn a_set_predicts_bit_for_bit_what_each_model_predicts() {
+        // Three models on the same frames (shared support vectors) and a
+        // fourth with another γ, which must not share kernel values.
+        let mut rng = crate::corpus::SeededRng::new(8);
+        let x: Vec<f64> = (0..3 * 150).map(|_| rng.normal()).collect();
+        let targets: Vec<Vec<f64>> = (0..3)
+            .map(|a| {
+                // Noisy, so that most frames are support vectors of each.
+                x.chunks_exact(3)
+                    .map(|p| (p[a] * 2.0).sin() + 0.5 * rng.normal())
+                    .collect()
+            })
+            .collect();
+        let mut models: Vec<SvrModel> = targets
+            .iter()
+            .map(|y| fit(&x, 3, y, &settings(0.5)).unwrap())
+            .collect();
+        models.push(fit(&x, 3, &targets[0], &settings(2.0)).unwrap());
+        let refs: Vec<&SvrModel> = models.iter().collect();
+        let mut set = SvrSet::new(&refs);
+        let per_model: usize = models.iter().map(|m| m.support_vector_count()).sum();
+        let first_three: usize = models[..3].iter().map(|m| m.support_vector_count()).sum();
+        let distinct = set.distinct_support_vectors();
+        // At most 150 frames are shared among the first three; the fourth
+        // shares none.
+        assert!(
+            distinct <= 150 + models[3].support_vector_count(),
+            "{distinct}"
+        );
+        assert!(
+            distinct < per_model - first_three / 2,
+            "{distinct} of {per_model}"
+        );
+        let mut out = [0.0; 4];
+        for probe in x
+            .chunks_exact(3)
+            .take(40)
+            .chain([[9.0, -9.0, 0.5].as_slice()])
+        {
+            set.predict(probe, &mut out);
+            for (m, o) in models.iter().zip(out) {
+                assert_eq!(m.predict(probe).to_bits(), o.to_bits());
+            }
+        }
     }
 
     #[test]

@@ -23,6 +23,8 @@
 //!   actually held at rest — never the skeleton's zero pose, which for most
 //!   mocap skeletons is a T-pose.
 
+use std::sync::OnceLock;
+
 use nalgebra::{Quaternion, UnitQuaternion, Vector4};
 
 use super::{geodesic_rad, identity_pose, AnimationError, Pose, MAX_BONES};
@@ -49,6 +51,12 @@ pub struct UnitPool {
     /// The class whose candidates each class plays.
     fallback: Vec<usize>,
     rest: Pose,
+    /// Min and max of raw `R_ω` over the candidate pairs of each (previous
+    /// class, next class), `[prev · classes + next]`, filled on first use:
+    /// a streaming step would otherwise compute all K² pairs' geodesics at
+    /// every unit boundary (most of the animator's cost). Shared by every
+    /// animator holding the same `Arc<UnitPool>`.
+    transition_bounds: Vec<OnceLock<(f64, f64)>>,
 }
 
 impl UnitPool {
@@ -77,6 +85,7 @@ impl UnitPool {
             candidates: Vec::new(),
             fallback: Vec::new(),
             rest: identity_pose(),
+            transition_bounds: Vec::new(),
         };
         for (s, seg) in pool.iter().enumerate() {
             if seg.rotations.is_empty() {
@@ -140,6 +149,7 @@ impl UnitPool {
             })
             .collect();
         out.rest = out.compute_rest(&members);
+        out.transition_bounds = (0..classes * classes).map(|_| OnceLock::new()).collect();
         Ok(out)
     }
 
@@ -260,6 +270,22 @@ impl UnitPool {
     /// The rest pose (module doc).
     pub fn rest_pose(&self) -> &Pose {
         &self.rest
+    }
+
+    /// The cached transition bounds from `prev_class`'s candidates to
+    /// `next_class`'s (both after the fallback), `(min, max)` of raw `R_ω`;
+    /// `compute` fills the entry the first time. No allocation.
+    pub(super) fn transition_bounds(
+        &self,
+        prev_class: usize,
+        next_class: usize,
+        compute: impl FnOnce() -> (f64, f64),
+    ) -> (f64, f64) {
+        let (a, b) = (
+            self.resolve_class(prev_class),
+            self.resolve_class(next_class),
+        );
+        *self.transition_bounds[a * self.classes() + b].get_or_init(compute)
     }
 }
 

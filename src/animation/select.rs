@@ -129,12 +129,18 @@ fn unary_costs(pool: &UnitPool, target: &LabelTarget, mut out: impl FnMut(usize,
     }
 }
 
-/// Bounds of raw `R_ω` over all candidate pairs of two consecutive labels.
-fn transition_bounds(pool: &UnitPool, prev: &[usize], next: &[usize]) -> Bounds {
-    Bounds::of(
-        prev.iter()
-            .flat_map(|&j| next.iter().map(move |&n| transition_cost(pool, j, n))),
-    )
+/// Bounds of raw `R_ω` over all candidate pairs of two consecutive labels'
+/// classes (computed once per class pair and kept in the pool).
+fn transition_bounds(pool: &UnitPool, prev_class: usize, next_class: usize) -> Bounds {
+    let (min, max) = pool.transition_bounds(prev_class, next_class, || {
+        let (prev, next) = (pool.candidates(prev_class), pool.candidates(next_class));
+        let b = Bounds::of(
+            prev.iter()
+                .flat_map(|&j| next.iter().map(move |&n| transition_cost(pool, j, n))),
+        );
+        (b.min, b.max)
+    });
+    Bounds { min, max }
 }
 
 /// Eq. (17) over the whole label sequence: the exact minimum of `Σ_l R`.
@@ -158,7 +164,7 @@ pub fn select_units(pool: &UnitPool, labels: &[LabelTarget]) -> Selection {
             pool.candidates(pair[0].class),
             pool.candidates(pair[1].class),
         );
-        let omega = transition_bounds(pool, prev, next);
+        let omega = transition_bounds(pool, pair[0].class, pair[1].class);
         unary.clear();
         unary.resize(next.len(), 0.0);
         unary_costs(pool, &pair[1], |i, r| unary[i] = r);
@@ -211,12 +217,8 @@ pub fn sequence_cost(pool: &UnitPool, labels: &[LabelTarget], units: &[usize]) -
             }
         });
         if l > 0 {
-            let prev = pool.candidates(labels[l - 1].class);
-            total += transition_bounds(pool, prev, cands).normalise(transition_cost(
-                pool,
-                units[l - 1],
-                unit,
-            ));
+            total += transition_bounds(pool, labels[l - 1].class, target.class)
+                .normalise(transition_cost(pool, units[l - 1], unit));
         }
     }
     total
@@ -227,10 +229,7 @@ pub fn sequence_cost(pool: &UnitPool, labels: &[LabelTarget], units: &[usize]) -
 /// normalisation of the offline DP; returns it and its `R`. No allocation.
 pub fn select_next(pool: &UnitPool, prev: Option<usize>, target: &LabelTarget) -> (usize, f64) {
     let next = pool.candidates(target.class);
-    let omega = prev.map(|j| {
-        let prev_cands = pool.candidates(pool.class_of(j));
-        (j, transition_bounds(pool, prev_cands, next))
-    });
+    let omega = prev.map(|j| (j, transition_bounds(pool, pool.class_of(j), target.class)));
     let (mut best, mut arg) = (f64::INFINITY, next[0]);
     unary_costs(pool, target, |i, r| {
         let n = next[i];

@@ -50,90 +50,59 @@ pub(super) struct Lattice {
     open_scores: Vec<f64>,
 }
 
-const LANES: usize = 4;
+/// Independent accumulators of the max reductions: enough for the
+/// compiler to fill its vector registers and hide the latency of `max`.
+const LANES: usize = 8;
 
-/// Reduces per-lane maxima to the overall one, and the first position
-/// reaching it (lanes hold their own first positions).
+/// `max_k a[k] + b[k]` over independent lanes, which the compiler turns
+/// into packed adds and maxes (no NaN reaches here, so `max` is exact and
+/// the result does not depend on the order). −∞ when empty or all −∞.
 #[inline]
-fn first_max(best: [f64; LANES], at: [usize; LANES]) -> (f64, usize) {
-    (1..LANES).fold((best[0], at[0]), |(bv, bk), l| {
-        if best[l] > bv || (best[l] == bv && at[l] < bk) {
-            (best[l], at[l])
-        } else {
-            (bv, bk)
+fn max_plus(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let split = n / LANES * LANES;
+    let mut best = [f64::NEG_INFINITY; LANES];
+    for (x, y) in a[..split]
+        .chunks_exact(LANES)
+        .zip(b[..split].chunks_exact(LANES))
+    {
+        for l in 0..LANES {
+            let v = x[l] + y[l];
+            best[l] = if v > best[l] { v } else { best[l] };
         }
-    })
+    }
+    let mut m = best
+        .iter()
+        .fold(f64::NEG_INFINITY, |m, &v| if v > m { v } else { m });
+    for k in split..n {
+        let v = a[k] + b[k];
+        m = if v > m { v } else { m };
+    }
+    m
+}
+
+/// The first `k` with `a[k] + b[k] == best` (0 if none): the same sums as
+/// [`max_plus`], so its maximum is found exactly.
+#[inline]
+fn first_reaching(a: &[f64], b: &[f64], best: f64) -> usize {
+    a.iter()
+        .zip(b)
+        .position(|(x, y)| x + y == best)
+        .unwrap_or(0)
 }
 
 /// `max_k a[k] + b[k]` and the first `k` reaching it (−∞ and 0 when empty
-/// or all −∞). Independent lanes so that the compiler can vectorise the
-/// reduction; max is exact, so the result does not depend on the order.
+/// or all −∞): a vectorised max, then a scan for its first position.
 #[inline]
 fn max_plus_first(a: &[f64], b: &[f64]) -> (f64, usize) {
-    let n = a.len().min(b.len());
-    let split = n / LANES * LANES;
-    let (mut best, mut at) = ([f64::NEG_INFINITY; LANES], [0; LANES]);
-    for (c, (x, y)) in a[..split]
-        .chunks_exact(LANES)
-        .zip(b[..split].chunks_exact(LANES))
-        .enumerate()
-    {
-        for l in 0..LANES {
-            let v = x[l] + y[l];
-            if v > best[l] {
-                best[l] = v;
-                at[l] = c * LANES + l;
-            }
-        }
-    }
-    // The tail's positions come after every lane's, so lane 0 may take it.
-    for k in split..n {
-        let v = a[k] + b[k];
-        if v > best[0] {
-            best[0] = v;
-            at[0] = k;
-        }
-    }
-    first_max(best, at)
+    let best = max_plus(a, b);
+    (best, first_reaching(a, b, best))
 }
 
-/// [`max_plus_first`] of `(a, b)` and the max of `a + c`, in one pass over
-/// `a`.
+/// [`max_plus_first`] of `(a, b)` and the max of `a + c`.
 #[inline]
 fn max_plus_first_and_max(a: &[f64], b: &[f64], c: &[f64]) -> ((f64, usize), f64) {
-    let n = a.len().min(b.len()).min(c.len());
-    let split = n / LANES * LANES;
-    let (mut best, mut at) = ([f64::NEG_INFINITY; LANES], [0; LANES]);
-    let mut other = [f64::NEG_INFINITY; LANES];
-    for (k, ((x, y), z)) in a[..split]
-        .chunks_exact(LANES)
-        .zip(b[..split].chunks_exact(LANES))
-        .zip(c[..split].chunks_exact(LANES))
-        .enumerate()
-    {
-        for l in 0..LANES {
-            let v = x[l] + y[l];
-            if v > best[l] {
-                best[l] = v;
-                at[l] = k * LANES + l;
-            }
-            let w = x[l] + z[l];
-            other[l] = if w > other[l] { w } else { other[l] };
-        }
-    }
-    for k in split..n {
-        let v = a[k] + b[k];
-        if v > best[0] {
-            best[0] = v;
-            at[0] = k;
-        }
-        let w = a[k] + c[k];
-        other[0] = if w > other[0] { w } else { other[0] };
-    }
-    let max_other = other
-        .iter()
-        .fold(f64::NEG_INFINITY, |m, &v| if v > m { v } else { m });
-    (first_max(best, at), max_other)
+    (max_plus_first(a, b), max_plus(a, c))
 }
 
 impl Lattice {
