@@ -4,7 +4,7 @@
 
 use std::process::Command;
 
-use gestus::animation::Frame;
+use gestus::animation::{Frame, MAX_JOINT_SPEED_DEG_PER_S};
 use gestus::corpus::speech::{synthesise, Voice};
 use gestus::hsmm::emission::Structure;
 use gestus::mocap::bvh::Bvh;
@@ -12,9 +12,11 @@ use gestus::model::Model;
 use gestus::pipeline::{Pipeline, PipelineConfig};
 
 /// Largest rotation of any arm joint between consecutive frames, degrees:
-/// the boundary blend's bound (0.233 of the gap between two units, plus the
-/// unit's own step) at up to 4× playback speed.
-const MAX_JOINT_STEP_DEG: f64 = 45.0;
+/// the animator's speed limit (`MAX_JOINT_SPEED_DEG_PER_S`, 720°/s, 18° per
+/// frame; measured here: 18.0°, reached on 16 of 1179 frames — without the
+/// limit the blend at unit boundaries and fast playback gave 33°), plus
+/// 0.05° for the frames' `f32` quaternions.
+const MAX_JOINT_STEP_DEG: f64 = MAX_JOINT_SPEED_DEG_PER_S * 0.025 + 0.05;
 
 fn run(samples: &[f32], chunks: &[usize], structure: &str) -> Vec<String> {
     let model = Model::default_model().unwrap();
@@ -109,7 +111,7 @@ fn no_joint_jumps_between_consecutive_frames() {
             worst = worst.max(2.0 * dot.acos().to_degrees());
         }
     }
-    println!("largest joint step between frames: {worst:.1}°");
+    println!("largest joint step between frames: {worst:.2}°");
     assert!(worst <= MAX_JOINT_STEP_DEG, "{worst:.1}° in one frame");
 }
 

@@ -17,17 +17,60 @@
 //! W = 600 ms (24 frames), τ = 200 ms, so the arms settle rather than snap.
 //!
 //! **Bound.** The geodesic distance is bi-invariant, so between consecutive
-//! frames a bone moves at most `step(s) + |w(k) − w(k+1)|·gap`, with
-//! `gap = angle(p, s₀)` and `step(s)` the source's own largest step. The
+//! frames a bone of the blend moves at most `step(s) + |w(k) − w(k+1)|·gap`,
+//! with `gap = angle(p, s₀)` and `step(s)` the source's own largest step. The
 //! largest weight drop is the first, `1 − w(1)` ([`BlendWindow::max_weight_step`]:
 //! 0.233 between units, 0.124 into rest), so a boundary moves a joint at most
 //! `step(s) + (1 − w(1))·gap` per frame instead of `gap`. Into rest the
 //! source is still (`step = 0`), and the angle to rest is `w(k)·gap`:
 //! decreasing, 0 after W, along the geodesic from the last pose to rest.
+//!
+//! **Speed limit.** That bound still lets a joint turn 0.233 × 140° = 33° in
+//! one frame at a boundary between far-apart units, and a unit compressed to
+//! a short predicted duration (up to [`super::streaming::MAX_PLAYBACK_RATE`]
+//! times its own speed) turns up to 4 × its own step: `gestus synth`
+//! measured 33° (1300°/s) on the synthetic corpus, all within a few frames
+//! of a boundary, on long units played fast. So after blending, each bone
+//! turns from the last pose sent toward the blend's pose by at most
+//! [`MAX_JOINT_SPEED_DEG_PER_S`] × 25 ms (along the geodesic, `p·(p⁻¹q)^f`
+//! with the largest `f ≤ 1` that keeps to the limit). 720°/s (18° per
+//! frame) is above 99.9 % of the gesture pool's own steps (p99.9 16°, max
+//! 20°, on the default model's mocap) so played at its own speed a unit is
+//! all but untouched, and below the ~1000°/s peak of fast voluntary elbow
+//! and shoulder movements, so no joint turns faster than an arm can; what
+//! the limit holds back is made up in the next frames (the pose lags its
+//! target and catches up; no extra delay otherwise). Bit-identical whatever
+//! the chunking: it is a function of the frames sent so far.
+
+use nalgebra::UnitQuaternion;
 
 use super::resample::scale_rotation;
-use super::{identity_pose, Pose};
+use super::{geodesic_rad, identity_pose, Pose};
 use crate::clock::HOP_S;
+
+/// The fastest a joint turns in the output, degrees per second (module
+/// doc).
+pub const MAX_JOINT_SPEED_DEG_PER_S: f64 = 720.0;
+
+/// [`MAX_JOINT_SPEED_DEG_PER_S`] as radians per 25 ms frame.
+fn max_step_rad() -> f64 {
+    (MAX_JOINT_SPEED_DEG_PER_S * HOP_S).to_radians()
+}
+
+/// `to`, or the rotation `max_rad` from `from` along the geodesic towards
+/// it if it is farther.
+fn limit_step(
+    from: &UnitQuaternion<f64>,
+    to: &UnitQuaternion<f64>,
+    max_rad: f64,
+) -> UnitQuaternion<f64> {
+    let angle = geodesic_rad(from, to);
+    if angle <= max_rad {
+        *to
+    } else {
+        from * scale_rotation(&(from.inverse() * to), max_rad / angle)
+    }
+}
 
 /// An exponential blend window; see the module doc.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -112,13 +155,15 @@ impl Blender {
         }
         self.age_frames = self.age_frames.saturating_add(1);
         let w = self.window.weight(self.age_frames);
+        let max_rad = max_step_rad();
         let pairs = self.last.iter_mut().zip(source).zip(&self.offset);
         for ((l, s), o) in pairs.take(self.bones) {
-            *l = if w > 0.0 {
+            let blended = if w > 0.0 {
                 s * scale_rotation(o, w)
             } else {
                 *s
             };
+            *l = limit_step(l, &blended, max_rad);
         }
         &self.last
     }

@@ -337,6 +337,10 @@ fn boundary_blend_bounds_the_jump_that_the_raw_sequence_has() {
         .fold(0.0, f64::max);
     assert!(max_jump <= bound, "jump {max_jump} > bound {bound}");
     assert!(max_jump < 0.3 * raw_jump);
+    // And the speed limit: 150° apart, the blend alone would turn 35°.
+    let max_step = (MAX_JOINT_SPEED_DEG_PER_S * 0.025).to_radians();
+    assert!(BlendWindow::BOUNDARY.max_weight_step() * gap > 1.5 * max_step);
+    assert!(max_jump <= max_step + 1e-9, "jump {max_jump} > {max_step}");
     // After the window the output is the unit itself.
     let settled = 40 + BlendWindow::BOUNDARY.frames();
     assert!(pose_angle(&anim.poses[settled], &raw[settled]) < 1e-12);
@@ -382,13 +386,23 @@ fn silence_settles_to_the_rest_pose_monotonically() {
     assert!(start_angle > 1.0);
     let mut prev = start_angle;
     let settle = BlendWindow::REST.frames();
+    let max_step = (MAX_JOINT_SPEED_DEG_PER_S * 0.025).to_radians();
     for k in 0..settle + 10 {
         let pose = *anim.push(&speak(1, 0.0, false)).unwrap();
         for b in 0..BONES {
-            // Each bone on the geodesic towards rest: its angle to rest falls.
+            // Each bone on the geodesic towards rest: the blend leaves it
+            // `was · w(j)` from rest at frame j, and the speed limit lets it
+            // close at most `max_step` a frame behind that, so after frame k
+            // it is max over j ≤ k of `was · w(j) − (k − j) · max_step`.
             let from_rest = geodesic_rad(&pose[b], &rest[b]);
             let was = geodesic_rad(&before[b], &rest[b]);
-            assert!(from_rest <= was * BlendWindow::REST.weight(k + 1) + 1e-9);
+            let want = (0..=k + 1)
+                .map(|j| was * BlendWindow::REST.weight(j) - (k + 1 - j) as f64 * max_step)
+                .fold(0.0, f64::max);
+            assert!(
+                (from_rest - want).abs() < 1e-9,
+                "frame {k}: {from_rest} vs {want}"
+            );
         }
         let angle = pose_angle(&pose, &rest);
         assert!(angle <= prev + 1e-12, "frame {k}: {angle} > {prev}");
