@@ -165,6 +165,17 @@ impl AffectModel {
         params: &AffectParams,
         seed: u64,
     ) -> Result<AffectModel, AffectError> {
+        AffectModel::train_with_progress(sessions, params, seed, &|| ())
+    }
+
+    /// [`AffectModel::train`], calling `svr_done` as each attribute's SVR
+    /// is fitted (from the worker threads; for a progress bar).
+    pub fn train_with_progress(
+        sessions: &[SessionData],
+        params: &AffectParams,
+        seed: u64,
+        svr_done: &(dyn Fn() + Sync),
+    ) -> Result<AffectModel, AffectError> {
         let context = params.context;
         let dims = context.dims();
         let mut inputs = Vec::new();
@@ -205,7 +216,9 @@ impl AffectModel {
             .par_iter()
             .map(|t| {
                 let y: Vec<f64> = keep.iter().map(|&k| t[k]).collect();
-                svr::fit(&x, dims, &y, &settings)
+                let fitted = svr::fit(&x, dims, &y, &settings);
+                svr_done();
+                fitted
             })
             .collect::<Result<_, _>>()?;
         let [activation, valence, dominance]: [SvrModel; 3] = fitted

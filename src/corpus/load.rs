@@ -477,8 +477,25 @@ impl Corpus {
     /// Every session's streams, in manifest order (sessions in parallel; the
     /// first failing session in manifest order is reported).
     pub fn load(&self, params: &ProsodyParams) -> Result<Vec<SessionData>, CorpusError> {
-        let loaded: Vec<Result<SessionData, CorpusError>> =
-            self.sessions.par_iter().map(|s| s.load(params)).collect();
+        self.load_with_progress(params, &|| ())
+    }
+
+    /// [`Corpus::load`], calling `session_done` as each session is loaded
+    /// (from the worker threads; for a progress bar).
+    pub fn load_with_progress(
+        &self,
+        params: &ProsodyParams,
+        session_done: &(dyn Fn() + Sync),
+    ) -> Result<Vec<SessionData>, CorpusError> {
+        let loaded: Vec<Result<SessionData, CorpusError>> = self
+            .sessions
+            .par_iter()
+            .map(|s| {
+                let data = s.load(params);
+                session_done();
+                data
+            })
+            .collect();
         loaded.into_iter().collect()
     }
 }

@@ -14,12 +14,17 @@
 //!    affect, for unit selection (§3.3, §4.4).
 //!
 //! Stages 4 and 5 run side by side (rayon inside each). [`TrainReport`]
-//! keeps what each stage took.
+//! keeps what each stage took. With [`TrainConfig::progress`] every long
+//! stage draws an indicatif bar on stderr — sessions loaded, clustering,
+//! emission structures fitted, affect SVRs fitted — and none is drawn when
+//! stderr is not a terminal (pipes, tests), as the clustering bar does.
 
 pub mod hsmm;
 
+use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ndarray::ArrayView2;
 
 use crate::affect::{AffectConfig, AffectError, AffectModel};
@@ -44,7 +49,8 @@ pub struct TrainConfig {
     pub seed: u64,
     pub prosody: ProsodyConfig,
     pub affect: AffectConfig,
-    /// Show progress bars (clustering) on a terminal.
+    /// Show progress bars (loading, clustering, emissions, SVRs) on a
+    /// terminal.
     pub progress: bool,
 }
 
@@ -107,6 +113,50 @@ fn trained_structures(requested: &[Structure]) -> Vec<Structure> {
     out
 }
 
+/// Progress bars on stderr, or hidden ones when not wanted or stderr is
+/// not a terminal. Stages that run one after another get a bar each; the
+/// two that run side by side share one [`MultiProgress`] so they do not
+/// draw over each other.
+struct Bars {
+    draw: bool,
+}
+
+impl Bars {
+    fn new(enabled: bool) -> Bars {
+        Bars {
+            draw: enabled && std::io::stderr().is_terminal(),
+        }
+    }
+
+    fn target(&self) -> ProgressDrawTarget {
+        if self.draw {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        }
+    }
+
+    /// A bar of `steps` steps named `what`, counting `unit`.
+    fn bar(&self, what: &str, steps: usize, unit: &str) -> ProgressBar {
+        let bar = ProgressBar::with_draw_target(Some(steps as u64), self.target());
+        let template = format!("{what:<15} {{bar:30}} {{pos}}/{{len}} {unit}  {{elapsed}}");
+        if let Ok(style) = ProgressStyle::with_template(&template) {
+            bar.set_style(style);
+        }
+        if self.draw {
+            bar.enable_steady_tick(Duration::from_millis(250));
+        }
+        bar
+    }
+
+    /// Bars for stages that run at the same time.
+    fn side_by_side(&self, bars: [(&str, usize, &str); 2]) -> (MultiProgress, [ProgressBar; 2]) {
+        let multi = MultiProgress::with_draw_target(self.target());
+        let bars = bars.map(|(what, steps, unit)| multi.add(self.bar(what, steps, unit)));
+        (multi, bars)
+    }
+}
+
 /// Trains a model on `corpus`.
 pub fn train(corpus: &Corpus, config: &TrainConfig) -> Result<(Model, TrainReport), TrainError> {
     let start = Instant::now();
@@ -121,7 +171,10 @@ pub fn train(corpus: &Corpus, config: &TrainConfig) -> Result<(Model, TrainRepor
         return Err(TrainError::Invalid("no structures to train".into()));
     }
 
-    let data = corpus.load(&prosody_params)?;
+    let bars = Bars::new(config.progress);
+    let loading = bars.bar("loading", corpus.sessions().len(), "sessions");
+    let data = corpus.load_with_progress(&prosody_params, &|| loading.inc(1))?;
+    loading.finish();
     report.sessions = data.len();
     report.frames = data.iter().map(SessionData::frames).sum();
     report.load = start.elapsed();
@@ -147,18 +200,27 @@ pub fn train(corpus: &Corpus, config: &TrainConfig) -> Result<(Model, TrainRepor
     let prosody_views: Vec<_> = prosody.iter().map(|p| p.view()).collect();
     let affect_views: Vec<_> = data.iter().map(|s| s.affect.view()).collect();
     let frames = frames_by_class(&fit.segments, &prosody_views, &affect_views, config.classes)?;
+    let structures = trained_structures(&config.structures);
+    let (_multi, [fitting, svrs]) = bars.side_by_side([
+        ("emission models", structures.len(), "structures"),
+        ("affect SVRs", 3, "attributes"),
+    ]);
     let (emissions, affect) = rayon::join(
         || {
-            trained_structures(&config.structures)
+            structures
                 .into_iter()
                 .map(|s| {
-                    EmissionModel::fit(s, &frames, config.mixtures, config.seed)
-                        .map(|f| f.model.parameters())
+                    let fit = EmissionModel::fit(s, &frames, config.mixtures, config.seed)
+                        .map(|f| f.model.parameters());
+                    fitting.inc(1);
+                    fit
                 })
                 .collect::<Result<Vec<_>, _>>()
         },
-        || AffectModel::train(&data, &affect_params, config.seed),
+        || AffectModel::train_with_progress(&data, &affect_params, config.seed, &|| svrs.inc(1)),
     );
+    fitting.finish();
+    svrs.finish();
     let (emissions, affect) = (emissions?, affect?);
     report.emissions_and_affect = t.elapsed();
 
