@@ -464,7 +464,12 @@ impl LogSumExp {
         if term == f64::NEG_INFINITY {
             return;
         }
-        if term > self.max {
+        if self.max == f64::NEG_INFINITY {
+            // The first term: what the branch below computes (0 · e^−∞ + 1),
+            // without calling exp.
+            self.sum = 1.0;
+            self.max = term;
+        } else if term > self.max {
             self.sum = self.sum * (self.max - term).exp() + 1.0;
             self.max = term;
         } else {

@@ -267,17 +267,7 @@ impl Lattice {
             .zip(entry_from.iter_mut())
             .enumerate()
         {
-            let (from, entry) = self.psi.iter().zip(into).enumerate().fold(
-                (0, f64::NEG_INFINITY),
-                |(bj, bv), (j, (p, a))| {
-                    let v = p + a;
-                    if v > bv {
-                        (j, v)
-                    } else {
-                        (bj, bv)
-                    }
-                },
-            );
+            let (entry, from) = max_plus_first(&self.psi, into);
             *from_slot = from as u32;
             let g = entry - self.emission_sum[i];
             self.entry_minus_sum[i * 2 * d + base] = g;
