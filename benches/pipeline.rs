@@ -7,10 +7,11 @@
 //! stage (resample 44.1 → 16 kHz, prosody, affect SVRs, emission scores,
 //! decoder, animator, frame fill) and the whole pipeline's real-time factor
 //! (16 kHz in, as `gestus synth` on a 16 kHz file; 44.1 kHz in, as a
-//! browser client). Run with `cargo bench --bench pipeline`.
+//! browser client), in CPU time of the bench's thread (see `Laps`). Run with
+//! `cargo bench --bench pipeline`.
 
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use criterion::{criterion_group, BatchSize, Criterion, Throughput};
 use gestus::affect::AffectEstimator;
@@ -152,99 +153,201 @@ impl Data {
     }
 }
 
-/// One stage, run over the whole input; returns frames processed.
-struct Stage {
-    name: &'static str,
-    run: Box<dyn Fn(&Data) -> usize>,
+/// Frames per timed block.
+const BLOCK_FRAMES: usize = 100;
+
+/// Time on the CPU of the calling thread, seconds
+/// (`CLOCK_THREAD_CPUTIME_ID`): it leaves out the time other jobs on a
+/// shared machine hold the core.
+fn thread_cpu_s() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid timespec for the call to write.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
 }
 
+/// CPU time ([`thread_cpu_s`]) of each block of a run, and the least time
+/// each block took over all runs: the sum of the per-block minima is the
+/// cost with the least interference from the neighbours' caches.
+#[derive(Default)]
+struct Laps {
+    best: Vec<f64>,
+    current: Vec<f64>,
+    last: Option<f64>,
+}
+
+impl Laps {
+    /// Starts timing a run (after its set-up).
+    fn start(&mut self) {
+        self.current.clear();
+        self.last = Some(thread_cpu_s());
+    }
+
+    /// Ends a block.
+    fn lap(&mut self) {
+        let now = thread_cpu_s();
+        if let Some(last) = self.last.replace(now) {
+            self.current.push(now - last);
+        }
+    }
+
+    /// Ends the run: its last block, and the minima.
+    fn end(&mut self) {
+        self.lap();
+        self.last = None;
+        if self.best.len() < self.current.len() {
+            self.best.resize(self.current.len(), f64::INFINITY);
+        }
+        for (b, c) in self.best.iter_mut().zip(&self.current) {
+            *b = b.min(*c);
+        }
+    }
+
+    fn total_s(&self) -> f64 {
+        self.best.iter().sum()
+    }
+}
+
+/// One stage, run over the whole input, calling `Laps::start` after its
+/// set-up and `Laps::lap` every [`BLOCK_FRAMES`]; returns frames processed.
+struct Stage {
+    name: &'static str,
+    run: StageRun,
+}
+
+type StageRun = Box<dyn Fn(&Data, &mut Laps) -> usize>;
+
 fn stages() -> Vec<Stage> {
-    let stage = |name, run: Box<dyn Fn(&Data) -> usize>| Stage { name, run };
+    let stage = |name, run: StageRun| Stage { name, run };
     vec![
         stage(
             "resample 44.1 -> 16 kHz",
-            Box::new(|d| {
+            Box::new(|d, laps| {
                 let mut a = AudioInput::new(44_100, 1).unwrap();
                 let mut samples = 0;
-                for c in d.audio_44k1.chunks(441 * CHUNK_MS / 10) {
+                laps.start();
+                for (i, c) in d.audio_44k1.chunks(441 * CHUNK_MS / 10).enumerate() {
                     a.process_f32(c, &mut |s| samples += s.len()).unwrap();
+                    if (i + 1) % (BLOCK_FRAMES * 25 / CHUNK_MS) == 0 {
+                        laps.lap();
+                    }
                 }
                 a.finish(&mut |s| samples += s.len()).unwrap();
+                laps.end();
                 samples / 400
             }),
         ),
         stage(
             "prosody",
-            Box::new(|d| run_prosody(&d.model, &d.audio_16k).len()),
+            Box::new(|d, laps| {
+                let mut e = ProsodyExtractor::new(d.model.prosody.clone().check().unwrap());
+                let mut frames = 0;
+                laps.start();
+                for (i, c) in d.audio_16k.chunks(16 * CHUNK_MS).enumerate() {
+                    e.process(c, &mut |_| frames += 1);
+                    if (i + 1) % (BLOCK_FRAMES * 25 / CHUNK_MS) == 0 {
+                        laps.lap();
+                    }
+                }
+                e.finish(&mut |_| frames += 1);
+                laps.end();
+                frames
+            }),
         ),
         stage(
             "affect SVRs",
-            Box::new(|d| {
+            Box::new(|d, laps| {
                 let mut e = AffectEstimator::new(d.model.affect.clone()).unwrap();
                 let mut sum = 0.0;
-                for f in &d.prosody {
+                laps.start();
+                for (k, f) in d.prosody.iter().enumerate() {
                     sum += e.process(f).unwrap()[0];
+                    block_end(k, laps);
                 }
+                laps.end();
                 std::hint::black_box(sum);
                 d.prosody.len()
             }),
         ),
         stage(
             "emission scores",
-            Box::new(|d| {
+            Box::new(|d, laps| {
                 let emission = d.model.emission_model(d.structure).unwrap();
                 let mut out = vec![0.0; d.model.classes()];
-                for (f, a) in d.prosody.iter().zip(&d.affect) {
+                laps.start();
+                for (k, (f, a)) in d.prosody.iter().zip(&d.affect).enumerate() {
                     emission.log_likelihoods(&f.features, a, &mut out);
                     std::hint::black_box(&out);
+                    block_end(k, laps);
                 }
+                laps.end();
                 d.prosody.len()
             }),
         ),
         stage(
             "fixed-lag decoder",
-            Box::new(|d| {
+            Box::new(|d, laps| {
                 let mut decoder = FixedLagDecoder::new(&d.model.hsmm().unwrap(), LAG_FRAMES);
-                for s in &d.scores {
+                laps.start();
+                for (k, s) in d.scores.iter().enumerate() {
                     std::hint::black_box(decoder.push(s).unwrap());
                     std::hint::black_box(decoder.provisional());
+                    block_end(k, laps);
                 }
+                laps.end();
                 d.scores.len()
             }),
         ),
         stage(
             "animator, own pool",
-            Box::new(|d| animate(d, Arc::new(d.cold_pool.clone()))),
+            Box::new(|d, laps| animate(d, Arc::new(d.cold_pool.clone()), laps)),
         ),
         stage(
             "animator, shared pool",
-            Box::new(|d| animate(d, Arc::clone(&d.warm_pool))),
+            Box::new(|d, laps| animate(d, Arc::clone(&d.warm_pool), laps)),
         ),
         stage(
             "frame fill",
-            Box::new(|d| {
+            Box::new(|d, laps| {
                 let mut frame = Frame::new(&d.model.skeleton).unwrap();
+                laps.start();
                 for (k, (class, pose)) in d.poses.iter().enumerate() {
                     frame.fill(k as u64, *class, pose);
                     std::hint::black_box(&frame);
+                    block_end(k, laps);
                 }
+                laps.end();
                 d.poses.len()
             }),
         ),
     ]
 }
 
-fn animate(d: &Data, pool: Arc<UnitPool>) -> usize {
-    let mut animator = StreamingAnimator::new(pool);
-    for i in &d.animator_inputs {
-        std::hint::black_box(animator.push(i).unwrap());
+/// Ends a block after item `k` if it is the block's last.
+fn block_end(k: usize, laps: &mut Laps) {
+    if (k + 1) % BLOCK_FRAMES == 0 {
+        laps.lap();
     }
+}
+
+fn animate(d: &Data, pool: Arc<UnitPool>, laps: &mut Laps) -> usize {
+    let mut animator = StreamingAnimator::new(pool);
+    laps.start();
+    for (k, i) in d.animator_inputs.iter().enumerate() {
+        std::hint::black_box(animator.push(i).unwrap());
+        block_end(k, laps);
+    }
+    laps.end();
     d.animator_inputs.len()
 }
 
 /// The whole pipeline at `rate_hz` in, 10 ms chunks, with its own gesture
 /// pool or a shared one; returns frames out.
-fn whole(d: &Data, rate_hz: u32, pool: Option<&Arc<UnitPool>>) -> usize {
+fn whole(d: &Data, rate_hz: u32, pool: Option<&Arc<UnitPool>>, laps: &mut Laps) -> usize {
     let (audio, chunk) = if rate_hz == 16_000 {
         (&d.audio_16k, 16 * CHUNK_MS)
     } else {
@@ -252,10 +355,15 @@ fn whole(d: &Data, rate_hz: u32, pool: Option<&Arc<UnitPool>>) -> usize {
     };
     let mut p = d.pipeline(rate_hz, pool);
     let mut frames = 0;
-    for c in audio.chunks(chunk) {
+    laps.start();
+    for (i, c) in audio.chunks(chunk).enumerate() {
         p.push_f32(c, &mut |_| frames += 1).unwrap();
+        if (i + 1) % (BLOCK_FRAMES * 25 / CHUNK_MS) == 0 {
+            laps.lap();
+        }
     }
     p.finish(&mut |_| frames += 1).unwrap();
+    laps.end();
     frames
 }
 
@@ -266,32 +374,36 @@ fn bench(c: &mut Criterion) {
     g.throughput(Throughput::Elements(d.frames() as u64));
     for s in stages() {
         g.bench_function(s.name, |b| {
-            b.iter_batched(|| (), |()| (s.run)(&d), BatchSize::PerIteration)
+            b.iter_batched(
+                Laps::default,
+                |mut laps| (s.run)(&d, &mut laps),
+                BatchSize::PerIteration,
+            )
         });
     }
     g.bench_function("whole pipeline 16 kHz", |b| {
-        b.iter(|| whole(&d, 16_000, None))
+        b.iter(|| whole(&d, 16_000, None, &mut Laps::default()))
     });
     g.finish();
 }
 
-/// Best of `reps` runs: seconds per run and the count it returned.
-fn best_of(reps: usize, f: impl Fn() -> usize) -> (f64, usize) {
-    let mut best = f64::INFINITY;
+/// `reps` runs of `f`: the sum of the per-block minima (see [`Laps`]), in
+/// seconds, and the count `f` returned.
+fn best_of(reps: usize, f: impl Fn(&mut Laps) -> usize) -> (f64, usize) {
+    let mut laps = Laps::default();
     let mut n = 0;
     for _ in 0..reps {
-        let start = Instant::now();
-        n = f();
-        best = best.min(start.elapsed().as_secs_f64());
+        n = f(&mut laps);
     }
-    (best, n)
+    (laps.total_s(), n)
 }
 
-/// The figures the README quotes, measured directly (best of 5 runs, so a
-/// neighbour's build on the shared machine does not inflate them).
+/// The figures the README quotes, measured directly: each block of 100
+/// frames at the least CPU time it took over 10 runs, so that a
+/// neighbour's build on the shared machine does not inflate them.
 fn summary() {
     let d = Data::new();
-    let reps = 5;
+    let reps = 10;
     println!(
         "\nper-stage cost, {SECONDS} s of speech, default model, structure {STRUCTURE}, \
          lag {LAG_FRAMES} frames ({} frames):",
@@ -299,7 +411,7 @@ fn summary() {
     );
     let mut stage_sum = 0.0;
     for s in stages() {
-        let (secs, frames) = best_of(reps, || (s.run)(&d));
+        let (secs, frames) = best_of(reps, |laps| (s.run)(&d, laps));
         let us = secs * 1e6 / frames as f64;
         if s.name.starts_with("resample") {
             println!("  {:<26} {us:>8.2} µs/frame (44.1 kHz input only)", s.name);
@@ -322,7 +434,7 @@ fn summary() {
         (44_100, None, "own pool"),
         (16_000, Some(&d.warm_pool), "shared warm pool"),
     ] {
-        let (secs, frames) = best_of(reps, || whole(&d, rate_hz, pool));
+        let (secs, frames) = best_of(reps, |laps| whole(&d, rate_hz, pool, laps));
         assert_eq!(frames, d.frames(), "one frame out per frame in");
         let us = secs * 1e6 / frames as f64;
         println!(
