@@ -23,8 +23,10 @@
 //!   training s: 500 frames 0.79 / 329 / 0.3; 1000 0.78 / 625 / 0.8; 2000
 //!   0.78 / 1210 / 2; 4000 0.77 / 2332 / 9; all (≈ 9600) 0.75 / 10 266 / 132.
 //!   Neighbouring frames are near duplicates under a 5 s window, so the cap
-//!   costs nothing here; prediction at 2000 is ≈ 50 µs per frame for all
-//!   three attributes.
+//!   costs nothing here. The three SVRs share one kernel row ([`SvrSet`]):
+//!   the default model's 3 904 support vectors are 1 899 distinct frames,
+//!   so an evaluation computes 1 899 kernel values, ≈ 15 µs, every 4th
+//!   frame (`cargo bench --bench pipeline`: 3.8 µs per frame).
 //! - **Smoothing**: a one-pole low-pass on the clamped SVR outputs, τ =
 //!   0.5 s (delay 19.5 frames). Over the 5 s window it changes little
 //!   (activation r 0.78 at τ = 0, 0.5, 1 s; 0.74 at 4 s) but removes the
