@@ -155,7 +155,7 @@ fn summary(standardised: &Array2<f64>, start: usize, end: usize, is_velocity: &[
     out
 }
 
-fn summaries(
+pub(super) fn summaries(
     standardised: &[Array2<f64>],
     segments: &[(usize, RawSegment)],
     is_velocity: &[bool],
@@ -175,7 +175,7 @@ fn summaries(
 }
 
 /// Which of `dims` columns are velocities.
-fn velocity_mask(velocity_columns: &[usize], dims: usize) -> Vec<bool> {
+pub(super) fn velocity_mask(velocity_columns: &[usize], dims: usize) -> Vec<bool> {
     let mut mask = vec![false; dims];
     for &c in velocity_columns {
         mask[c] = true;
@@ -184,7 +184,7 @@ fn velocity_mask(velocity_columns: &[usize], dims: usize) -> Vec<bool> {
 }
 
 /// Spreads a segment's frames evenly over `states` states.
-fn split_evenly(alignment: &mut SessionAlignment, segment: RawSegment, states: usize) {
+pub(super) fn split_evenly(alignment: &mut SessionAlignment, segment: RawSegment, states: usize) {
     let length = segment.end - segment.start;
     for (i, t) in (segment.start..segment.end).enumerate() {
         alignment.within_state[t] = (i * states / length) as u8;

@@ -84,6 +84,7 @@ mod error;
 mod init;
 pub(crate) mod kmeans;
 mod model;
+mod moves;
 mod params;
 mod viterbi;
 
@@ -325,17 +326,18 @@ impl ClusterParams {
         let mut run = em.refine(initial, &mut rng);
         for _ in 0..config.split_merge_rounds {
             let mut improved = false;
-            for (keep, merged) in closest_classes(&run.model, global, SPLIT_MERGE_CANDIDATES) {
-                let mut alignments = run.alignments.clone();
-                for segment in alignments.iter_mut().flat_map(|a| a.segments.iter_mut()) {
-                    if segment.class == merged {
-                        segment.class = keep;
-                    }
-                }
-                // The emptied class is re-seeded by splitting the largest.
+            for alignments in moves::proposals(
+                self,
+                sessions,
+                &run.alignments,
+                standardised,
+                variance_floor,
+                SPLIT_MERGE_CANDIDATES,
+                &mut rng,
+            ) {
                 let candidate = em.refine(alignments, &mut rng);
                 let gain = candidate.log_likelihood - run.log_likelihood;
-                tracing::debug!(keep, merged, gain, "cluster split-merge move");
+                tracing::debug!(gain, "cluster split-merge move");
                 if gain > config.relative_tolerance * run.log_likelihood.abs() {
                     let reseeded = run.reseeded_classes + candidate.reseeded_classes;
                     run = Refined {
@@ -373,40 +375,6 @@ impl ClusterParams {
 
 /// Merge candidates tried per split–merge round.
 const SPLIT_MERGE_CANDIDATES: usize = 3;
-
-/// The `count` closest pairs of classes `(keep, merged)`: distance between
-/// their state-averaged means, in units of each column's global spread.
-fn closest_classes(
-    model: &ClusterModel,
-    global: &GlobalStats,
-    count: usize,
-) -> Vec<(usize, usize)> {
-    let s = model.states_per_branch();
-    let means = model.means();
-    let centre = |c: usize| -> Vec<f64> {
-        (0..model.dims())
-            .map(|d| (0..s).map(|k| means[[c * s + k, d]]).sum::<f64>() / s as f64)
-            .collect()
-    };
-    let centres: Vec<Vec<f64>> = (0..model.n_classes()).map(centre).collect();
-    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
-    for i in 0..centres.len() {
-        for j in i + 1..centres.len() {
-            let d: f64 = (0..model.dims())
-                .map(|d| {
-                    (centres[i][d] - centres[j][d]).powi(2) / global.variance[d].max(MIN_VARIANCE)
-                })
-                .sum();
-            pairs.push((d, i, j));
-        }
-    }
-    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
-    pairs
-        .into_iter()
-        .take(count)
-        .map(|(_, i, j)| (i, j))
-        .collect()
-}
 
 /// The result of one hard-EM refinement.
 struct Refined {

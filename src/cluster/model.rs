@@ -36,6 +36,91 @@ pub(super) struct GlobalStats {
     pub variance: Array1<f64>,
 }
 
+/// Sufficient statistics of a hard alignment: per state (row
+/// `class · S + s`) its frame count, per-column sums and sums of squares;
+/// per class its visits (segments).
+#[derive(Debug, Clone)]
+pub(super) struct StateStats {
+    pub states_per_branch: usize,
+    pub frames: Vec<usize>,
+    pub sums: Array2<f64>,
+    pub squares: Array2<f64>,
+    pub visits: Vec<usize>,
+}
+
+impl StateStats {
+    pub fn from_alignments(
+        n_classes: usize,
+        states_per_branch: usize,
+        sessions: &[ArrayView2<'_, f32>],
+        alignments: &[SessionAlignment],
+    ) -> Self {
+        let dims = sessions.first().map_or(0, |f| f.ncols());
+        let n_states = n_classes * states_per_branch;
+        let mut stats = Self {
+            states_per_branch,
+            frames: vec![0; n_states],
+            sums: Array2::zeros((n_states, dims)),
+            squares: Array2::zeros((n_states, dims)),
+            visits: vec![0; n_classes],
+        };
+        for (features, alignment) in sessions.iter().zip(alignments) {
+            for segment in &alignment.segments {
+                stats.visits[segment.class] += 1;
+                for t in segment.start..segment.end {
+                    let k =
+                        segment.class * states_per_branch + usize::from(alignment.within_state[t]);
+                    stats.frames[k] += 1;
+                    let mut sum = stats.sums.row_mut(k);
+                    let mut square = stats.squares.row_mut(k);
+                    for (d, &x) in features.row(t).iter().enumerate() {
+                        let x = f64::from(x);
+                        sum[d] += x;
+                        square[d] += x * x;
+                    }
+                }
+            }
+        }
+        stats
+    }
+
+    /// Emission log-likelihood (nats) of the frames of class `class` under
+    /// the diagonal Gaussians fitted to them (variances floored), summed
+    /// over its states; with `other`, of the two classes' frames pooled
+    /// state by state (state s of one with state s of the other).
+    pub fn class_log_likelihood(
+        &self,
+        class: usize,
+        other: Option<usize>,
+        variance_floor: ArrayView1<'_, f64>,
+    ) -> f64 {
+        let s_n = self.states_per_branch;
+        (0..s_n)
+            .map(|s| {
+                let rows: Vec<usize> = std::iter::once(class)
+                    .chain(other)
+                    .map(|c| c * s_n + s)
+                    .collect();
+                let n: f64 = rows.iter().map(|&k| self.frames[k] as f64).sum();
+                if n == 0.0 {
+                    return 0.0;
+                }
+                (0..self.sums.ncols())
+                    .map(|d| {
+                        let sum: f64 = rows.iter().map(|&k| self.sums[(k, d)]).sum();
+                        let square: f64 = rows.iter().map(|&k| self.squares[(k, d)]).sum();
+                        let mean = sum / n;
+                        let scatter = (square - n * mean * mean).max(0.0);
+                        let variance = (scatter / n).max(variance_floor[d]);
+                        -0.5 * (n * (2.0 * std::f64::consts::PI * variance).ln()
+                            + scatter / variance)
+                    })
+                    .sum::<f64>()
+            })
+            .sum()
+    }
+}
+
 /// A trained parallel-branch HMM. State `k = class · S + s` is state `s` of
 /// branch `class`.
 #[derive(Debug, Clone, PartialEq)]
@@ -130,28 +215,14 @@ impl ClusterModel {
     ) -> Self {
         let dims = global.mean.len();
         let n_states = n_classes * states_per_branch;
-        let mut frames = vec![0usize; n_states];
-        let mut sums = Array2::<f64>::zeros((n_states, dims));
-        let mut squares = Array2::<f64>::zeros((n_states, dims));
-        let mut visits = vec![0usize; n_classes];
-        for (features, alignment) in sessions.iter().zip(alignments) {
-            for segment in &alignment.segments {
-                visits[segment.class] += 1;
-                for t in segment.start..segment.end {
-                    let k =
-                        segment.class * states_per_branch + usize::from(alignment.within_state[t]);
-                    frames[k] += 1;
-                    let mut sum = sums.row_mut(k);
-                    let mut square = squares.row_mut(k);
-                    for (d, &x) in features.row(t).iter().enumerate() {
-                        let x = f64::from(x);
-                        sum[d] += x;
-                        square[d] += x * x;
-                    }
-                }
-            }
-        }
-
+        let stats = StateStats::from_alignments(n_classes, states_per_branch, sessions, alignments);
+        let StateStats {
+            frames,
+            sums,
+            squares,
+            visits,
+            ..
+        } = stats;
         let mut means = Array2::<f64>::zeros((n_states, dims));
         let mut variances = Array2::<f64>::zeros((n_states, dims));
         let mut self_probabilities = Array2::<f64>::zeros((n_classes, states_per_branch));

@@ -62,7 +62,7 @@ impl Default for ClusterConfig {
     fn default() -> Self {
         Self {
             n_classes: 40,
-            states_per_branch: 4,
+            states_per_branch: 8,
             min_segment_frames: 12,
             init_max_segment_frames: 200,
             speed_smoothing_frames: 5,
@@ -72,7 +72,7 @@ impl Default for ClusterConfig {
             kmeans_max_iterations: 100,
             max_iterations: 30,
             restarts: 2,
-            split_merge_rounds: 3,
+            split_merge_rounds: 10,
             relative_tolerance: 1e-4,
             variance_floor_ratio: 1e-2,
             seed: 0,
