@@ -36,7 +36,7 @@ fn main() {
     let started = Instant::now();
     let fit = params.fit(&views).unwrap_or_else(|e| panic!("{e}"));
     let seconds = started.elapsed().as_secs_f64();
-    let passes = fit.log_likelihoods.len();
+    let passes = fit.decoding_passes;
 
     println!(
         "cluster: M = 40, S = {}, {} sessions, {frames} frames ({minutes:.2} min of 40 fps × 24 features), {} threads",
@@ -45,8 +45,8 @@ fn main() {
         rayon::current_num_threads()
     );
     println!(
-        "cluster: {seconds:.2} s total, {passes} decoding passes (converged: {}), {} segments, {} classes used",
-        fit.converged,
+        "cluster: {seconds:.2} s total, {passes} decoding passes ({} split–merge moves kept), {} segments, {} classes used",
+        fit.moves_accepted,
         fit.segments.len(),
         fit.classes_used()
     );

@@ -1,13 +1,16 @@
 //! Known-answer test of gesture clustering: sessions with planted gesture
 //! prototypes must be recovered (per-frame adjusted Rand index ≥ 0.8, and
-//! per-class mean durations within 20 % of the planted ones).
+//! per-class mean gesture durations within 20 % of the planted ones).
 
 #[path = "common/planted.rs"]
 mod planted;
+#[path = "common/recovery.rs"]
+mod recovery;
 
 use gestus::cluster::{adjusted_rand_index, ClusterConfig, ClusterFit};
 use ndarray::ArrayView2;
 use planted::{planted_corpus, PlantedSession, PROTOTYPES};
+use recovery::{best_matching, frame_classes, mean, planted_durations};
 
 /// 0.3 s: shorter than any planted gesture, longer than a transition.
 const MIN_SEGMENT_FRAMES: usize = 12;
@@ -23,51 +26,6 @@ fn fit(corpus: &[PlantedSession], seed: u64) -> ClusterFit {
     .check()
     .unwrap_or_else(|e| panic!("{e}"));
     params.fit(&views).unwrap_or_else(|e| panic!("{e}"))
-}
-
-/// Per-frame recovered classes, in session order.
-fn frame_classes(fit: &ClusterFit, corpus: &[PlantedSession]) -> Vec<usize> {
-    let mut classes: Vec<Vec<usize>> = corpus
-        .iter()
-        .map(|s| vec![usize::MAX; s.labels.len()])
-        .collect();
-    for segment in &fit.segments {
-        classes[segment.session][segment.start_frame..segment.end_frame].fill(segment.class);
-    }
-    classes.concat()
-}
-
-/// The bijection planted → recovered class with the most frames in common.
-fn best_matching(planted: &[usize], recovered: &[usize]) -> Vec<usize> {
-    let mut overlap = [[0usize; PROTOTYPES]; PROTOTYPES];
-    for (&p, &r) in planted.iter().zip(recovered) {
-        overlap[p][r] += 1;
-    }
-    let mut best = (0, Vec::new());
-    let mut permutation: Vec<usize> = (0..PROTOTYPES).collect();
-    permute(&mut permutation, 0, &mut |p| {
-        let score = (0..PROTOTYPES).map(|i| overlap[i][p[i]]).sum::<usize>();
-        if score > best.0 {
-            best = (score, p.to_vec());
-        }
-    });
-    best.1
-}
-
-fn permute(items: &mut [usize], k: usize, visit: &mut dyn FnMut(&[usize])) {
-    if k == items.len() {
-        visit(items);
-        return;
-    }
-    for i in k..items.len() {
-        items.swap(k, i);
-        permute(items, k + 1, visit);
-        items.swap(k, i);
-    }
-}
-
-fn mean(values: &[usize]) -> f64 {
-    values.iter().sum::<usize>() as f64 / values.len().max(1) as f64
 }
 
 #[test]
@@ -97,7 +55,8 @@ fn planted_gestures_are_recovered() {
         .iter()
         .flat_map(|s| s.labels.iter().copied())
         .collect();
-    let recovered = frame_classes(&fit, &corpus);
+    let frames: Vec<usize> = corpus.iter().map(|s| s.labels.len()).collect();
+    let recovered = frame_classes(&fit.segments, &frames);
     let ari = adjusted_rand_index(&planted, &recovered).unwrap_or(f64::NAN);
     println!(
         "planted corpus: {} sessions, {:.1} min, {} planted / {} recovered segments, \
@@ -113,16 +72,14 @@ fn planted_gestures_are_recovered() {
     println!("adjusted Rand index (per frame, M = K = {PROTOTYPES}): {ari:.4}");
     assert!(ari >= 0.8, "ARI {ari} < 0.8");
 
-    let matching = best_matching(&planted, &recovered);
+    let matching = best_matching(&planted, &recovered, PROTOTYPES);
+    let labels: Vec<Vec<usize>> = corpus.iter().map(|s| s.labels.clone()).collect();
     for (prototype, &class) in matching.iter().enumerate() {
-        let planted_durations: Vec<usize> = corpus
-            .iter()
-            .flat_map(|s| &s.segments)
-            .filter(|seg| seg.2 == prototype)
-            .map(|seg| seg.1 - seg.0)
-            .collect();
+        // Gestures: runs of one class, planted and found (a branch may
+        // re-enter itself, and the planted chain may repeat a prototype).
+        let planted_durations = planted_durations(&labels, prototype);
         let recovered_durations: Vec<usize> = fit
-            .segments
+            .gestures()
             .iter()
             .filter(|g| g.class == class)
             .map(|g| g.duration_frames())
@@ -130,8 +87,8 @@ fn planted_gestures_are_recovered() {
         let (p, r) = (mean(&planted_durations), mean(&recovered_durations));
         let error = (r - p).abs() / p;
         println!(
-            "prototype {prototype} → class {class}: planted {} segments, mean {p:.1} frames; \
-             recovered {} segments, mean {r:.1} frames ({:+.1} %)",
+            "prototype {prototype} → class {class}: planted {} gestures, mean {p:.1} frames; \
+             recovered {} gestures, mean {r:.1} frames ({:+.1} %)",
             planted_durations.len(),
             recovered_durations.len(),
             100.0 * (r - p) / p

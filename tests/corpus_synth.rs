@@ -1,92 +1,50 @@
 //! The synthetic corpus: complete, valid, deterministic, and its planted
 //! structure is recoverable — clustering the written BVH with M = K finds the
-//! planted gesture classes (ARI ≥ 0.8) with the planted durations, and the
-//! prosody extractor tracks the planted F0 of its speech (GPE ≤ 2 %).
+//! planted gesture classes (ARI ≥ 0.8) with the planted durations (mean and
+//! median gesture duration of each matched class within 20 %), on six corpus
+//! seeds, and the prosody extractor tracks the planted F0 of its speech
+//! (GPE ≤ 2 %).
+
+#[path = "common/recovery.rs"]
+mod recovery;
 
 use gestus::cluster::{adjusted_rand_index, ClusterConfig};
-use gestus::corpus::synth::{write_corpus, SynthConfig, PROTOTYPES};
+use gestus::corpus::synth::{write_corpus, SynthConfig, SynthParams, PROTOTYPES};
 use gestus::corpus::Corpus;
 use gestus::prosody::ProsodyParams;
+use ndarray::ArrayView2;
 
 #[test]
 fn the_written_corpus_opens_clusters_and_tracks() {
     let dir = tempfile::tempdir().unwrap();
-    let params = SynthConfig {
-        seed: 1,
-        sessions: 4,
-        minutes_per_session: 1.5,
-        groups: 2,
-        ..SynthConfig::default()
-    }
-    .check()
-    .unwrap();
+    let params = corpus_settings(1);
     write_corpus(dir.path(), &params).unwrap();
     let corpus = Corpus::open(dir.path()).unwrap();
     assert_eq!(corpus.sessions().len(), 4);
     assert_eq!(corpus.groups().len(), 2);
     let data = corpus.load(&ProsodyParams::default()).unwrap();
 
-    // Clustering with M = K recovers the planted classes.
-    let k = params.classes;
+    // Clustering with M = K recovers the planted classes and durations.
     let views: Vec<_> = data.iter().map(|s| s.gesture.view()).collect();
-    let fit = ClusterConfig {
-        n_classes: k,
-        seed: 1,
-        ..ClusterConfig::default()
-    }
-    .check()
-    .unwrap()
-    .fit(&views)
-    .unwrap();
-    let planted: Vec<usize> = data
+    let labels: Vec<Vec<usize>> = data
         .iter()
-        .flat_map(|s| s.labels.as_ref().unwrap().iter().map(|&c| c as usize))
+        .map(|s| {
+            s.labels
+                .as_ref()
+                .unwrap()
+                .iter()
+                .map(|&c| c as usize)
+                .collect()
+        })
         .collect();
-    let mut found = Vec::with_capacity(planted.len());
-    for seg in &fit.segments {
-        found.extend(std::iter::repeat_n(seg.class, seg.duration_frames()));
-    }
-    let ari = adjusted_rand_index(&planted, &found).unwrap();
-    println!("synthetic corpus, M = K = {k}: ARI {ari:.3}");
-    assert!(ari >= 0.8, "ARI {ari:.3}");
-
-    // A found class whose frames are ≥ 80 % one planted class recovers that
-    // class. Its gestures (runs of the class) against the planted ones are
-    // reported, not asserted: on some corpus seeds a plateau gesture is
-    // still split into its phases (issue 3 stays open on this).
-    let mut votes = vec![vec![0usize; k]; k];
-    for (&p, &f) in planted.iter().zip(&found) {
-        votes[f][p] += 1;
-    }
-    let planted_runs = runs(&planted);
-    let mean = |xs: &[usize]| xs.iter().sum::<usize>() as f64 / xs.len().max(1) as f64;
-    let mut recovered = vec![false; k];
-    for (f, v) in votes.iter().enumerate() {
-        let total: usize = v.iter().sum();
-        let class = (0..k).max_by_key(|&c| v[c]).unwrap();
-        if (v[class] as f64) < 0.8 * total as f64 {
-            continue;
-        }
-        recovered[class] = true;
-        let want: Vec<usize> = planted_runs
-            .iter()
-            .filter(|r| r.0 == class)
-            .map(|r| r.1)
-            .collect();
-        let got: Vec<usize> = fit
-            .gestures()
-            .iter()
-            .filter(|s| s.class == f)
-            .map(|s| s.duration_frames())
-            .collect();
-        let (w, g) = (mean(&want), mean(&got));
-        println!(
-            "{:12} planted mean {w:6.1} frames, clustered {g:6.1}",
-            PROTOTYPES[class].name
-        );
-    }
-    let n_recovered = recovered.iter().filter(|&&r| r).count();
-    println!("{n_recovered} of {k} planted classes recovered by a pure class");
+    let recovery = cluster_and_score(&params, &views, &labels);
+    assert!(recovery.ari >= 0.8, "ARI {:.3}", recovery.ari);
+    assert_eq!(recovery.recovered, params.classes, "every class recovered");
+    assert!(
+        recovery.worst_duration_error <= 0.2,
+        "a class's durations are off by {:.1} %",
+        100.0 * recovery.worst_duration_error
+    );
 
     // The prosody of the corpus's speech tracks its planted F0.
     let (mut scored, mut gross) = (0usize, 0usize);
@@ -110,17 +68,115 @@ fn the_written_corpus_opens_clusters_and_tracks() {
     );
 }
 
-/// Runs of equal labels: (label, length) — the planted segments (two
-/// consecutive segments of one class cannot happen: no self-transitions).
-fn runs(labels: &[usize]) -> Vec<(usize, usize)> {
-    let mut out: Vec<(usize, usize)> = Vec::new();
-    for &l in labels {
-        match out.last_mut() {
-            Some((c, n)) if *c == l => *n += 1,
-            _ => out.push((l, 1)),
+/// What clustering a synthetic corpus with M = K recovers.
+struct Recovery {
+    ari: f64,
+    /// Planted classes whose matched found class is ≥ 80 % pure and holds
+    /// ≥ 80 % of their frames.
+    recovered: usize,
+    /// Over the recovered classes, the largest relative error of the mean
+    /// or the median gesture duration.
+    worst_duration_error: f64,
+}
+
+/// Clusters `views` with M = K and scores the result against the planted
+/// `labels`, printing the per-class duration figures.
+fn cluster_and_score(
+    params: &SynthParams,
+    views: &[ArrayView2<'_, f32>],
+    labels: &[Vec<usize>],
+) -> Recovery {
+    let k = params.classes;
+    let fit = ClusterConfig {
+        n_classes: k,
+        seed: 1,
+        ..ClusterConfig::default()
+    }
+    .check()
+    .unwrap()
+    .fit(views)
+    .unwrap();
+    let frames: Vec<usize> = labels.iter().map(Vec::len).collect();
+    let found = recovery::frame_classes(&fit.segments, &frames);
+    let ari = adjusted_rand_index(&labels.concat(), &found).unwrap();
+    println!(
+        "synthetic corpus seed {}, M = K = {k}: ARI {ari:.3}",
+        params.seed
+    );
+    let mut out = Recovery {
+        ari,
+        recovered: 0,
+        worst_duration_error: 0.0,
+    };
+    for check in recovery::duration_checks(&fit.gestures(), labels, k) {
+        let median_error = (recovery::quantile(&check.found, 0.5)
+            - recovery::quantile(&check.planted, 0.5))
+            / recovery::quantile(&check.planted, 0.5);
+        println!(
+            "  {:12} planted {:3} gestures, mean {:5.1} frames, median {:5.1}; found {:3}, \
+             mean {:+5.1} %, median {:+5.1} %, KS {:.2}; purity {:.2}, coverage {:.2}",
+            PROTOTYPES[check.class].name,
+            check.planted.len(),
+            recovery::mean(&check.planted),
+            recovery::quantile(&check.planted, 0.5),
+            check.found.len(),
+            100.0 * check.mean_error(),
+            100.0 * median_error,
+            check.ks(),
+            check.purity,
+            check.coverage
+        );
+        if check.recovered() {
+            out.recovered += 1;
+            out.worst_duration_error = out
+                .worst_duration_error
+                .max(check.mean_error().abs())
+                .max(median_error.abs());
         }
     }
     out
+}
+
+/// Corpus seeds 2 to 6 (seed 1 is the test above), synthesised in memory:
+/// clustering must not depend on a lucky corpus. Every seed reaches ARI ≥
+/// 0.8, and every recovered class has its planted durations. At most two
+/// classes per seed may escape recovery: on seed 3 the preparation of the
+/// left-arm raise is decoded as the end of the preceding gesture or as a
+/// minimum-length left beat, so the raise's class has only 78 % of its
+/// frames (durations −21 %) and the beat's class is only 66 % pure.
+#[test]
+fn clustering_recovers_planted_classes_on_five_more_seeds() {
+    for seed in 2..=6 {
+        let params = corpus_settings(seed);
+        let (features, labels) = recovery::synthetic_arm_features(&params);
+        let views: Vec<_> = features.iter().map(|f| f.view()).collect();
+        let recovery = cluster_and_score(&params, &views, &labels);
+        assert!(recovery.ari >= 0.8, "seed {seed}: ARI {:.3}", recovery.ari);
+        assert!(
+            recovery.recovered + 2 >= params.classes,
+            "seed {seed}: {} classes recovered",
+            recovery.recovered
+        );
+        assert!(
+            recovery.worst_duration_error <= 0.2,
+            "seed {seed}: a class's durations are off by {:.1} %",
+            100.0 * recovery.worst_duration_error
+        );
+    }
+}
+
+/// The corpus of these tests: 4 sessions of 1.5 min (6 min of mocap), two
+/// speakers, all eight prototypes.
+fn corpus_settings(seed: u64) -> SynthParams {
+    SynthConfig {
+        seed,
+        sessions: 4,
+        minutes_per_session: 1.5,
+        groups: 2,
+        ..SynthConfig::default()
+    }
+    .check()
+    .unwrap()
 }
 
 #[test]

@@ -146,14 +146,20 @@ pub struct ClusterFit {
     pub segments: Vec<GestureSegment>,
     /// Total log-likelihood (nats) of the returned decoding.
     pub log_likelihood: f64,
-    /// Total log-likelihood (nats) of every decoding pass of the chosen
-    /// restart, in order.
+    /// Total log-likelihood (nats) of every decoding pass of the EM run that
+    /// ended in the returned decoding (the first EM of the chosen restart, or
+    /// its last accepted split–merge move's), in order.
     pub log_likelihoods: Vec<f64>,
     /// Whether the relative-tolerance criterion stopped the loop (rather than
     /// the iteration cap).
     pub converged: bool,
     /// How many times an empty class was re-seeded.
     pub reseeded_classes: usize,
+    /// Split–merge moves kept (they raised the log-likelihood).
+    pub moves_accepted: usize,
+    /// Decoding passes over all sessions in the whole fit: every restart,
+    /// every EM run of every tried move.
+    pub decoding_passes: usize,
 }
 
 impl ClusterFit {
@@ -235,16 +241,18 @@ fn global_stats(sessions: &[ArrayView2<'_, f32>], dims: usize) -> GlobalStats {
     GlobalStats { mean, variance }
 }
 
-fn progress_bar(enabled: bool, steps: u64) -> ProgressBar {
+/// A spinner with a count of decoded sessions: how many EM runs the
+/// split–merge moves take is not known in advance.
+fn progress_bar(enabled: bool) -> ProgressBar {
     let target = if enabled && std::io::stderr().is_terminal() {
         ProgressDrawTarget::stderr()
     } else {
         ProgressDrawTarget::hidden()
     };
-    let bar = ProgressBar::with_draw_target(Some(steps), target);
-    if let Ok(style) =
-        ProgressStyle::with_template("clustering {bar:30} {pos}/{len} sessions decoded  {msg}")
-    {
+    let bar = ProgressBar::with_draw_target(None, target);
+    if let Ok(style) = ProgressStyle::with_template(
+        "clustering {spinner} {pos} sessions decoded, {elapsed}  {msg}",
+    ) {
         bar.set_style(style);
     }
     bar
@@ -269,11 +277,9 @@ impl ClusterParams {
             .variance
             .mapv(|v| (v * config.variance_floor_ratio).max(MIN_VARIANCE));
         let standardised = init::standardise(sessions, &global);
-        let progress = progress_bar(
-            config.progress,
-            (config.restarts * config.max_iterations * sessions.len()) as u64,
-        );
+        let progress = progress_bar(config.progress);
         let mut best: Option<ClusterFit> = None;
+        let mut decoding_passes = 0;
         for restart in 0..config.restarts {
             let seed = config.seed.wrapping_add(restart as u64);
             let fit = self.fit_once(
@@ -289,6 +295,7 @@ impl ClusterParams {
                 log_likelihood = fit.log_likelihood,
                 "cluster restart"
             );
+            decoding_passes += fit.decoding_passes;
             if best
                 .as_ref()
                 .is_none_or(|b| fit.log_likelihood > b.log_likelihood)
@@ -297,7 +304,11 @@ impl ClusterParams {
             }
         }
         progress.finish();
-        best.ok_or(ClusterError::NoSessions)
+        best.map(|fit| ClusterFit {
+            decoding_passes,
+            ..fit
+        })
+        .ok_or(ClusterError::NoSessions)
     }
 
     /// One fit from the initialisation drawn with `seed`: hard EM, then
@@ -324,6 +335,8 @@ impl ClusterParams {
             progress,
         };
         let mut run = em.refine(initial, &mut rng);
+        let mut decoding_passes = run.log_likelihoods.len();
+        let mut moves_accepted = 0;
         for _ in 0..config.split_merge_rounds {
             let mut improved = false;
             for alignments in moves::proposals(
@@ -336,6 +349,7 @@ impl ClusterParams {
                 &mut rng,
             ) {
                 let candidate = em.refine(alignments, &mut rng);
+                decoding_passes += candidate.log_likelihoods.len();
                 let gain = candidate.log_likelihood - run.log_likelihood;
                 tracing::debug!(gain, "cluster split-merge move");
                 if gain > config.relative_tolerance * run.log_likelihood.abs() {
@@ -345,6 +359,7 @@ impl ClusterParams {
                         ..candidate
                     };
                     improved = true;
+                    moves_accepted += 1;
                     break;
                 }
             }
@@ -369,6 +384,8 @@ impl ClusterParams {
             log_likelihoods: run.log_likelihoods,
             converged: run.converged,
             reseeded_classes: run.reseeded_classes,
+            moves_accepted,
+            decoding_passes,
         })
     }
 }

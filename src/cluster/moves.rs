@@ -101,13 +101,14 @@ pub(super) fn proposals(
         merges.push((merge, ll(first) - base[first] - base[second]));
     }
 
+    // Each merge empties a class; the best split of another class fills it.
     let mut moves: Vec<(f64, Merge, &Split)> = merges
         .into_iter()
         .filter_map(|(merge, delta)| {
-            let (a, b) = merge.classes();
+            let (kept, emptied) = merge.classes();
             splits
                 .iter()
-                .filter(|s| s.class != a && s.class != b)
+                .filter(|s| s.class != kept && s.class != emptied)
                 .max_by(|x, y| x.gain.total_cmp(&y.gain))
                 .map(|split| (delta + split.gain, merge, split))
         })
@@ -217,8 +218,10 @@ fn frequent_successors(alignments: &[SessionAlignment], n_classes: usize) -> Vec
         .collect()
 }
 
-/// Two classes merged into the first: pooled (segments unchanged) or joined
-/// (a segment of `first` directly followed by one of `second` becomes one).
+/// Two classes merged into one, emptying the other: pooled (segments
+/// unchanged) or joined (a segment of `first` directly followed by one of
+/// `second` becomes one segment of `first`, its frames spread evenly over
+/// the branch's states again; the rest of `second` goes to `first`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Merge {
     Pool { keep: usize, merged: usize },
@@ -235,7 +238,7 @@ impl Merge {
     }
 
     fn apply(self, alignments: &mut [SessionAlignment], states: usize) {
-        let (keep, emptied) = self.classes();
+        let (kept, emptied) = self.classes();
         for alignment in alignments.iter_mut() {
             if let Merge::Join { first, second } = self {
                 let mut joined: Vec<(RawSegment, bool)> =
@@ -260,9 +263,158 @@ impl Merge {
             }
             for segment in &mut alignment.segments {
                 if segment.class == emptied {
-                    segment.class = keep;
+                    segment.class = kept;
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cluster::ClusterConfig;
+    use ndarray::Array2;
+    use rand::SeedableRng;
+
+    fn segment(start: usize, end: usize, class: usize) -> RawSegment {
+        RawSegment { start, end, class }
+    }
+
+    #[test]
+    fn a_join_makes_one_segment_of_each_pair_and_relabels_the_rest() {
+        let mut alignments = vec![SessionAlignment {
+            segments: vec![
+                segment(0, 4, 0),
+                segment(4, 8, 1),
+                segment(8, 12, 2),
+                segment(12, 16, 1),
+                segment(16, 20, 0),
+                segment(20, 24, 1),
+                segment(24, 28, 1),
+            ],
+            within_state: [0, 0, 1, 1].repeat(7),
+        }];
+        Merge::Join {
+            first: 0,
+            second: 1,
+        }
+        .apply(&mut alignments, 2);
+        assert_eq!(
+            alignments[0].segments,
+            vec![
+                segment(0, 8, 0),
+                segment(8, 12, 2),
+                segment(12, 16, 0),
+                segment(16, 24, 0),
+                segment(24, 28, 0),
+            ]
+        );
+        // Joined segments are spread over the states again; the others keep
+        // their alignment.
+        let mut expected = vec![0u8, 0, 0, 0, 1, 1, 1, 1];
+        expected.extend([0, 0, 1, 1, 0, 0, 1, 1]);
+        expected.extend([0, 0, 0, 0, 1, 1, 1, 1, 0, 0, 1, 1]);
+        assert_eq!(alignments[0].within_state, expected);
+    }
+
+    #[test]
+    fn state_log_likelihood_is_the_gaussian_fit() {
+        // One class, one state, frames 0 and 2: mean 1, variance 1.
+        let features = Array2::from_shape_vec((2, 1), vec![0.0f32, 2.0]).unwrap_or_default();
+        let alignments = [SessionAlignment {
+            segments: vec![segment(0, 2, 0)],
+            within_state: vec![0, 0],
+        }];
+        let stats = StateStats::from_alignments(1, 1, &[features.view()], &alignments);
+        let floor = Array1::from(vec![1e-6]);
+        let expected = -0.5 * (2.0 * (2.0 * std::f64::consts::PI).ln() + 2.0);
+        let ll = stats.class_log_likelihood(0, None, floor.view());
+        assert!((ll - expected).abs() < 1e-12, "{ll} vs {expected}");
+        // A floor above the variance replaces it.
+        let floor = Array1::from(vec![4.0]);
+        let expected = -0.5 * (2.0 * (2.0 * std::f64::consts::PI * 4.0).ln() + 2.0 / 4.0);
+        let ll = stats.class_log_likelihood(0, None, floor.view());
+        assert!((ll - expected).abs() < 1e-12, "{ll} vs {expected}");
+    }
+
+    /// Class 0 holds the rise and class 1 the fall of one gesture (always in
+    /// that order); class 2 holds two different poses. The best move joins
+    /// the phases and splits the poses apart.
+    #[test]
+    fn the_best_move_joins_phases_and_splits_a_mixed_class() {
+        let bump = |i: usize| 5.0 * (std::f64::consts::PI * i as f64 / 40.0).sin().powi(2);
+        let mut pose = Vec::new();
+        let mut segments = Vec::new();
+        for repeat in 0..8 {
+            let start = pose.len();
+            pose.extend((0..40).map(bump));
+            segments.push(segment(start, start + 20, 0));
+            segments.push(segment(start + 20, start + 40, 1));
+            let held = if repeat % 2 == 0 { 10.0 } else { -10.0 };
+            pose.extend(std::iter::repeat_n(held, 20));
+            segments.push(segment(start + 40, start + 60, 2));
+        }
+        let n = pose.len();
+        let mut features = Array2::<f32>::zeros((n, 2));
+        for t in 0..n {
+            // A little deterministic wobble so no state is exactly constant.
+            let wobble = 0.05 * ((t * 7919) % 13) as f64 / 13.0;
+            features[(t, 0)] = (pose[t] + wobble) as f32;
+            let next = pose[(t + 1).min(n - 1)];
+            let previous = pose[t.saturating_sub(1)];
+            features[(t, 1)] = ((next - previous) * 20.0) as f32;
+        }
+        let mut alignment = SessionAlignment {
+            segments: segments.clone(),
+            within_state: vec![0; n],
+        };
+        for &s in &segments {
+            split_evenly(&mut alignment, s, 4);
+        }
+        let params = ClusterConfig {
+            n_classes: 3,
+            states_per_branch: 4,
+            min_segment_frames: 4,
+            init_max_segment_frames: 80,
+            velocity_columns: vec![1],
+            ..ClusterConfig::default()
+        }
+        .check()
+        .unwrap_or_else(|e| panic!("{e}"));
+        let views = [features.view()];
+        let global = crate::cluster::global_stats(&views, 2);
+        let standardised = crate::cluster::init::standardise(&views, &global);
+        let floor = global.variance.mapv(|v| v * 1e-2);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let best = proposals(
+            &params,
+            &views,
+            &[alignment],
+            &standardised,
+            &floor,
+            1,
+            &mut rng,
+        );
+        let best = &best[0][0].segments;
+        let class_at = |t: usize| {
+            best.iter()
+                .find(|s| s.start <= t && t < s.end)
+                .map(|s| s.class)
+        };
+        // Each bump is one segment of one class.
+        for repeat in 0..8 {
+            let start = 60 * repeat;
+            assert!(
+                best.iter().any(|s| s.start == start && s.end == start + 40),
+                "{best:?}"
+            );
+            assert_eq!(class_at(start), class_at(0));
+        }
+        // The two held poses are two classes, neither the bump's.
+        assert_ne!(class_at(40), class_at(100));
+        assert_ne!(class_at(40), class_at(0));
+        assert_ne!(class_at(100), class_at(0));
+        assert_eq!(class_at(40), class_at(160));
     }
 }
