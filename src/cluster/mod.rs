@@ -20,8 +20,19 @@
 //! one pass through a branch. The paper leaves the branch topology open; the
 //! choices made here:
 //!
-//! - **States per branch**: S = 4 by default (a gesture's preparation,
-//!   stroke, hold/retraction with one state to spare); configurable.
+//! - **States per branch**: S = 8 by default; configurable. A branch's
+//!   states are a piecewise-constant approximation of a gesture's whole
+//!   trajectory in joint-angle space (preparation, stroke, hold,
+//!   retraction, each moving phase needing a few states). With too few
+//!   states each state must span a wide stretch of a large gesture, and the
+//!   likelihood then rewards spending two branches on one large gesture
+//!   (its rise and its fall) over separating two similar small gestures:
+//!   with S = 4, EM started from the planted segments of the synthetic
+//!   corpus ended at a *lower* log-likelihood than such a phase split on
+//!   one of six seeds — no search can fix that. With the split–merge moves
+//!   below, S = 4 gave ARI 0.78–0.98 over six corpus seeds, S = 8 gives
+//!   0.93–0.99 over twelve. The cost is linear in S (decoding is
+//!   O(T · M · S · D)).
 //! - **Branch-to-branch transitions** are a single vector π rather than an
 //!   M × M matrix: the clustering only has to segment, the HSMM learns the
 //!   class-to-class statistics afterwards, and the vector lets Viterbi take
@@ -30,8 +41,12 @@
 //!   d = ⌈min_segment_frames / S⌉ frames (a forced chain of d tied frames,
 //!   decoded with sliding emission sums, see `viterbi.rs`), so no decoded
 //!   segment is shorter than S · d ≥ `min_segment_frames` (12 frames, 0.3 s,
-//!   by default: shorter than a gesture stroke, longer than a transition). There is no maximum in decoding; the HSMM's D_max = 5 s
-//!   truncation is the next stage's business.
+//!   asked for by default: shorter than a gesture stroke, longer than a
+//!   transition; with S = 8 it rounds up to 16 frames, 0.4 s, still below
+//!   the shortest planted beat). There is no maximum in decoding; the
+//!   HSMM's D_max = 5 s truncation is the next stage's business. A branch
+//!   may re-enter itself; [`ClusterFit::gestures`] joins such passes into
+//!   one gesture, which is what the HSMM and the duration checks use.
 //! - **Variance floor**: a fraction (1 % by default) of each column's global
 //!   variance, so the floor is scale-free across rad and rad/s columns.
 //!
@@ -54,8 +69,9 @@
 //! results are combined in session order, so a seed gives the same result on
 //! any number of threads), then means, variances, self-transition and
 //! branch-entry probabilities are re-estimated from the alignment. A class
-//! that lost all its segments is re-seeded by splitting the largest class
-//! (by frames) with 2-means on its segment summaries. The loop stops when the
+//! that lost all its segments is re-seeded by splitting the class of largest
+//! scatter (summed squared deviation of its standardised frames) with
+//! 2-means on its segment summaries. The loop stops when the
 //! total log-likelihood improves by less than `relative_tolerance` of its
 //! magnitude (not counted right after a re-seed, nor while a class is
 //! empty) or after `max_iterations` decodings. The result is the decoding
@@ -63,16 +79,35 @@
 //! last decoding if none does, which only happens when re-seeding keeps
 //! failing until the cap).
 //!
-//! Hard EM settles in local optima — typically two gestures merged into one
-//! class while another is split into its phases. Two remedies, both judged
-//! by the log-likelihood alone: split–merge moves after EM (Ueda et al.
-//! 2000: merge the closest pair of classes, re-seed the emptied class by
-//! splitting the largest, rerun EM, keep the move if the log-likelihood
-//! rises; `split_merge_rounds`), and whole restarts from different
-//! initialisations (`restarts`), keeping the best. With the Ward
-//! initialisation (`init.rs`) they took the adjusted Rand index at M = K on
-//! the synthetic corpus from 0.64–0.87 to 0.76–0.99 over six corpus seeds;
-//! the remaining failures split a plateau gesture into its phases.
+//! Hard EM settles in local optima. On gesture data they are of one kind:
+//! one gesture's phases (its rise and its fall) decoded as two consecutive
+//! segments of two classes, while two other gestures share a class. Two
+//! remedies, both judged by the log-likelihood alone:
+//!
+//! - **Split–merge moves** after EM (after Ueda et al. 2000, SMEM; see
+//!   `moves.rs`): a move merges two classes — *pooling* them, or *joining*
+//!   each segment of one with the directly following segment of the other
+//!   (the phase split's cure) — and splits a third into the emptied class
+//!   with 2-means on its segment summaries. Moves are ranked by the
+//!   predicted change of the emission log-likelihood under Gaussians
+//!   refitted to the proposed alignment (SMEM's merge and split criteria,
+//!   for hard assignments); the best `SPLIT_MERGE_CANDIDATES` (3) are run
+//!   through EM in order and the first that raises the log-likelihood is
+//!   kept. Rounds continue while a move is kept, up to
+//!   `split_merge_rounds` (10; stopping at 3 lowered one corpus seed's ARI
+//!   from 0.96 to 0.87).
+//! - **Restarts** from different initialisations (`restarts`, 2), keeping
+//!   the best: a single fit lowered the worst of twelve seeds from 0.925 to
+//!   0.865.
+//!
+//! Before this, merge-the-closest-pair moves that re-seeded the emptied
+//! class from the largest scatter gave ARI 0.76–0.99 over six corpus seeds
+//! (M = K = 8): after the merge the largest-scatter class was the merged
+//! one, which was split again. Remaining imperfection (corpus seed 3): the
+//! preparation of the left-arm raise is decoded as the end of the
+//! preceding gesture or as a minimum-length left beat (ARI 0.925, the
+//! raise's mean duration −21 %); absorbing such pieces into the following
+//! gesture as a move raised the log-likelihood but did not remove it.
 //!
 //! # Libraries
 //! k-means is written here (`kmeans.rs` says why); progress uses indicatif,

@@ -41,11 +41,13 @@ pub struct ClusterConfig {
     /// Whole fits from different initialisations (seeds `seed`, `seed + 1`,
     /// …); the one with the highest log-likelihood is kept. Hard EM settles
     /// in local optima (two gestures merged, another split in its phases);
-    /// restarts are the cheap way out.
+    /// restarts complement the split–merge moves.
     pub restarts: usize,
-    /// Rounds of split–merge moves after EM (Ueda et al. 2000, "SMEM"): the
-    /// closest pair of classes is merged, the largest class split, EM rerun,
-    /// and the move kept if the log-likelihood rises. 0 turns them off.
+    /// Rounds of split–merge moves after EM (after Ueda et al. 2000, "SMEM";
+    /// see the module doc): two classes merged (pooled, or joined as the
+    /// phases of one gesture), a third split, EM rerun, and the move kept if
+    /// the log-likelihood rises. Rounds stop early when no move is kept.
+    /// 0 turns them off.
     pub split_merge_rounds: usize,
     /// Stop when the total log-likelihood improves by less than this fraction
     /// of its magnitude.
