@@ -20,8 +20,19 @@
 //! one pass through a branch. The paper leaves the branch topology open; the
 //! choices made here:
 //!
-//! - **States per branch**: S = 4 by default (a gesture's preparation,
-//!   stroke, hold/retraction with one state to spare); configurable.
+//! - **States per branch**: S = 8 by default; configurable. A branch's
+//!   states are a piecewise-constant approximation of a gesture's whole
+//!   trajectory in joint-angle space (preparation, stroke, hold,
+//!   retraction, each moving phase needing a few states). With too few
+//!   states each state must span a wide stretch of a large gesture, and the
+//!   likelihood then rewards spending two branches on one large gesture
+//!   (its rise and its fall) over separating two similar small gestures:
+//!   with S = 4, EM started from the planted segments of the synthetic
+//!   corpus ended at a *lower* log-likelihood than such a phase split on
+//!   one of six seeds — no search can fix that. With the split–merge moves
+//!   below, S = 4 gave ARI 0.78–0.98 over six corpus seeds, S = 8 gives
+//!   0.93–0.99 over twelve. The cost is linear in S (decoding is
+//!   O(T · M · S · D)).
 //! - **Branch-to-branch transitions** are a single vector π rather than an
 //!   M × M matrix: the clustering only has to segment, the HSMM learns the
 //!   class-to-class statistics afterwards, and the vector lets Viterbi take
@@ -30,8 +41,12 @@
 //!   d = ⌈min_segment_frames / S⌉ frames (a forced chain of d tied frames,
 //!   decoded with sliding emission sums, see `viterbi.rs`), so no decoded
 //!   segment is shorter than S · d ≥ `min_segment_frames` (12 frames, 0.3 s,
-//!   by default: shorter than a gesture stroke, longer than a transition). There is no maximum in decoding; the HSMM's D_max = 5 s
-//!   truncation is the next stage's business.
+//!   asked for by default: shorter than a gesture stroke, longer than a
+//!   transition; with S = 8 it rounds up to 16 frames, 0.4 s, still below
+//!   the shortest planted beat). There is no maximum in decoding; the
+//!   HSMM's D_max = 5 s truncation is the next stage's business. A branch
+//!   may re-enter itself; [`ClusterFit::gestures`] joins such passes into
+//!   one gesture, which is what the HSMM and the duration checks use.
 //! - **Variance floor**: a fraction (1 % by default) of each column's global
 //!   variance, so the floor is scale-free across rad and rad/s columns.
 //!
@@ -54,8 +69,9 @@
 //! results are combined in session order, so a seed gives the same result on
 //! any number of threads), then means, variances, self-transition and
 //! branch-entry probabilities are re-estimated from the alignment. A class
-//! that lost all its segments is re-seeded by splitting the largest class
-//! (by frames) with 2-means on its segment summaries. The loop stops when the
+//! that lost all its segments is re-seeded by splitting the class of largest
+//! scatter (summed squared deviation of its standardised frames) with
+//! 2-means on its segment summaries. The loop stops when the
 //! total log-likelihood improves by less than `relative_tolerance` of its
 //! magnitude (not counted right after a re-seed, nor while a class is
 //! empty) or after `max_iterations` decodings. The result is the decoding
@@ -63,16 +79,35 @@
 //! last decoding if none does, which only happens when re-seeding keeps
 //! failing until the cap).
 //!
-//! Hard EM settles in local optima — typically two gestures merged into one
-//! class while another is split into its phases. Two remedies, both judged
-//! by the log-likelihood alone: split–merge moves after EM (Ueda et al.
-//! 2000: merge the closest pair of classes, re-seed the emptied class by
-//! splitting the largest, rerun EM, keep the move if the log-likelihood
-//! rises; `split_merge_rounds`), and whole restarts from different
-//! initialisations (`restarts`), keeping the best. With the Ward
-//! initialisation (`init.rs`) they took the adjusted Rand index at M = K on
-//! the synthetic corpus from 0.64–0.87 to 0.76–0.99 over six corpus seeds;
-//! the remaining failures split a plateau gesture into its phases.
+//! Hard EM settles in local optima. On gesture data they are of one kind:
+//! one gesture's phases (its rise and its fall) decoded as two consecutive
+//! segments of two classes, while two other gestures share a class. Two
+//! remedies, both judged by the log-likelihood alone:
+//!
+//! - **Split–merge moves** after EM (after Ueda et al. 2000, SMEM; see
+//!   `moves.rs`): a move merges two classes — *pooling* them, or *joining*
+//!   each segment of one with the directly following segment of the other
+//!   (the phase split's cure) — and splits a third into the emptied class
+//!   with 2-means on its segment summaries. Moves are ranked by the
+//!   predicted change of the emission log-likelihood under Gaussians
+//!   refitted to the proposed alignment (SMEM's merge and split criteria,
+//!   for hard assignments); the best `SPLIT_MERGE_CANDIDATES` (3) are run
+//!   through EM in order and the first that raises the log-likelihood is
+//!   kept. Rounds continue while a move is kept, up to
+//!   `split_merge_rounds` (10; stopping at 3 lowered one corpus seed's ARI
+//!   from 0.96 to 0.87).
+//! - **Restarts** from different initialisations (`restarts`, 2), keeping
+//!   the best: a single fit lowered the worst of twelve seeds from 0.925 to
+//!   0.865.
+//!
+//! Before this, merge-the-closest-pair moves that re-seeded the emptied
+//! class from the largest scatter gave ARI 0.76–0.99 over six corpus seeds
+//! (M = K = 8): after the merge the largest-scatter class was the merged
+//! one, which was split again. Remaining imperfection (corpus seed 3): the
+//! preparation of the left-arm raise is decoded as the end of the
+//! preceding gesture or as a minimum-length left beat (ARI 0.925, the
+//! raise's mean duration −21 %); absorbing such pieces into the following
+//! gesture as a move raised the log-likelihood but did not remove it.
 //!
 //! # Libraries
 //! k-means is written here (`kmeans.rs` says why); progress uses indicatif,
@@ -84,6 +119,7 @@ mod error;
 mod init;
 pub(crate) mod kmeans;
 mod model;
+mod moves;
 mod params;
 mod viterbi;
 
@@ -145,14 +181,20 @@ pub struct ClusterFit {
     pub segments: Vec<GestureSegment>,
     /// Total log-likelihood (nats) of the returned decoding.
     pub log_likelihood: f64,
-    /// Total log-likelihood (nats) of every decoding pass of the chosen
-    /// restart, in order.
+    /// Total log-likelihood (nats) of every decoding pass of the EM run that
+    /// ended in the returned decoding (the first EM of the chosen restart, or
+    /// its last accepted split–merge move's), in order.
     pub log_likelihoods: Vec<f64>,
     /// Whether the relative-tolerance criterion stopped the loop (rather than
     /// the iteration cap).
     pub converged: bool,
     /// How many times an empty class was re-seeded.
     pub reseeded_classes: usize,
+    /// Split–merge moves kept (they raised the log-likelihood).
+    pub moves_accepted: usize,
+    /// Decoding passes over all sessions in the whole fit: every restart,
+    /// every EM run of every tried move.
+    pub decoding_passes: usize,
 }
 
 impl ClusterFit {
@@ -234,16 +276,18 @@ fn global_stats(sessions: &[ArrayView2<'_, f32>], dims: usize) -> GlobalStats {
     GlobalStats { mean, variance }
 }
 
-fn progress_bar(enabled: bool, steps: u64) -> ProgressBar {
+/// A spinner with a count of decoded sessions: how many EM runs the
+/// split–merge moves take is not known in advance.
+fn progress_bar(enabled: bool) -> ProgressBar {
     let target = if enabled && std::io::stderr().is_terminal() {
         ProgressDrawTarget::stderr()
     } else {
         ProgressDrawTarget::hidden()
     };
-    let bar = ProgressBar::with_draw_target(Some(steps), target);
-    if let Ok(style) =
-        ProgressStyle::with_template("clustering {bar:30} {pos}/{len} sessions decoded  {msg}")
-    {
+    let bar = ProgressBar::with_draw_target(None, target);
+    if let Ok(style) = ProgressStyle::with_template(
+        "clustering {spinner} {pos} sessions decoded, {elapsed}  {msg}",
+    ) {
         bar.set_style(style);
     }
     bar
@@ -268,11 +312,9 @@ impl ClusterParams {
             .variance
             .mapv(|v| (v * config.variance_floor_ratio).max(MIN_VARIANCE));
         let standardised = init::standardise(sessions, &global);
-        let progress = progress_bar(
-            config.progress,
-            (config.restarts * config.max_iterations * sessions.len()) as u64,
-        );
+        let progress = progress_bar(config.progress);
         let mut best: Option<ClusterFit> = None;
+        let mut decoding_passes = 0;
         for restart in 0..config.restarts {
             let seed = config.seed.wrapping_add(restart as u64);
             let fit = self.fit_once(
@@ -288,6 +330,7 @@ impl ClusterParams {
                 log_likelihood = fit.log_likelihood,
                 "cluster restart"
             );
+            decoding_passes += fit.decoding_passes;
             if best
                 .as_ref()
                 .is_none_or(|b| fit.log_likelihood > b.log_likelihood)
@@ -296,7 +339,11 @@ impl ClusterParams {
             }
         }
         progress.finish();
-        best.ok_or(ClusterError::NoSessions)
+        best.map(|fit| ClusterFit {
+            decoding_passes,
+            ..fit
+        })
+        .ok_or(ClusterError::NoSessions)
     }
 
     /// One fit from the initialisation drawn with `seed`: hard EM, then
@@ -323,19 +370,23 @@ impl ClusterParams {
             progress,
         };
         let mut run = em.refine(initial, &mut rng);
+        let mut decoding_passes = run.log_likelihoods.len();
+        let mut moves_accepted = 0;
         for _ in 0..config.split_merge_rounds {
             let mut improved = false;
-            for (keep, merged) in closest_classes(&run.model, global, SPLIT_MERGE_CANDIDATES) {
-                let mut alignments = run.alignments.clone();
-                for segment in alignments.iter_mut().flat_map(|a| a.segments.iter_mut()) {
-                    if segment.class == merged {
-                        segment.class = keep;
-                    }
-                }
-                // The emptied class is re-seeded by splitting the largest.
+            for alignments in moves::proposals(
+                self,
+                sessions,
+                &run.alignments,
+                standardised,
+                variance_floor,
+                SPLIT_MERGE_CANDIDATES,
+                &mut rng,
+            ) {
                 let candidate = em.refine(alignments, &mut rng);
+                decoding_passes += candidate.log_likelihoods.len();
                 let gain = candidate.log_likelihood - run.log_likelihood;
-                tracing::debug!(keep, merged, gain, "cluster split-merge move");
+                tracing::debug!(gain, "cluster split-merge move");
                 if gain > config.relative_tolerance * run.log_likelihood.abs() {
                     let reseeded = run.reseeded_classes + candidate.reseeded_classes;
                     run = Refined {
@@ -343,6 +394,7 @@ impl ClusterParams {
                         ..candidate
                     };
                     improved = true;
+                    moves_accepted += 1;
                     break;
                 }
             }
@@ -367,46 +419,14 @@ impl ClusterParams {
             log_likelihoods: run.log_likelihoods,
             converged: run.converged,
             reseeded_classes: run.reseeded_classes,
+            moves_accepted,
+            decoding_passes,
         })
     }
 }
 
 /// Merge candidates tried per split–merge round.
 const SPLIT_MERGE_CANDIDATES: usize = 3;
-
-/// The `count` closest pairs of classes `(keep, merged)`: distance between
-/// their state-averaged means, in units of each column's global spread.
-fn closest_classes(
-    model: &ClusterModel,
-    global: &GlobalStats,
-    count: usize,
-) -> Vec<(usize, usize)> {
-    let s = model.states_per_branch();
-    let means = model.means();
-    let centre = |c: usize| -> Vec<f64> {
-        (0..model.dims())
-            .map(|d| (0..s).map(|k| means[[c * s + k, d]]).sum::<f64>() / s as f64)
-            .collect()
-    };
-    let centres: Vec<Vec<f64>> = (0..model.n_classes()).map(centre).collect();
-    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
-    for i in 0..centres.len() {
-        for j in i + 1..centres.len() {
-            let d: f64 = (0..model.dims())
-                .map(|d| {
-                    (centres[i][d] - centres[j][d]).powi(2) / global.variance[d].max(MIN_VARIANCE)
-                })
-                .sum();
-            pairs.push((d, i, j));
-        }
-    }
-    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
-    pairs
-        .into_iter()
-        .take(count)
-        .map(|(_, i, j)| (i, j))
-        .collect()
-}
 
 /// The result of one hard-EM refinement.
 struct Refined {
