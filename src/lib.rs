@@ -38,4 +38,5 @@ pub mod mocap;
 pub mod model;
 pub mod pipeline;
 pub mod prosody;
+pub mod server;
 pub mod train;

@@ -113,6 +113,21 @@ enum Command {
         #[command(subcommand)]
         command: ModelCommand,
     },
+    /// The streaming server (WebSocket protocol v1, see proto/stream-v1.md).
+    Serve {
+        /// A configuration file (see config/default.toml); its [server] table applies.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// A model bundle (default: the configured one, else the built-in model).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// ADDR:PORT to listen on (port 0 picks a free port).
+        #[arg(long)]
+        listen: Option<String>,
+        /// Print the configuration (file, environment and flags merged) as TOML and exit.
+        #[arg(long)]
+        print_config: bool,
+    },
 }
 
 #[derive(Subcommand)]
@@ -296,7 +311,53 @@ fn run(cli: Cli) -> Result<()> {
         Command::Model {
             command: ModelCommand::Inspect { model, json },
         } => model_inspect(&model, json),
+        Command::Serve {
+            config,
+            model,
+            listen,
+            print_config,
+        } => {
+            let mut config = match config {
+                Some(path) => Config::load(&path)?,
+                None => Config::default(),
+            };
+            config.server.apply_env(|k| std::env::var(k).ok())?;
+            if let Some(m) = model {
+                config.server.model = m.display().to_string();
+            }
+            if let Some(l) = listen {
+                config.server.listen = l;
+            }
+            if print_config {
+                print!("{}", config.to_toml());
+                return Ok(());
+            }
+            serve(config.server.check()?)
+        }
     }
+}
+
+fn serve(params: gestus::config::ServerParams) -> Result<()> {
+    let model = match &params.model {
+        Some(path) => Model::load(path)?,
+        None => Model::default_model()?,
+    };
+    let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(params.listen)
+            .await
+            .with_context(|| format!("cannot listen on {}", params.listen))?;
+        let addr = listener.local_addr()?;
+        eprintln!("gestus: listening on {addr} (http://{addr}/)");
+        gestus::server::run(
+            listener,
+            params,
+            std::sync::Arc::new(model),
+            gestus::server::shutdown_signal(),
+        )
+        .await?;
+        Ok(())
+    })
 }
 
 fn model_inspect(path: &std::path::Path, json: bool) -> Result<()> {

@@ -16,6 +16,12 @@
 //!
 //! Allocation: everything is allocated in `new`; `finish` collects the
 //! frames still in the decoder's window.
+//!
+//! Besides the frame, each emitted frame comes with its [`FrameContext`]
+//! (the affect used and estimated for it, the segment's predicted remaining
+//! frames) for callers that report more than frames (the server's `segment`
+//! and `affect` messages); a client's affect may change mid-stream
+//! ([`Pipeline::set_affect`]).
 
 use std::sync::Arc;
 
@@ -62,9 +68,29 @@ pub struct PipelineConfig {
     pub affect: Option<[f32; 3]>,
 }
 
+/// Affect a client supplies: `avd` weighted by `weight` against the
+/// estimate (1 replaces it, 0.5 is the mean of the two).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClientAffect {
+    pub avd: [f32; 3],
+    pub weight: f32,
+}
+
+/// What the pipeline knew about an emitted frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrameContext {
+    /// The [A, V, D] the frame was synthesised with.
+    pub affect: [f32; 3],
+    /// The estimate from speech for the frame.
+    pub estimate: [f32; 3],
+    /// Frames after this one that its segment is predicted to last.
+    pub remaining_frames: f64,
+}
+
 #[derive(Clone, Copy, Default)]
 struct Pending {
-    affect: [f64; 3],
+    affect: [f32; 3],
+    estimate: [f32; 3],
     speech: bool,
 }
 
@@ -79,7 +105,7 @@ pub struct Pipeline {
 /// borrow the next stages while the previous one is running).
 struct Stages {
     affect: AffectEstimator,
-    affect_override: Option<[f32; 3]>,
+    affect_override: Option<ClientAffect>,
     emission: EmissionModel,
     decoder: FixedLagDecoder,
     animator: StreamingAnimator,
@@ -109,7 +135,7 @@ impl Pipeline {
             prosody: ProsodyExtractor::new(prosody),
             stages: Stages {
                 affect: AffectEstimator::new(model.affect.clone())?,
-                affect_override: config.affect,
+                affect_override: config.affect.map(|avd| ClientAffect { avd, weight: 1.0 }),
                 scores: vec![0.0; model.classes()],
                 decoder: FixedLagDecoder::new(&hsmm, config.lag_frames),
                 animator: StreamingAnimator::new(pool),
@@ -127,11 +153,32 @@ impl Pipeline {
         self.prosody.lookahead_frames() + self.stages.decoder.lag_frames()
     }
 
+    /// Seconds of input the audio stage may hold before they reach prosody
+    /// (one resampler chunk).
+    pub fn input_buffering_s(&self) -> f64 {
+        self.audio.buffering_samples() as f64 / self.audio.input_rate_hz() as f64
+    }
+
+    /// Sets (or, with `None`, clears) the client's affect for the frames
+    /// analysed from now on.
+    pub fn set_affect(&mut self, affect: Option<ClientAffect>) {
+        self.stages.affect_override = affect;
+    }
+
     /// Pushes interleaved `f32` PCM; `emit` receives every finished frame.
     pub fn push_f32(
         &mut self,
         pcm: &[f32],
         emit: &mut impl FnMut(&Frame),
+    ) -> Result<(), PipelineError> {
+        self.push_f32_with(pcm, &mut |f, _| emit(f))
+    }
+
+    /// [`Pipeline::push_f32`], each frame with its [`FrameContext`].
+    pub fn push_f32_with(
+        &mut self,
+        pcm: &[f32],
+        emit: &mut impl FnMut(&Frame, &FrameContext),
     ) -> Result<(), PipelineError> {
         let (prosody, stages) = (&mut self.prosody, &mut self.stages);
         self.audio.process_f32(pcm, &mut |s| {
@@ -142,6 +189,14 @@ impl Pipeline {
 
     /// Ends the stream: every remaining frame leaves.
     pub fn finish(&mut self, emit: &mut impl FnMut(&Frame)) -> Result<(), PipelineError> {
+        self.finish_with(&mut |f, _| emit(f))
+    }
+
+    /// [`Pipeline::finish`], each frame with its [`FrameContext`].
+    pub fn finish_with(
+        &mut self,
+        emit: &mut impl FnMut(&Frame, &FrameContext),
+    ) -> Result<(), PipelineError> {
         let (prosody, stages) = (&mut self.prosody, &mut self.stages);
         self.audio
             .finish(&mut |s| prosody.process(s, &mut |f| stages.on_prosody(f, emit)))?;
@@ -156,7 +211,7 @@ impl Stages {
         self.error.take().map_or(Ok(()), Err)
     }
 
-    fn on_prosody(&mut self, f: &ProsodyFrame, emit: &mut impl FnMut(&Frame)) {
+    fn on_prosody(&mut self, f: &ProsodyFrame, emit: &mut impl FnMut(&Frame, &FrameContext)) {
         if self.error.is_some() {
             return;
         }
@@ -168,10 +223,16 @@ impl Stages {
     fn step(
         &mut self,
         f: &ProsodyFrame,
-        emit: &mut impl FnMut(&Frame),
+        emit: &mut impl FnMut(&Frame, &FrameContext),
     ) -> Result<(), PipelineError> {
         let estimate = self.affect.process(f)?;
-        let affect = self.affect_override.unwrap_or(estimate);
+        let affect = match self.affect_override {
+            None => estimate,
+            Some(ClientAffect { avd, weight }) if weight >= 1.0 => avd,
+            Some(ClientAffect { avd, weight }) => {
+                [0, 1, 2].map(|i| weight * avd[i] + (1.0 - weight) * estimate[i])
+            }
+        };
         self.since_voiced = if f.is_voiced() {
             0
         } else {
@@ -180,7 +241,8 @@ impl Stages {
         let k = f.index as usize;
         let n = self.pending.len();
         self.pending[k % n] = Pending {
-            affect: affect.map(f64::from),
+            affect,
+            estimate,
             speech: self.since_voiced <= SPEECH_HANGOVER_FRAMES,
         };
         self.emission
@@ -196,23 +258,30 @@ impl Stages {
         &mut self,
         c: Committed,
         remaining_frames: f64,
-        emit: &mut impl FnMut(&Frame),
+        emit: &mut impl FnMut(&Frame, &FrameContext),
     ) -> Result<(), PipelineError> {
         let p = self.pending[c.frame % self.pending.len()];
         let pose = self.animator.push(&AnimatorInput {
             class: c.class,
             remaining_frames,
             speech_active: p.speech,
-            affect: p.affect,
+            affect: p.affect.map(f64::from),
         })?;
         self.frame.fill(c.frame as u64, c.class, pose);
-        emit(&self.frame);
+        emit(
+            &self.frame,
+            &FrameContext {
+                affect: p.affect,
+                estimate: p.estimate,
+                remaining_frames,
+            },
+        );
         Ok(())
     }
 
     /// The frames still in the decoder's window, along its final path; each
     /// knows its exact remaining duration now.
-    fn flush(&mut self, emit: &mut impl FnMut(&Frame)) -> Result<(), PipelineError> {
+    fn flush(&mut self, emit: &mut impl FnMut(&Frame, &FrameContext)) -> Result<(), PipelineError> {
         let mut rest = Vec::new();
         self.decoder.finish(|c| rest.push(c));
         for (i, c) in rest.iter().enumerate() {

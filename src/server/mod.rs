@@ -1,0 +1,263 @@
+//! The server: WebSocket streaming of speech in and arm-gesture frames out
+//! (axum + tokio), the shell around the synchronous [`Pipeline`]
+//! (`crate::pipeline`). Delay: the pipeline's plus, for `realtime` streams,
+//! pacing to `latency_ms` after audio time (`proto/stream-v1.md`).
+//!
+//! | route | module |
+//! |---|---|
+//! | `GET /` | [`web`] (the page) |
+//! | `WS /v1/stream` | [`stream`]: a client streams PCM, gets its session's messages |
+//! | `WS /v1/sessions/{id}/frames` | [`subscribe`]: any number of subscribers per session |
+//! | `GET /v1/sessions` | the live sessions ([`Sessions::list`]) |
+//! | `GET /healthz`, `GET /metrics` | liveness; Prometheus text ([`metrics`]) |
+//!
+//! The async side only moves bytes: each stream's pipeline runs on its own
+//! thread ([`session`] says why a thread and not a pool). Every `/v1` route
+//! checks the bearer token (`Authorization: Bearer …`, or `?token=…` for
+//! browsers, whose WebSocket API cannot set headers) and the browser's
+//! `Origin` (the server's own, or one in `allowed_origins`) before any
+//! WebSocket opens; refusals are HTTP 401/403 with an `error` body.
+//!
+//! Shutdown: when `shutdown` resolves the server stops accepting, every
+//! stream flushes its tail and gets `end` (close code 1001), and [`run`]
+//! returns once no session is left or `shutdown_deadline` has passed.
+//!
+//! [`Pipeline`]: crate::pipeline::Pipeline
+
+pub mod metrics;
+pub mod protocol;
+pub mod session;
+pub mod stream;
+pub mod subscribe;
+pub mod web;
+
+use std::future::Future;
+use std::sync::Arc;
+
+use axum::extract::ws::WebSocketUpgrade;
+use axum::extract::{Path, Request, State};
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+
+pub use metrics::Metrics;
+pub use protocol::{ErrorCode, Failure};
+pub use session::{LocalSession, SessionInfo, Sessions};
+
+use crate::config::ServerParams;
+use crate::model::Model;
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ServerError {
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// A server before it runs: its sessions can already be opened in-process
+/// ([`Sessions::open_local`], e.g. for the microphone).
+pub struct Server {
+    sessions: Arc<Sessions>,
+}
+
+#[derive(Clone)]
+struct App {
+    sessions: Arc<Sessions>,
+    shutdown: watch::Receiver<bool>,
+}
+
+impl Server {
+    pub fn new(params: ServerParams, model: Arc<Model>) -> Self {
+        Server {
+            sessions: Arc::new(Sessions::new(model, Arc::new(params), Metrics::new())),
+        }
+    }
+
+    /// The server's sessions.
+    pub fn sessions(&self) -> &Arc<Sessions> {
+        &self.sessions
+    }
+
+    /// Serves `listener` until `shutdown` resolves, then drains (module doc).
+    pub async fn run(
+        self,
+        listener: TcpListener,
+        shutdown: impl Future<Output = ()> + Send + 'static,
+    ) -> Result<(), ServerError> {
+        let (stop_tx, stop_rx) = watch::channel(false);
+        let app = App {
+            sessions: self.sessions.clone(),
+            shutdown: stop_rx,
+        };
+        let deadline = self.sessions.params().shutdown_deadline;
+        let signal = async move {
+            shutdown.await;
+            tracing::info!("shutting down: draining sessions");
+            let _ = stop_tx.send(true);
+        };
+        // Returns once plain HTTP requests are done; upgraded WebSockets are
+        // the sessions', waited for below.
+        let result = axum::serve(listener, router(app))
+            .with_graceful_shutdown(signal)
+            .await;
+        let sessions = self.sessions;
+        if tokio::time::timeout(deadline, sessions.wait_empty())
+            .await
+            .is_err()
+        {
+            tracing::warn!(
+                "{} sessions still live after the {deadline:?} shutdown deadline",
+                sessions.len()
+            );
+        }
+        result.map_err(ServerError::Io)
+    }
+}
+
+/// Runs a server on `listener` until `shutdown` resolves (see [`Server`]).
+pub async fn run(
+    listener: TcpListener,
+    params: ServerParams,
+    model: Arc<Model>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServerError> {
+    Server::new(params, model).run(listener, shutdown).await
+}
+
+/// Resolves on SIGINT (Ctrl-C) or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {}
+        _ = term => {}
+    }
+}
+
+fn router(app: App) -> Router {
+    let v1 = Router::new()
+        .route("/v1/stream", get(stream_route))
+        .route("/v1/sessions", get(list_route))
+        .route("/v1/sessions/{id}/frames", get(subscribe_route))
+        .route_layer(middleware::from_fn_with_state(app.clone(), guard));
+    Router::new()
+        .merge(v1)
+        .route("/healthz", get(|| async { "ok\n" }))
+        .route("/metrics", get(metrics_route))
+        .merge(web::router())
+        .with_state(app)
+}
+
+fn refuse(status: StatusCode, f: Failure) -> Response {
+    (
+        status,
+        [(header::CONTENT_TYPE, "application/json")],
+        f.to_json(),
+    )
+        .into_response()
+}
+
+/// Token, Origin and draining checks of every `/v1` request.
+async fn guard(State(app): State<App>, request: Request, next: Next) -> Response {
+    let params = app.sessions.params();
+    if let Some(token) = &params.token {
+        let headers = request.headers();
+        let bearer = headers
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "));
+        let query = request
+            .uri()
+            .query()
+            .and_then(|q| q.split('&').find_map(|kv| kv.strip_prefix("token=")));
+        let given = bearer.or(query).unwrap_or("");
+        if !same_secret(given.as_bytes(), token.as_bytes()) {
+            app.sessions.metrics().error(ErrorCode::Unauthorized);
+            let problem = if given.is_empty() { "missing" } else { "wrong" };
+            return refuse(
+                StatusCode::UNAUTHORIZED,
+                Failure::new(ErrorCode::Unauthorized, format!("{problem} bearer token")),
+            );
+        }
+    }
+    if let Some(origin) = forbidden_origin(request.headers(), &params.allowed_origins) {
+        app.sessions.metrics().error(ErrorCode::ForbiddenOrigin);
+        return refuse(
+            StatusCode::FORBIDDEN,
+            Failure::new(
+                ErrorCode::ForbiddenOrigin,
+                format!("origin {origin:?} is not allowed"),
+            ),
+        );
+    }
+    if *app.shutdown.borrow() {
+        return refuse(
+            StatusCode::SERVICE_UNAVAILABLE,
+            Failure::new(ErrorCode::ShuttingDown, "the server is shutting down"),
+        );
+    }
+    next.run(request).await
+}
+
+/// Compares in time independent of where the inputs differ.
+fn same_secret(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// The request's Origin, if a browser sent one that is neither the
+/// server's own (same host as the `Host` header) nor allowed.
+fn forbidden_origin(headers: &HeaderMap, allowed: &[String]) -> Option<String> {
+    let origin = headers.get(header::ORIGIN)?.to_str().unwrap_or("?");
+    let host = headers.get(header::HOST).and_then(|h| h.to_str().ok());
+    let origin_host = origin.split_once("://").map(|(_, h)| h);
+    let own = host.is_some() && origin_host == host;
+    let listed = allowed.iter().any(|a| a == "*" || a == origin);
+    (!own && !listed).then(|| origin.to_string())
+}
+
+async fn stream_route(State(app): State<App>, ws: WebSocketUpgrade) -> Response {
+    let limit = app.sessions.params().max_message_bytes;
+    ws.max_message_size(limit)
+        .max_frame_size(limit)
+        .on_upgrade(move |socket| stream::serve(socket, app.sessions, app.shutdown))
+}
+
+async fn subscribe_route(
+    State(app): State<App>,
+    Path(id): Path<String>,
+    ws: WebSocketUpgrade,
+) -> Response {
+    // Subscribers send nothing but control frames.
+    ws.max_message_size(4096)
+        .on_upgrade(move |socket| subscribe::serve(socket, app.sessions, id))
+}
+
+async fn list_route(State(app): State<App>) -> Json<serde_json::Value> {
+    Json(serde_json::json!({ "type": "sessions", "sessions": app.sessions.list() }))
+}
+
+async fn metrics_route(State(app): State<App>) -> impl IntoResponse {
+    (
+        [(
+            header::CONTENT_TYPE,
+            "application/openmetrics-text; version=1.0.0; charset=utf-8",
+        )],
+        app.sessions.metrics().render(),
+    )
+}

@@ -1,0 +1,336 @@
+//! The server over real sockets on port 0: a WAV streamed in random chunk
+//! sizes gives the same frames as `gestus synth`; subscribers get the same
+//! messages; a stalled subscriber loses messages and is told, slowing
+//! nothing; `realtime` pacing (measured and printed, not asserted); the
+//! in-process local session; the HTTP routes; shutdown draining.
+
+mod common;
+#[path = "common/server.rs"]
+mod server_common;
+
+use common::Rng;
+use gestus::clock::frames_in;
+use gestus::config::ServerParams;
+use gestus::corpus::speech::{synthesise, Voice};
+use gestus::server::Server;
+use serde_json::{json, Value};
+use server_common::*;
+
+fn params() -> ServerParams {
+    ServerParams {
+        subscriber_queue: 8192,
+        ..ServerParams::default()
+    }
+}
+
+fn speech(seconds: f64, seed: u64) -> Vec<f32> {
+    synthesise(seconds, &Voice::default(), &[], seed).samples
+}
+
+/// The frames `gestus synth --frames` writes for `samples` (a 16 kHz WAV).
+fn synth_frames(samples: &[f32], lag_ms: u64) -> Vec<String> {
+    let dir = tempfile::tempdir().unwrap();
+    let wav = dir.path().join("in.wav");
+    gestus::audio::wav::write_mono_i16(&wav, 16_000, samples).unwrap();
+    let frames = dir.path().join("frames.jsonl");
+    let (code, _, err) = common::gestus(&[
+        "synth",
+        wav.to_str().unwrap(),
+        "--out",
+        dir.path().join("out.bvh").to_str().unwrap(),
+        "--frames",
+        frames.to_str().unwrap(),
+        "--lag-ms",
+        &lag_ms.to_string(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    std::fs::read_to_string(frames)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect()
+}
+
+/// Sends `bytes` in random chunk sizes (whole samples), then `stop`.
+async fn send_in_random_chunks(ws: &mut Ws, bytes: &[u8], seed: u64) {
+    let mut rng = Rng::new(seed);
+    let mut rest = bytes;
+    while !rest.is_empty() {
+        let n = (2 * (1 + (rng.uniform() * 3000.0) as usize)).min(rest.len());
+        send_pcm(ws, rest[..n].to_vec()).await;
+        rest = &rest[n..];
+    }
+    send_json(ws, json!({"type":"stop"})).await;
+}
+
+fn frames_of(texts: &[String]) -> Vec<String> {
+    texts
+        .iter()
+        .filter(|t| t.starts_with(r#"{"type":"frame""#))
+        .cloned()
+        .collect()
+}
+
+fn assert_contiguous(frames: &[String]) {
+    for (k, f) in frames.iter().enumerate() {
+        let v: Value = serde_json::from_str(f).unwrap();
+        assert_eq!(v["seq"].as_u64(), Some(k as u64), "frame {k}");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_wav_streamed_in_random_chunks_gives_the_synth_frames_to_client_and_subscriber() {
+    let samples = speech(8.0, 3);
+    let expected = synth_frames(&samples, 500);
+    assert_eq!(expected.len() as u64, frames_in(8.0));
+    let server = TestServer::start(params()).await;
+    let mut ws = server.connect("/v1/stream").await;
+    let session = start(&mut ws, start_s16(16_000, "asap", 500)).await;
+    assert_eq!(session["fps"], 40);
+    assert_eq!(session["lag_ms"], 500);
+    let id = session["id"].as_str().unwrap().to_string();
+    let mut sub = server.connect(&format!("/v1/sessions/{id}/frames")).await;
+    assert_eq!(next(&mut sub).await, Seen::Json(session.clone()));
+
+    send_in_random_chunks(&mut ws, &s16le(&samples), 7).await;
+    let (texts, close) = drain(&mut ws).await;
+    assert_eq!(close, 1000);
+    let end: Value = serde_json::from_str(texts.last().unwrap()).unwrap();
+    assert_eq!(end, json!({"type":"end","frames": expected.len()}));
+    let frames = frames_of(&texts);
+    assert_contiguous(&frames);
+    assert_eq!(frames, expected, "the server's frames are synth's");
+    for kind in ["segment", "affect"] {
+        assert!(texts.iter().any(|t| t.contains(&format!(r#""type":"{kind}""#))), "{kind}");
+    }
+    let (sub_texts, sub_close) = drain(&mut sub).await;
+    assert_eq!(sub_close, 1000);
+    assert_eq!(sub_texts, texts, "the subscriber gets every message the client got");
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stalled_subscriber_loses_messages_and_is_told_and_slows_nothing() {
+    let samples = speech(120.0, 5);
+    let server = TestServer::start(ServerParams {
+        subscriber_queue: 1024,
+        ..params()
+    })
+    .await;
+    let mut ws = server.connect("/v1/stream").await;
+    let session = start(&mut ws, start_s16(16_000, "asap", 250)).await;
+    let path = format!("/v1/sessions/{}/frames", session["id"].as_str().unwrap());
+    // A subscriber that never reads, with a tiny receive buffer so the
+    // server's writes to it back up at once.
+    let socket = tokio::net::TcpSocket::new_v4().unwrap();
+    socket.set_recv_buffer_size(1024).unwrap();
+    let stream = socket.connect(server.addr).await.unwrap();
+    let (mut stalled, _) = tokio_tungstenite::client_async(
+        server.url(&path),
+        tokio_tungstenite::MaybeTlsStream::Plain(stream),
+    )
+        .await
+        .unwrap();
+    let mut healthy = server.connect(&path).await;
+    assert_eq!(next(&mut healthy).await, Seen::Json(session.clone()));
+    let reader = tokio::spawn(async move { drain(&mut healthy).await });
+
+    let bytes = s16le(&samples);
+    for chunk in bytes.chunks(3200) {
+        send_pcm(&mut ws, chunk.to_vec()).await;
+    }
+    send_json(&mut ws, json!({"type":"stop"})).await;
+    let (texts, close) = drain(&mut ws).await;
+    assert_eq!(close, 1000);
+    let frames = frames_of(&texts);
+    assert_eq!(frames.len() as u64, frames_in(120.0));
+    assert_contiguous(&frames);
+    let (healthy_texts, _) = reader.await.unwrap();
+    assert_eq!(healthy_texts, texts, "the reading subscriber lost nothing");
+
+    let (stalled_texts, stalled_close) = drain(&mut stalled).await;
+    assert_eq!(stalled_close, 1000);
+    let dropped: u64 = stalled_texts
+        .iter()
+        .filter_map(|t| {
+            let v: Value = serde_json::from_str(t).unwrap();
+            (v["type"] == "dropped").then(|| v["messages"].as_u64().unwrap())
+        })
+        .sum();
+    let received = stalled_texts
+        .iter()
+        .filter(|t| !t.starts_with(r#"{"type":"dropped""#) && !t.starts_with(r#"{"type":"session""#))
+        .count() as u64;
+    println!(
+        "stalled subscriber: {received} messages received, {dropped} dropped, of {}",
+        texts.len()
+    );
+    assert!(dropped > 0, "the stalled subscriber was told it lost messages");
+    assert_eq!(received + dropped, texts.len() as u64);
+    server.shutdown().await;
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn realtime_pacing_is_measured() {
+    let seconds = 4.0;
+    let samples = speech(seconds, 9);
+    let server = TestServer::start(params()).await;
+    let mut ws = server.connect("/v1/stream").await;
+    let session = start(&mut ws, start_s16(16_000, "realtime", 250)).await;
+    let latency_s = session["latency_ms"].as_f64().unwrap() / 1000.0;
+    let (mut sink, mut stream) = futures_util::StreamExt::split(ws);
+    let t0 = tokio::time::Instant::now();
+    let bytes = s16le(&samples);
+    let sender = tokio::spawn(async move {
+        use futures_util::SinkExt;
+        let mut tick = tokio::time::interval(std::time::Duration::from_millis(20));
+        for chunk in bytes.chunks(640) {
+            tick.tick().await;
+            sink.send(tokio_tungstenite::tungstenite::Message::Binary(chunk.to_vec().into()))
+                .await
+                .unwrap();
+        }
+        sink.send(tokio_tungstenite::tungstenite::Message::Text(
+            json!({"type":"stop"}).to_string().into(),
+        ))
+        .await
+        .unwrap();
+        sink
+    });
+    let mut arrivals = Vec::new();
+    while let Some(Ok(m)) = futures_util::StreamExt::next(&mut stream).await {
+        if let tokio_tungstenite::tungstenite::Message::Text(t) = m {
+            let v = validated(&t);
+            if v["type"] == "frame" {
+                arrivals.push((v["seq"].as_u64().unwrap(), t0.elapsed().as_secs_f64()));
+            }
+        }
+    }
+    drop(sender.await.unwrap());
+    assert_eq!(arrivals.len() as u64, frames_in(seconds));
+    let mut intervals: Vec<f64> = arrivals.windows(2).map(|w| w[1].1 - w[0].1).collect();
+    intervals.sort_by(f64::total_cmp);
+    // Lateness against the due time T0 + t_k + latency (the tail after
+    // `stop` leaves at once, so only frames before the last second count).
+    let mut lateness: Vec<f64> = arrivals
+        .iter()
+        .filter(|(k, _)| gestus::clock::frame_centre_s(*k) < seconds - 1.0)
+        .map(|&(k, at)| at - (gestus::clock::frame_centre_s(k) + latency_s))
+        .collect();
+    lateness.sort_by(f64::total_cmp);
+    println!(
+        "realtime pacing over {} frames: median interval {:.2} ms, p99 interval {:.2} ms, \
+         lateness median {:.2} ms, p99 {:.2} ms (latency_ms {})",
+        arrivals.len(),
+        1e3 * percentile(&intervals, 0.5),
+        1e3 * percentile(&intervals, 0.99),
+        1e3 * percentile(&lateness, 0.5),
+        1e3 * percentile(&lateness, 0.99),
+        session["latency_ms"]
+    );
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_local_session_fed_from_a_thread_reaches_subscribers() {
+    let samples = speech(5.0, 11);
+    // The local session's frames are the pipeline's with the server's
+    // default lag: compare with synth at that lag, on the same 16-bit audio.
+    let quantised: Vec<f32> = samples
+        .iter()
+        .map(|&s| ((s.clamp(-1.0, 1.0) * 32767.0).round() as i16) as f32 / 32768.0)
+        .collect();
+    let expected = synth_frames(&samples, ServerParams::default().lag_ms);
+    let server = Server::new(params(), model());
+    let mut mic = server.sessions().open_local("mic", 16_000, 1).unwrap();
+    assert!(server.sessions().open_local("mic", 16_000, 1).is_err(), "names are unique");
+    let server = TestServer::start_with(server).await;
+    let (status, body) = server.get("/v1/sessions", "").await;
+    assert_eq!(status, 200);
+    let list = validated(&body);
+    assert_eq!(list["sessions"][0]["id"], "mic");
+    assert_eq!(list["sessions"][0]["source"], "local");
+
+    let mut sub = server.connect("/v1/sessions/mic/frames").await;
+    let Seen::Json(session) = next(&mut sub).await else {
+        panic!("no session message")
+    };
+    assert_eq!(session["id"], "mic");
+    let feeder = std::thread::spawn(move || {
+        for chunk in quantised.chunks(441) {
+            mic.push_f32(chunk).unwrap();
+        }
+        mic.finish().unwrap();
+    });
+    let (texts, close) = drain(&mut sub).await;
+    feeder.join().unwrap();
+    assert_eq!(close, 1000);
+    assert_eq!(frames_of(&texts), expected);
+    assert!(server.sessions.is_empty());
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn health_metrics_and_the_session_list() {
+    let server = TestServer::start(params()).await;
+    assert_eq!(server.get("/healthz", "").await, (200, "ok\n".to_string()));
+    let (status, page) = server.get("/", "").await;
+    assert_eq!(status, 200);
+    assert!(page.contains("/v1/stream"));
+    let mut ws = server.connect("/v1/stream").await;
+    let session = start(&mut ws, start_s16(16_000, "asap", 250)).await;
+    let (_, body) = server.get("/v1/sessions", "").await;
+    let list = validated(&body);
+    assert_eq!(list["sessions"][0]["id"], session["id"]);
+    assert_eq!(list["sessions"][0]["source"], "stream");
+    send_pcm(&mut ws, s16le(&speech(2.0, 1))).await;
+    send_json(&mut ws, json!({"type":"stop"})).await;
+    drain(&mut ws).await;
+    let (status, metrics) = server.get("/metrics", "").await;
+    assert_eq!(status, 200);
+    for name in [
+        "gestus_sessions ",
+        "gestus_sessions_opened_total 1",
+        "gestus_frames_out_total 80",
+        "gestus_messages_dropped_total 0",
+        "gestus_pipeline_chunk_seconds_bucket",
+        "gestus_frame_queue_seconds_bucket",
+        "gestus_frame_send_seconds_bucket",
+        "gestus_frame_lateness_seconds_bucket",
+        "gestus_realtime_factor",
+    ] {
+        assert!(metrics.contains(name), "{name} in\n{metrics}");
+    }
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_drains_every_session_with_end() {
+    let server = TestServer::start(params()).await;
+    let mut clients = Vec::new();
+    for _ in 0..3 {
+        let mut ws = server.connect("/v1/stream").await;
+        start(&mut ws, start_s16(16_000, "realtime", 250)).await;
+        // One message of 1 s (the burst a realtime stream may send at once):
+        // once its first frame is out, the server has it all.
+        send_pcm(&mut ws, s16le(&speech(1.0, 2))).await;
+        let first = next_text(&mut ws).await.unwrap();
+        assert!(first.starts_with(r#"{"type":"segment""#), "{first}");
+        clients.push(ws);
+    }
+    let started = std::time::Instant::now();
+    server.shutdown().await;
+    let waited = started.elapsed();
+    for mut ws in clients {
+        let (texts, close) = drain(&mut ws).await;
+        assert_eq!(close, 1001, "going away after {texts:?}");
+        let end: Value = serde_json::from_str(texts.last().unwrap()).unwrap();
+        assert_eq!(end, json!({"type":"end","frames": 40}));
+        assert_eq!(frames_of(&texts).len(), 40);
+    }
+    println!("shutdown with 3 live sessions took {waited:?}");
+}
