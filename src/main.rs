@@ -113,6 +113,11 @@ enum Command {
         #[command(subcommand)]
         command: ModelCommand,
     },
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        command: BenchCommand,
+    },
     /// The streaming server (WebSocket protocol v1, see proto/stream-v1.md).
     Serve {
         /// A configuration file (see config/default.toml); its [server] table applies.
@@ -127,6 +132,24 @@ enum Command {
         /// Print the configuration (file, environment and flags merged) as TOML and exit.
         #[arg(long)]
         print_config: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// N concurrent realtime sessions with a subscriber each against a
+    /// `gestus serve` child process: lateness, CPU and memory per session.
+    Load {
+        /// Session counts to try in order (stops once frames are being lost).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "25,50,100,150,200,300,400,500"
+        )]
+        sessions: Vec<usize>,
+        /// Seconds of streaming per step.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
     },
 }
 
@@ -311,6 +334,16 @@ fn run(cli: Cli) -> Result<()> {
         Command::Model {
             command: ModelCommand::Inspect { model, json },
         } => model_inspect(&model, json),
+        Command::Bench {
+            command: BenchCommand::Load { sessions, seconds },
+        } => {
+            if sessions.is_empty() || sessions.contains(&0) || seconds.is_nan() || seconds < 2.0 {
+                anyhow::bail!("bench load: --sessions takes counts ≥ 1, --seconds at least 2");
+            }
+            let exe = std::env::current_exe().context("cannot find the gestus executable")?;
+            gestus::server::bench::run_load(&exe, &sessions, seconds)?;
+            Ok(())
+        }
         Command::Serve {
             config,
             model,

@@ -352,3 +352,65 @@ async fn shutdown_drains_every_session_with_end() {
     }
     println!("shutdown with 3 live sessions took {waited:?}");
 }
+
+#[test]
+fn print_config_merges_file_environment_and_flags() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("gestus.toml");
+    std::fs::write(&file, "[server]\nlag_ms = 750\nmax_sessions = 9\n").unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gestus"))
+        .args(["serve", "--config", file.to_str().unwrap()])
+        .args(["--listen", "0.0.0.0:9999", "--print-config"])
+        .env("GESTUS_MAX_SESSIONS", "12")
+        .env("GESTUS_TOKEN", "abc")
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let printed = gestus::config::Config::parse(&String::from_utf8(out.stdout).unwrap()).unwrap();
+    assert_eq!(printed.server.lag_ms, 750, "from the file");
+    assert_eq!(
+        printed.server.max_sessions, 12,
+        "the environment over the file"
+    );
+    assert_eq!(printed.server.token, "abc");
+    assert_eq!(printed.server.listen, "0.0.0.0:9999", "the flag over all");
+    let (code, _, err) = common::gestus(&["serve", "--listen", "nowhere", "--print-config"]);
+    assert_eq!(code, 0, "printing does not check: {err}");
+    let (code, _, err) = common::gestus(&["serve", "--listen", "nowhere"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("listen") && err.lines().count() == 1, "{err}");
+}
+
+#[test]
+fn gestus_serve_on_port_0_logs_its_address_and_stops_on_sigterm() {
+    use std::io::{BufRead, Read, Write};
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_gestus"))
+        .args(["serve", "--listen", "127.0.0.1:0"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
+    let line = lines.next().unwrap().unwrap();
+    let addr = line
+        .strip_prefix("gestus: listening on ")
+        .and_then(|r| r.split_whitespace().next())
+        .unwrap_or_else(|| panic!("{line}"))
+        .to_string();
+    let mut s = std::net::TcpStream::connect(&addr).unwrap();
+    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        .unwrap();
+    let mut reply = String::new();
+    s.read_to_string(&mut reply).unwrap();
+    assert!(
+        reply.starts_with("HTTP/1.1 200") && reply.ends_with("ok\n"),
+        "{reply}"
+    );
+    let pid = child.id().to_string();
+    let kill = std::process::Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+}

@@ -24,6 +24,7 @@
 //!
 //! [`Pipeline`]: crate::pipeline::Pipeline
 
+pub mod bench;
 pub mod metrics;
 pub mod protocol;
 pub mod session;

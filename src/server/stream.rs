@@ -18,6 +18,7 @@ use std::time::Duration;
 
 use axum::body::Bytes;
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket};
+use futures_util::SinkExt;
 use tokio::sync::{mpsc, watch};
 use tokio::time::{sleep_until, timeout, Instant};
 
@@ -50,6 +51,8 @@ enum Output {
 
 /// How long a closing connection waits for the client's close frame.
 const CLOSE_WAIT: Duration = Duration::from_secs(2);
+/// How long a connection whose input broke stays open after its close frame.
+const LINGER: Duration = Duration::from_millis(250);
 
 /// Sends `error`, then closes with the code's close code.
 pub(crate) async fn fail(socket: &mut WebSocket, sessions: &Sessions, f: &Failure) {
@@ -71,9 +74,13 @@ pub(crate) async fn close(socket: &mut WebSocket, code: u16) {
         return;
     }
     let _ = timeout(CLOSE_WAIT, async {
-        while let Some(Ok(m)) = socket.recv().await {
-            if matches!(m, Message::Close(_)) {
-                break;
+        loop {
+            match socket.recv().await {
+                Some(Ok(Message::Close(_))) => break,
+                Some(Ok(_)) => {}
+                // The input is unreadable (e.g. past an oversized message):
+                // give the client a moment to read ours before the reset.
+                Some(Err(_)) | None => break tokio::time::sleep(LINGER).await,
             }
         }
     })
@@ -296,6 +303,7 @@ async fn run(
                     let h = Held { due, is_frame: m.is_frame, text: m.text.into() };
                     if held.is_empty() && due <= Instant::now() {
                         send(socket, &entry, &metrics, h, pace).await?;
+                        socket.flush().await.map_err(|_| None)?;
                     } else {
                         held.push_back(h);
                     }
@@ -307,6 +315,7 @@ async fn run(
                         tokio::time::sleep_until(h.due).await;
                         send(socket, &entry, &metrics, h, pace).await?;
                     }
+                    socket.flush().await.map_err(|_| None)?;
                     close(socket, if draining { 1001 } else { 1000 }).await;
                     return Ok(());
                 }
@@ -318,6 +327,7 @@ async fn run(
                         send(socket, &entry, &metrics, h, pace).await?;
                     }
                 }
+                socket.flush().await.map_err(|_| None)?;
             }
             msg = socket.recv(), if !stopped && in_tx.capacity() > 0 => {
                 last_heard = Instant::now();
@@ -370,7 +380,8 @@ async fn run(
     }
 }
 
-/// Writes one message to the client and the subscribers.
+/// Queues one message for the client (the caller flushes: messages due
+/// together leave in one write) and sends it to the subscribers.
 async fn send(
     socket: &mut WebSocket,
     entry: &super::session::Entry,

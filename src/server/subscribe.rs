@@ -10,10 +10,12 @@
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
-use axum::extract::ws::{Message, WebSocket};
-use tokio::sync::broadcast::error::RecvError;
+use axum::extract::ws::{Message, Utf8Bytes, WebSocket};
+use futures_util::SinkExt;
+use tokio::sync::broadcast::error::{RecvError, TryRecvError};
 use tokio::time::Instant;
 
+use super::metrics::Metrics;
 use super::protocol::{to_json, DroppedMessage, ErrorCode, Failure};
 use super::session::Sessions;
 use super::stream::{close, fail};
@@ -39,17 +41,28 @@ pub(crate) async fn serve(mut socket: WebSocket, sessions: Arc<Sessions>, id: St
         outcome = tokio::select! {
             m = rx.recv() => match m {
                 Ok(text) => {
-                    let is_frame = text.as_str().starts_with(r#"{"type":"frame""#);
-                    let r = socket.send(Message::Text(text)).await;
-                    if is_frame && r.is_ok() {
-                        metrics.frames_out.inc();
+                    // Everything already queued leaves in one write.
+                    let mut next = Ok(text);
+                    let mut r = Ok(());
+                    while r.is_ok() {
+                        let message = match next {
+                            Ok(text) => {
+                                if text.as_str().starts_with(r#"{"type":"frame""#) {
+                                    metrics.frames_out.inc();
+                                }
+                                text
+                            }
+                            Err(TryRecvError::Lagged(n)) => dropped(&metrics, n),
+                            Err(_) => break,
+                        };
+                        r = socket.feed(Message::Text(message)).await;
+                        next = rx.try_recv();
                     }
-                    r.map(|_| None)
+                    r.and(socket.flush().await).map(|_| None)
                 }
                 Err(RecvError::Lagged(n)) => {
-                    metrics.messages_dropped.inc_by(n);
-                    let notice = to_json(&DroppedMessage { r#type: "dropped", messages: n });
-                    socket.send(Message::Text(notice.into())).await.map(|_| None)
+                    let notice = dropped(&metrics, n);
+                    socket.send(Message::Text(notice)).await.map(|_| None)
                 }
                 Err(RecvError::Closed) => Ok(Some(1000)),
             },
@@ -78,4 +91,14 @@ pub(crate) async fn serve(mut socket: WebSocket, sessions: Arc<Sessions>, id: St
     if let Some(e) = subscribers.upgrade() {
         e.subscribers.fetch_sub(1, Ordering::Relaxed);
     }
+}
+
+/// Counts `n` lost messages and words the notice.
+fn dropped(metrics: &Metrics, n: u64) -> Utf8Bytes {
+    metrics.messages_dropped.inc_by(n);
+    to_json(&DroppedMessage {
+        r#type: "dropped",
+        messages: n,
+    })
+    .into()
 }

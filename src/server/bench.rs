@@ -1,0 +1,360 @@
+//! `gestus bench load`: N concurrent `realtime` sessions, each with one
+//! subscriber, over real loopback sockets against a `gestus serve` child
+//! process; for each N, frame lateness (arrival after `T0 + t_k +
+//! latency_ms`, at the streaming client and at the subscriber), the
+//! server's CPU and resident memory per session (from
+//! `/proc/PID/stat` and `/proc/PID/status`) and the load generator's own
+//! CPU. Not a stage (no delay).
+//!
+//! The clients send 20 ms of 16 kHz s16le speech every 20 ms, starting at
+//! random phases over the first second, and find a frame's `seq` without
+//! parsing the JSON, so that the generator costs far less than the server.
+//! The largest N whose p99 lateness is under [`LATENESS_TARGET_MS`] with
+//! every frame delivered is "sustained".
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use futures_util::{SinkExt, StreamExt};
+use tokio::time::Instant;
+use tokio_tungstenite::tungstenite::Message;
+
+use crate::clock::frame_centre_s;
+use crate::corpus::speech::{synthesise, Voice};
+
+/// The lateness a step must stay under at the 99th percentile.
+pub const LATENESS_TARGET_MS: f64 = 10.0;
+const CHUNK_MS: u64 = 20;
+const RATE_HZ: usize = 16_000;
+
+/// One step's figures.
+#[derive(Clone, Debug)]
+pub struct LoadStep {
+    pub sessions: usize,
+    pub frames_expected: u64,
+    pub frames_received: u64,
+    pub lateness_p50_ms: f64,
+    pub lateness_p99_ms: f64,
+    pub lateness_max_ms: f64,
+    /// Server CPU per session, percent of one core.
+    pub server_cpu_pct_per_session: f64,
+    /// Server resident memory per session (above idle), KiB.
+    pub server_rss_kib_per_session: f64,
+    /// The load generator's CPU, percent of one core.
+    pub client_cpu_pct: f64,
+    pub errors: usize,
+}
+
+impl LoadStep {
+    pub fn sustained(&self) -> bool {
+        self.errors == 0
+            && self.frames_received == self.frames_expected
+            && self.lateness_p99_ms < LATENESS_TARGET_MS
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum BenchError {
+    #[error("cannot start the server {exe}: {source}")]
+    Spawn { exe: String, source: std::io::Error },
+    #[error("the server did not say where it listens")]
+    NoAddress,
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// CPU ticks (user + system) of a process, from `/proc/PID/stat`.
+fn cpu_ticks(pid: &str) -> u64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // Fields after the command name, which is in parentheses.
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let field = |i: usize| f.get(i).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+    // utime and stime are fields 14 and 15; `rest` starts at field 3.
+    field(11) + field(12)
+}
+
+/// Resident memory of a process, KiB, from `/proc/PID/status`.
+fn rss_kib(pid: &str) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmRSS:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        })
+        .unwrap_or(0)
+}
+
+/// Clock ticks per second of `/proc` CPU times (USER_HZ, 100 on Linux).
+const TICKS_PER_S: f64 = 100.0;
+
+struct ServerProcess {
+    child: Child,
+    addr: String,
+}
+
+impl Drop for ServerProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn spawn_server(exe: &Path, max_sessions: usize) -> Result<ServerProcess, BenchError> {
+    use std::io::BufRead;
+    let mut child = Command::new(exe)
+        .args(["serve", "--listen", "127.0.0.1:0"])
+        .env("GESTUS_MAX_SESSIONS", max_sessions.to_string())
+        .env_remove("GESTUS_TOKEN")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|source| BenchError::Spawn {
+            exe: exe.display().to_string(),
+            source,
+        })?;
+    let stderr = child.stderr.take().ok_or(BenchError::NoAddress)?;
+    let mut lines = std::io::BufReader::new(stderr).lines();
+    let addr = loop {
+        match lines.next() {
+            Some(Ok(l)) => {
+                if let Some(rest) = l.strip_prefix("gestus: listening on ") {
+                    break rest.split_whitespace().next().unwrap_or("").to_string();
+                }
+            }
+            _ => return Err(BenchError::NoAddress),
+        }
+    };
+    // Keep reading so the server never blocks on a full stderr pipe.
+    std::thread::spawn(move || for _ in lines {});
+    Ok(ServerProcess { child, addr })
+}
+
+/// Finds `"seq":N` at the start of a frame message without parsing JSON.
+fn frame_seq(text: &str) -> Option<u64> {
+    let rest = text.strip_prefix(r#"{"type":"frame","seq":"#)?;
+    let end = rest.find(',')?;
+    rest[..end].parse().ok()
+}
+
+#[derive(Default)]
+struct Tally {
+    lateness_ms: Vec<f64>,
+    frames: u64,
+    errors: usize,
+}
+
+/// Reads a session's messages until the close, recording frame lateness.
+async fn receive<S>(mut ws: S, t0: Instant, latency_s: f64, tally: Arc<Mutex<Tally>>)
+where
+    S: futures_util::Stream<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
+{
+    let mut lateness = Vec::new();
+    let mut errors = 0;
+    while let Some(m) = ws.next().await {
+        match m {
+            Ok(Message::Text(t)) => {
+                if let Some(seq) = frame_seq(&t) {
+                    let due = frame_centre_s(seq) + latency_s;
+                    lateness.push(((t0.elapsed().as_secs_f64() - due) * 1e3).max(0.0));
+                } else if t.starts_with(r#"{"type":"error""#)
+                    || t.starts_with(r#"{"type":"dropped""#)
+                {
+                    errors += 1;
+                }
+            }
+            Ok(Message::Close(_)) | Err(_) => break,
+            Ok(_) => {}
+        }
+    }
+    let mut t = tally.lock().unwrap_or_else(|p| p.into_inner());
+    t.frames += lateness.len() as u64;
+    t.lateness_ms.extend(lateness);
+    t.errors += errors;
+}
+
+/// One streaming client and its subscriber.
+async fn session(
+    addr: String,
+    audio: Arc<Vec<u8>>,
+    phase: Duration,
+    offset_bytes: usize,
+    seconds: f64,
+    tally: Arc<Mutex<Tally>>,
+) {
+    let fail =
+        |tally: &Arc<Mutex<Tally>>| tally.lock().unwrap_or_else(|p| p.into_inner()).errors += 1;
+    tokio::time::sleep(phase).await;
+    let Ok((mut ws, _)) = tokio_tungstenite::connect_async(format!("ws://{addr}/v1/stream")).await
+    else {
+        return fail(&tally);
+    };
+    let start = r#"{"type":"start","sample_rate":16000,"format":"s16le","channels":1,"pace":"realtime","lag_ms":250}"#;
+    if ws.send(Message::Text(start.into())).await.is_err() {
+        return fail(&tally);
+    }
+    let session: serde_json::Value = match ws.next().await {
+        Some(Ok(Message::Text(t))) => serde_json::from_str(&t).unwrap_or_default(),
+        _ => return fail(&tally),
+    };
+    let (Some(id), Some(latency_ms)) = (session["id"].as_str(), session["latency_ms"].as_f64())
+    else {
+        return fail(&tally);
+    };
+    let Ok((mut sub, _)) =
+        tokio_tungstenite::connect_async(format!("ws://{addr}/v1/sessions/{id}/frames")).await
+    else {
+        return fail(&tally);
+    };
+    if !matches!(sub.next().await, Some(Ok(Message::Text(_)))) {
+        return fail(&tally);
+    }
+    let chunk_bytes = RATE_HZ * 2 * CHUNK_MS as usize / 1000;
+    let chunks = (seconds * 1000.0 / CHUNK_MS as f64) as usize;
+    let (mut sink, stream) = ws.split();
+    let t0 = Instant::now();
+    let latency_s = latency_ms / 1000.0;
+    let owner = tokio::spawn(receive(stream, t0, latency_s, tally.clone()));
+    let subscriber = tokio::spawn(receive(sub, t0, latency_s, tally.clone()));
+    let mut tick = tokio::time::interval(Duration::from_millis(CHUNK_MS));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    let mut at = offset_bytes - offset_bytes % chunk_bytes;
+    for _ in 0..chunks {
+        tick.tick().await;
+        if at + chunk_bytes > audio.len() {
+            at = 0;
+        }
+        let chunk = audio[at..at + chunk_bytes].to_vec();
+        at += chunk_bytes;
+        if sink.send(Message::Binary(chunk.into())).await.is_err() {
+            return fail(&tally);
+        }
+    }
+    let _ = sink.send(Message::Text(r#"{"type":"stop"}"#.into())).await;
+    let _ = owner.await;
+    let _ = subscriber.await;
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Runs one step of `n` sessions for `seconds` against `server`.
+async fn step(server: &ServerProcess, audio: &Arc<Vec<u8>>, n: usize, seconds: f64) -> LoadStep {
+    let pid = server.child.id().to_string();
+    let rss_idle = rss_kib(&pid);
+    let tally = Arc::new(Mutex::new(Tally::default()));
+    let mut rng_state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64;
+    let mut next = || {
+        rng_state ^= rng_state << 13;
+        rng_state ^= rng_state >> 7;
+        rng_state ^= rng_state << 17;
+        rng_state
+    };
+    let tasks: Vec<_> = (0..n)
+        .map(|_| {
+            let phase = Duration::from_micros(next() % 1_000_000);
+            let offset = (next() as usize) % audio.len();
+            tokio::spawn(session(
+                server.addr.clone(),
+                audio.clone(),
+                phase,
+                offset,
+                seconds,
+                tally.clone(),
+            ))
+        })
+        .collect();
+    // Steady state: from when every session has started to before any stops.
+    tokio::time::sleep(Duration::from_secs_f64(1.5)).await;
+    let (cpu0, self0, t0) = (
+        cpu_ticks(&pid),
+        cpu_ticks("self"),
+        std::time::Instant::now(),
+    );
+    let window = (seconds - 1.0).max(0.5);
+    tokio::time::sleep(Duration::from_secs_f64(window)).await;
+    let (cpu1, self1, wall) = (
+        cpu_ticks(&pid),
+        cpu_ticks("self"),
+        t0.elapsed().as_secs_f64(),
+    );
+    let rss_load = rss_kib(&pid);
+    for t in tasks {
+        let _ = t.await;
+    }
+    let mut tally = std::mem::take(&mut *tally.lock().unwrap_or_else(|p| p.into_inner()));
+    tally.lateness_ms.sort_by(f64::total_cmp);
+    let frames_per_session = crate::clock::frames_in(seconds);
+    LoadStep {
+        sessions: n,
+        frames_expected: 2 * n as u64 * frames_per_session,
+        frames_received: tally.frames,
+        lateness_p50_ms: percentile(&tally.lateness_ms, 0.5),
+        lateness_p99_ms: percentile(&tally.lateness_ms, 0.99),
+        lateness_max_ms: tally.lateness_ms.last().copied().unwrap_or(f64::NAN),
+        server_cpu_pct_per_session: 100.0 * (cpu1 - cpu0) as f64 / TICKS_PER_S / wall / n as f64,
+        server_rss_kib_per_session: rss_load.saturating_sub(rss_idle) as f64 / n as f64,
+        client_cpu_pct: 100.0 * (self1 - self0) as f64 / TICKS_PER_S / wall,
+        errors: tally.errors,
+    }
+}
+
+/// Runs the steps in order, printing each, until one loses more than 1 %
+/// of its frames (the server is past saturation); returns every step run.
+pub fn run_load(exe: &Path, sessions: &[usize], seconds: f64) -> Result<Vec<LoadStep>, BenchError> {
+    let max = sessions.iter().copied().max().unwrap_or(1);
+    let server = spawn_server(exe, max.max(1))?;
+    let speech = synthesise(10.0, &Voice::default(), &[], 1).samples;
+    let audio: Arc<Vec<u8>> = Arc::new(
+        speech
+            .iter()
+            .flat_map(|&s| ((s.clamp(-1.0, 1.0) * 32767.0).round() as i16).to_le_bytes())
+            .collect(),
+    );
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    println!(
+        "load: realtime sessions of 16 kHz speech in {CHUNK_MS} ms chunks, lag 250 ms, one subscriber each, {seconds} s per step; server {}",
+        server.addr
+    );
+    println!("sessions | frames received/expected | lateness p50 / p99 / max (ms) | server CPU per session (% of a core) | server RSS per session (KiB) | load generator CPU (%) | errors | sustained");
+    let mut steps = Vec::new();
+    for &n in sessions {
+        let s = runtime.block_on(step(&server, &audio, n, seconds));
+        println!(
+            "{:>8} | {:>10}/{:<10} | {:>6.2} / {:>7.2} / {:>8.2} | {:>6.2} | {:>8.0} | {:>6.1} | {} | {}",
+            s.sessions,
+            s.frames_received,
+            s.frames_expected,
+            s.lateness_p50_ms,
+            s.lateness_p99_ms,
+            s.lateness_max_ms,
+            s.server_cpu_pct_per_session,
+            s.server_rss_kib_per_session,
+            s.client_cpu_pct,
+            s.errors,
+            if s.sustained() { "yes" } else { "no" }
+        );
+        let saturated = (s.frames_received as f64) < 0.99 * s.frames_expected as f64;
+        steps.push(s);
+        if saturated {
+            break;
+        }
+    }
+    match steps.iter().filter(|s| s.sustained()).map(|s| s.sessions).max() {
+        Some(n) => println!("largest sustained: {n} sessions (p99 lateness < {LATENESS_TARGET_MS} ms, every frame delivered)"),
+        None => println!("no step sustained p99 lateness < {LATENESS_TARGET_MS} ms"),
+    }
+    Ok(steps)
+}
