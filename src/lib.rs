@@ -19,6 +19,12 @@
 //! | model bundle | [`model`] | everything `synth`/`serve` need, one versioned gzip-JSON file; a default built in | — |
 //! | animation | [`animation`] | committed class + predicted remaining duration, affect, speech flag → one arm pose per frame: unit selection (eq. 16–17), slerp resampling, exponential boundary blend, rest pose (§3.3, §4.4) | 0 frames (causal blend); offline: whole sequence (DP) |
 //!
+//! The shell around it: [`server`] (axum + tokio) serves the WebSocket
+//! protocol v1 (`proto/stream-v1.md`): each stream's [`pipeline`] runs on
+//! its own thread; frames go to the client (paced to `latency_ms` after
+//! audio time in `realtime`) and to any number of subscribers; config in
+//! [`config`] (`[server]`), `gestus bench load` in [`server::bench`].
+//!
 //! Latency budget of a live stream, audio time to frame out: the audio
 //! stage's chunk (10 ms; 20 ms at 22.05 kHz and 40 ms at 11.025 kHz, where
 //! the rate ratio needs longer resampler chunks), plus the prosody
