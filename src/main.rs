@@ -113,6 +113,44 @@ enum Command {
         #[command(subcommand)]
         command: ModelCommand,
     },
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        command: BenchCommand,
+    },
+    /// The streaming server (WebSocket protocol v1, see proto/stream-v1.md).
+    Serve {
+        /// A configuration file (see config/default.toml); its [server] table applies.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// A model bundle (default: the configured one, else the built-in model).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// ADDR:PORT to listen on (port 0 picks a free port).
+        #[arg(long)]
+        listen: Option<String>,
+        /// Print the configuration (file, environment and flags merged) as TOML and exit.
+        #[arg(long)]
+        print_config: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// N concurrent realtime sessions with a subscriber each against a
+    /// `gestus serve` child process: lateness, CPU and memory per session.
+    Load {
+        /// Session counts to try in order (stops once frames are being lost).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "25,50,100,150,200,300,400,500"
+        )]
+        sessions: Vec<usize>,
+        /// Seconds of streaming per step.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
 }
 
 #[derive(Subcommand)]
@@ -296,7 +334,63 @@ fn run(cli: Cli) -> Result<()> {
         Command::Model {
             command: ModelCommand::Inspect { model, json },
         } => model_inspect(&model, json),
+        Command::Bench {
+            command: BenchCommand::Load { sessions, seconds },
+        } => {
+            if sessions.is_empty() || sessions.contains(&0) || seconds.is_nan() || seconds < 2.0 {
+                anyhow::bail!("bench load: --sessions takes counts ≥ 1, --seconds at least 2");
+            }
+            let exe = std::env::current_exe().context("cannot find the gestus executable")?;
+            gestus::server::bench::run_load(&exe, &sessions, seconds)?;
+            Ok(())
+        }
+        Command::Serve {
+            config,
+            model,
+            listen,
+            print_config,
+        } => {
+            let mut config = match config {
+                Some(path) => Config::load(&path)?,
+                None => Config::default(),
+            };
+            config.server.apply_env(|k| std::env::var(k).ok())?;
+            if let Some(m) = model {
+                config.server.model = m.display().to_string();
+            }
+            if let Some(l) = listen {
+                config.server.listen = l;
+            }
+            if print_config {
+                print!("{}", config.to_toml());
+                return Ok(());
+            }
+            serve(config.server.check()?)
+        }
     }
+}
+
+fn serve(params: gestus::config::ServerParams) -> Result<()> {
+    let model = match &params.model {
+        Some(path) => Model::load(path)?,
+        None => Model::default_model()?,
+    };
+    let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(params.listen)
+            .await
+            .with_context(|| format!("cannot listen on {}", params.listen))?;
+        let addr = listener.local_addr()?;
+        eprintln!("gestus: listening on {addr} (http://{addr}/)");
+        gestus::server::run(
+            listener,
+            params,
+            std::sync::Arc::new(model),
+            gestus::server::shutdown_signal(),
+        )
+        .await?;
+        Ok(())
+    })
 }
 
 fn model_inspect(path: &std::path::Path, json: bool) -> Result<()> {
