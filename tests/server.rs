@@ -260,7 +260,7 @@ async fn a_local_session_fed_from_a_thread_reaches_subscribers() {
         .map(|&s| ((s.clamp(-1.0, 1.0) * 32767.0).round() as i16) as f32 / 32768.0)
         .collect();
     let expected = synth_frames(&samples, ServerParams::default().lag_ms);
-    let server = Server::new(params(), model());
+    let server = Server::new(params(), model()).unwrap();
     let mut mic = server.sessions().open_local("mic", 16_000, 1).unwrap();
     assert!(
         server.sessions().open_local("mic", 16_000, 1).is_err(),

@@ -51,12 +51,15 @@ pub use session::{LocalSession, SessionInfo, Sessions};
 
 use crate::config::ServerParams;
 use crate::model::Model;
+use crate::pipeline::PipelineError;
 
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ServerError {
     #[error("{0}")]
     Io(#[from] std::io::Error),
+    #[error("model: {0}")]
+    Model(#[from] PipelineError),
 }
 
 /// A server before it runs: its sessions can already be opened in-process
@@ -72,10 +75,10 @@ struct App {
 }
 
 impl Server {
-    pub fn new(params: ServerParams, model: Arc<Model>) -> Self {
-        Server {
-            sessions: Arc::new(Sessions::new(model, Arc::new(params), Metrics::new())),
-        }
+    pub fn new(params: ServerParams, model: Arc<Model>) -> Result<Self, ServerError> {
+        Ok(Server {
+            sessions: Arc::new(Sessions::new(model, Arc::new(params), Metrics::new())?),
+        })
     }
 
     /// The server's sessions.
@@ -126,7 +129,7 @@ pub async fn run(
     model: Arc<Model>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
-    Server::new(params, model).run(listener, shutdown).await
+    Server::new(params, model)?.run(listener, shutdown).await
 }
 
 /// Resolves on SIGINT (Ctrl-C) or SIGTERM.

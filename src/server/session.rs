@@ -31,12 +31,14 @@ use super::protocol::{
     to_json, AffectMessage, EndMessage, ErrorCode, Failure, Pace, SampleFormat, SegmentMessage,
     SessionMessage, SkeletonMessage, StreamSettings,
 };
-use crate::animation::Frame;
+use crate::animation::{Frame, UnitPool};
 use crate::audio::AudioError;
 use crate::clock::{frame_centre_s, FPS, HOP_S};
 use crate::config::ServerParams;
 use crate::model::Model;
-use crate::pipeline::{ClientAffect, FrameContext, Pipeline, PipelineConfig, PipelineError};
+use crate::pipeline::{
+    unit_pool, ClientAffect, FrameContext, Pipeline, PipelineConfig, PipelineError,
+};
 
 /// An `affect` message goes out every this many frames (5 per second).
 const AFFECT_EVERY_FRAMES: u64 = 8;
@@ -85,7 +87,11 @@ fn pipeline_failure(e: PipelineError) -> Failure {
 impl Engine {
     /// An engine for a checked stream (`unsupported` if the model or the
     /// audio stage refuses the settings).
-    pub fn new(model: &Model, settings: &StreamSettings) -> Result<Self, Failure> {
+    pub fn new(
+        model: &Model,
+        pool: &Arc<UnitPool>,
+        settings: &StreamSettings,
+    ) -> Result<Self, Failure> {
         let lag_frames = (settings.lag_ms as usize).div_ceil((HOP_S * 1000.0) as usize);
         let config = PipelineConfig {
             sample_rate_hz: settings.sample_rate_hz,
@@ -94,7 +100,7 @@ impl Engine {
             lag_frames,
             affect: settings.affect,
         };
-        let pipeline = Pipeline::new(model, &config).map_err(|e| match e {
+        let pipeline = Pipeline::with_pool(model, Arc::clone(pool), &config).map_err(|e| match e {
             PipelineError::Audio(_) | PipelineError::Model(_) => {
                 Failure::new(ErrorCode::Unsupported, e.to_string())
             }
@@ -303,6 +309,9 @@ pub struct SessionInfo {
 /// The live sessions of one server.
 pub struct Sessions {
     model: Arc<Model>,
+    /// One gesture pool for every session: its unit-selection bounds are
+    /// computed once per process, not once per session.
+    pool: Arc<UnitPool>,
     params: Arc<ServerParams>,
     metrics: Arc<Metrics>,
     live: Mutex<HashMap<String, Arc<Entry>>>,
@@ -331,15 +340,20 @@ impl Drop for Registration {
 }
 
 impl Sessions {
-    pub(crate) fn new(model: Arc<Model>, params: Arc<ServerParams>, metrics: Arc<Metrics>) -> Self {
-        Sessions {
+    pub(crate) fn new(
+        model: Arc<Model>,
+        params: Arc<ServerParams>,
+        metrics: Arc<Metrics>,
+    ) -> Result<Self, PipelineError> {
+        Ok(Sessions {
+            pool: unit_pool(&model)?,
             model,
             params,
             metrics,
             live: Mutex::new(HashMap::new()),
             next_id: AtomicU64::new(1),
             emptied: Notify::new(),
-        }
+        })
     }
 
     fn lock(&self) -> MutexGuard<'_, HashMap<String, Arc<Entry>>> {
@@ -349,6 +363,10 @@ impl Sessions {
 
     pub(crate) fn model(&self) -> &Arc<Model> {
         &self.model
+    }
+
+    pub(crate) fn pool(&self) -> &Arc<UnitPool> {
+        &self.pool
     }
 
     pub(crate) fn params(&self) -> &ServerParams {
@@ -497,7 +515,7 @@ impl Sessions {
             structure: self.params.structure,
             affect: None,
         };
-        let engine = Engine::new(&self.model, &settings)?;
+        let engine = Engine::new(&self.model, &self.pool, &settings)?;
         let message = engine.session_message(name, &settings, &self.model);
         let registration = self.register(name.to_string(), "local", settings, message)?;
         Ok(LocalSession {

@@ -75,7 +75,7 @@ pub struct TestServer {
 impl TestServer {
     /// A server with `params` on 127.0.0.1, port 0.
     pub async fn start(params: ServerParams) -> TestServer {
-        Self::start_with(Server::new(params, model())).await
+        Self::start_with(Server::new(params, model()).unwrap()).await
     }
 
     pub async fn start_with(server: Server) -> TestServer {
