@@ -17,6 +17,8 @@
 //! Delay in frames: 0 (audio time is preserved); processing latency is one
 //! resampler chunk.
 
+#[cfg(feature = "mic")]
+pub mod mic;
 pub mod wav;
 
 use audioadapter_buffers::direct::InterleavedSlice;
