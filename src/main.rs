@@ -127,6 +127,12 @@ enum Command {
         /// Print the configuration (file, environment and flags merged) as TOML and exit.
         #[arg(long)]
         print_config: bool,
+        /// Also run a live session `mic` fed by the microphone (needs the `mic` feature).
+        #[arg(long)]
+        mic: bool,
+        /// The input device for --mic (default: the system's default input).
+        #[arg(long, requires = "mic")]
+        device: Option<String>,
     },
 }
 
@@ -316,6 +322,8 @@ fn run(cli: Cli) -> Result<()> {
             model,
             listen,
             print_config,
+            mic,
+            device,
         } => {
             let mut config = match config {
                 Some(path) => Config::load(&path)?,
@@ -332,30 +340,42 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{}", config.to_toml());
                 return Ok(());
             }
-            serve(config.server.check()?)
+            let mic_device = mic.then_some(device);
+            serve(config.server.check()?, mic_device)
         }
     }
 }
 
-fn serve(params: gestus::config::ServerParams) -> Result<()> {
+/// `mic_device`: `Some(device)` runs the `mic` session (`device` `None`: the
+/// default input).
+fn serve(params: gestus::config::ServerParams, mic_device: Option<Option<String>>) -> Result<()> {
     let model = match &params.model {
         Some(path) => Model::load(path)?,
         None => Model::default_model()?,
     };
+    let listen = params.listen;
+    let server = gestus::server::Server::new(params, std::sync::Arc::new(model));
+    let mic = match &mic_device {
+        Some(device) => Some(gestus::server::mic::start(
+            server.sessions(),
+            device.as_deref(),
+        )?),
+        None => None,
+    };
     let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
     runtime.block_on(async {
-        let listener = tokio::net::TcpListener::bind(params.listen)
+        let listener = tokio::net::TcpListener::bind(listen)
             .await
-            .with_context(|| format!("cannot listen on {}", params.listen))?;
+            .with_context(|| format!("cannot listen on {listen}"))?;
         let addr = listener.local_addr()?;
         eprintln!("gestus: listening on {addr} (http://{addr}/)");
-        gestus::server::run(
-            listener,
-            params,
-            std::sync::Arc::new(model),
-            gestus::server::shutdown_signal(),
-        )
-        .await?;
+        let shutdown = async move {
+            gestus::server::shutdown_signal().await;
+            if let Some(mic) = mic {
+                let _ = tokio::task::spawn_blocking(move || mic.stop()).await;
+            }
+        };
+        server.run(listener, shutdown).await?;
         Ok(())
     })
 }

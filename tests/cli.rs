@@ -237,3 +237,12 @@ fn the_readme_command_runs_on_the_shipped_sample() {
         .count();
     assert!(voiced > 60, "only {voiced} voiced frames in the sample");
 }
+
+#[cfg(not(feature = "mic"))]
+#[test]
+fn without_the_mic_feature_mic_says_so() {
+    let (code, _, err) = gestus(&["serve", "--mic", "--listen", "127.0.0.1:0"]);
+    assert_eq!(code, 1);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("built without the `mic` feature"), "{err}");
+}

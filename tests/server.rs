@@ -101,11 +101,19 @@ async fn a_wav_streamed_in_random_chunks_gives_the_synth_frames_to_client_and_su
     assert_contiguous(&frames);
     assert_eq!(frames, expected, "the server's frames are synth's");
     for kind in ["segment", "affect"] {
-        assert!(texts.iter().any(|t| t.contains(&format!(r#""type":"{kind}""#))), "{kind}");
+        assert!(
+            texts
+                .iter()
+                .any(|t| t.contains(&format!(r#""type":"{kind}""#))),
+            "{kind}"
+        );
     }
     let (sub_texts, sub_close) = drain(&mut sub).await;
     assert_eq!(sub_close, 1000);
-    assert_eq!(sub_texts, texts, "the subscriber gets every message the client got");
+    assert_eq!(
+        sub_texts, texts,
+        "the subscriber gets every message the client got"
+    );
     server.shutdown().await;
 }
 
@@ -129,8 +137,8 @@ async fn a_stalled_subscriber_loses_messages_and_is_told_and_slows_nothing() {
         server.url(&path),
         tokio_tungstenite::MaybeTlsStream::Plain(stream),
     )
-        .await
-        .unwrap();
+    .await
+    .unwrap();
     let mut healthy = server.connect(&path).await;
     assert_eq!(next(&mut healthy).await, Seen::Json(session.clone()));
     let reader = tokio::spawn(async move { drain(&mut healthy).await });
@@ -159,13 +167,18 @@ async fn a_stalled_subscriber_loses_messages_and_is_told_and_slows_nothing() {
         .sum();
     let received = stalled_texts
         .iter()
-        .filter(|t| !t.starts_with(r#"{"type":"dropped""#) && !t.starts_with(r#"{"type":"session""#))
+        .filter(|t| {
+            !t.starts_with(r#"{"type":"dropped""#) && !t.starts_with(r#"{"type":"session""#)
+        })
         .count() as u64;
     println!(
         "stalled subscriber: {received} messages received, {dropped} dropped, of {}",
         texts.len()
     );
-    assert!(dropped > 0, "the stalled subscriber was told it lost messages");
+    assert!(
+        dropped > 0,
+        "the stalled subscriber was told it lost messages"
+    );
     assert_eq!(received + dropped, texts.len() as u64);
     server.shutdown().await;
 }
@@ -190,9 +203,11 @@ async fn realtime_pacing_is_measured() {
         let mut tick = tokio::time::interval(std::time::Duration::from_millis(20));
         for chunk in bytes.chunks(640) {
             tick.tick().await;
-            sink.send(tokio_tungstenite::tungstenite::Message::Binary(chunk.to_vec().into()))
-                .await
-                .unwrap();
+            sink.send(tokio_tungstenite::tungstenite::Message::Binary(
+                chunk.to_vec().into(),
+            ))
+            .await
+            .unwrap();
         }
         sink.send(tokio_tungstenite::tungstenite::Message::Text(
             json!({"type":"stop"}).to_string().into(),
@@ -247,7 +262,10 @@ async fn a_local_session_fed_from_a_thread_reaches_subscribers() {
     let expected = synth_frames(&samples, ServerParams::default().lag_ms);
     let server = Server::new(params(), model());
     let mut mic = server.sessions().open_local("mic", 16_000, 1).unwrap();
-    assert!(server.sessions().open_local("mic", 16_000, 1).is_err(), "names are unique");
+    assert!(
+        server.sessions().open_local("mic", 16_000, 1).is_err(),
+        "names are unique"
+    );
     let server = TestServer::start_with(server).await;
     let (status, body) = server.get("/v1/sessions", "").await;
     assert_eq!(status, 200);

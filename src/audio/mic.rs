@@ -157,13 +157,9 @@ impl Microphone {
         self.format
     }
 
-    /// Starts capturing: `sink` gets interleaved `f32` samples (whole frames,
-    /// any count) on a dedicated thread until it returns
-    /// [`ControlFlow::Break`] or the [`Capture`] is dropped.
-    pub fn start<S>(self, sink: S) -> Result<Capture, MicError>
-    where
-        S: FnMut(&[f32]) -> ControlFlow<()> + Send + 'static,
-    {
+    /// Starts capturing into `sink` on a dedicated thread, until the sink
+    /// says stop or the [`Capture`] is dropped.
+    pub fn start<S: Sink>(self, sink: S) -> Result<Capture, MicError> {
         let channels = usize::from(self.config.channels.max(1));
         let rate = f64::from(self.config.sample_rate);
         let ring_samples = frames_of(RING_S, rate) * channels;
@@ -252,6 +248,16 @@ impl Microphone {
     }
 }
 
+/// Where captured audio goes (on the capture's consumer thread).
+pub trait Sink: Send + 'static {
+    /// Interleaved `f32` samples, whole frames, any count.
+    /// [`ControlFlow::Break`] ends the capture's consumer.
+    fn push(&mut self, samples: &[f32]) -> ControlFlow<()>;
+    /// The capture stopped (the [`Capture`] was dropped); not called after
+    /// `push` said stop.
+    fn end(self);
+}
+
 /// A running capture; dropping it stops the stream and joins the consumer.
 pub struct Capture {
     stream: Option<cpal::Stream>,
@@ -297,27 +303,26 @@ struct Counters {
 }
 
 /// The consumer thread: ring → sink in chunks of at most `chunk_samples`.
-fn drain<S>(
+fn drain<S: Sink>(
     mut ring: ringbuf::HeapCons<f32>,
     chunk_samples: usize,
     mut sink: S,
     stop: &AtomicBool,
     counters: &Counters,
     device: &str,
-) where
-    S: FnMut(&[f32]) -> ControlFlow<()>,
-{
+) {
     let mut chunk = vec![0.0f32; chunk_samples];
     let (mut overruns_seen, mut errors_seen) = (0, 0);
     loop {
         let n = ring.pop_slice(&mut chunk);
         if n > 0 {
-            if sink(&chunk[..n]).is_break() {
+            if sink.push(&chunk[..n]).is_break() {
                 return;
             }
             continue;
         }
         if stop.load(Ordering::Relaxed) {
+            sink.end();
             return;
         }
         let overruns = counters.overrun_samples.load(Ordering::Relaxed);

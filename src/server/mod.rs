@@ -25,6 +25,7 @@
 //! [`Pipeline`]: crate::pipeline::Pipeline
 
 pub mod metrics;
+pub mod mic;
 pub mod protocol;
 pub mod session;
 pub mod stream;

@@ -82,3 +82,25 @@ pub fn gestus(args: &[&str]) -> (i32, String, String) {
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
 }
+
+/// The frame lines `gestus synth WAV --frames` writes, at `lag_ms`.
+pub fn synth_frames(wav: &std::path::Path, lag_ms: u64) -> Vec<String> {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames.jsonl");
+    let (code, _, err) = gestus(&[
+        "synth",
+        wav.to_str().unwrap(),
+        "--out",
+        dir.path().join("out.bvh").to_str().unwrap(),
+        "--frames",
+        frames.to_str().unwrap(),
+        "--lag-ms",
+        &lag_ms.to_string(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    std::fs::read_to_string(frames)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect()
+}

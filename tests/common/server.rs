@@ -53,7 +53,9 @@ pub fn schemas() -> &'static HashMap<String, jsonschema::Validator> {
 /// Parses a server message and checks it against the schema its `type` names.
 pub fn validated(text: &str) -> Value {
     let v: Value = serde_json::from_str(text).unwrap_or_else(|e| panic!("{e}: {text}"));
-    let kind = v["type"].as_str().unwrap_or_else(|| panic!("no type: {text}"));
+    let kind = v["type"]
+        .as_str()
+        .unwrap_or_else(|| panic!("no type: {text}"));
     let schema = schemas()
         .get(kind)
         .unwrap_or_else(|| panic!("no schema for {kind}"));
@@ -149,7 +151,9 @@ pub async fn next(ws: &mut Ws) -> Seen {
         match m {
             Some(Ok(Message::Text(t))) => return Seen::Json(validated(&t)),
             Some(Ok(Message::Close(c))) => return Seen::Close(c.map_or(1005, |c| c.code.into())),
-            Some(Ok(Message::Binary(b))) => panic!("unexpected binary message of {} bytes", b.len()),
+            Some(Ok(Message::Binary(b))) => {
+                panic!("unexpected binary message of {} bytes", b.len())
+            }
             Some(Ok(_)) => {}
             Some(Err(_)) | None => return Seen::Gone,
         }
