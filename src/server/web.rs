@@ -1,29 +1,45 @@
-//! `GET /`: the page a person opens in a browser. This minimal page lists
-//! the endpoints; the browser demo replaces it (the seam is [`router`]).
-//! Not a stage (no delay).
+//! `GET /`: the browser demo, every asset compiled into the binary from
+//! `web/` (no CDN, nothing read from disk at run time). Not a stage (no
+//! delay).
+//!
+//! The page (`web/index.html`, `web/demo.js`) streams the microphone
+//! (getUserMedia + the AudioWorklet in `web/capture-worklet.js`) or a
+//! dropped WAV file to `WS /v1/stream` as `f32le`, paced in real time, and
+//! draws the skeleton's arms (forward kinematics of the `session` skeleton
+//! and each `frame`'s local quaternions, front and side view), the gesture
+//! class and the affect gauges. `?token=…` in the page's address is passed
+//! on to the `/v1` routes.
 
-use axum::response::Html;
+use axum::http::header;
+use axum::response::IntoResponse;
 use axum::routing::get;
 use axum::Router;
 
 /// The routes of the web pages, merged into the server's router.
 pub fn router<S: Clone + Send + Sync + 'static>() -> Router<S> {
-    Router::new().route("/", get(|| async { Html(INDEX) }))
+    Router::new()
+        .route("/", get(|| asset(HTML, INDEX)))
+        .route("/assets/demo.js", get(|| asset(JS, DEMO_JS)))
+        .route("/assets/capture-worklet.js", get(|| asset(JS, WORKLET_JS)))
+        .route("/assets/style.css", get(|| asset(CSS, STYLE_CSS)))
 }
 
-const INDEX: &str = r#"<!doctype html>
-<html lang="en">
-<head><meta charset="utf-8"><title>gestus</title></head>
-<body>
-<h1>gestus</h1>
-<p>Live speech in, arm-gesture animation out (protocol v1, see <code>proto/stream-v1.md</code>).</p>
-<ul>
-<li><code>WS /v1/stream</code> — send <code>start</code>, binary PCM and <code>stop</code>; receive <code>session</code>, <code>frame</code>, <code>segment</code>, <code>affect</code>, <code>end</code></li>
-<li><code>WS /v1/sessions/{id}/frames</code> — subscribe to a live session</li>
-<li><a href="/v1/sessions"><code>GET /v1/sessions</code></a> — the live sessions</li>
-<li><a href="/healthz"><code>GET /healthz</code></a> — health</li>
-<li><a href="/metrics"><code>GET /metrics</code></a> — Prometheus metrics</li>
-</ul>
-</body>
-</html>
-"#;
+const HTML: &str = "text/html; charset=utf-8";
+const JS: &str = "text/javascript; charset=utf-8";
+const CSS: &str = "text/css; charset=utf-8";
+
+const INDEX: &str = include_str!("../../web/index.html");
+const DEMO_JS: &str = include_str!("../../web/demo.js");
+const WORKLET_JS: &str = include_str!("../../web/capture-worklet.js");
+const STYLE_CSS: &str = include_str!("../../web/style.css");
+
+async fn asset(content_type: &'static str, body: &'static str) -> impl IntoResponse {
+    // The assets change with the binary; revalidating costs nothing locally.
+    (
+        [
+            (header::CONTENT_TYPE, content_type),
+            (header::CACHE_CONTROL, "no-cache"),
+        ],
+        body,
+    )
+}
