@@ -24,6 +24,7 @@ if (!url || !wav || !outDir) {
 
 const CHROMIUM = process.env.CHROMIUM ?? "/usr/bin/chromium";
 const PATIENCE_MS = 60_000;
+const SHOT = { x: 0, y: 0, width: 1180, height: 680 };
 
 const profile = mkdtempSync(join(tmpdir(), "gestus-chromium-"));
 const context = await chromium.launchPersistentContext(profile, {
@@ -90,7 +91,7 @@ try {
   const drawingB = await pixels();
   const classText = await page.$eval("#class", (e) => e.textContent);
   const gauges = await page.$$eval(".gauge output", (os) => os.map((o) => Number(o.textContent)));
-  await page.screenshot({ path: join(outDir, "demo-mic.png") });
+  await page.screenshot({ path: join(outDir, "demo-mic.png"), clip: SHOT });
   await page.click("#mic");
   await waitFor("the microphone session's end", async () => (await status()).startsWith("ended after"));
   const micFrames = await frames();
@@ -100,7 +101,7 @@ try {
   await waitFor("the WAV session's end", async () => (await status()).startsWith("ended after"));
   const fileFrames = await frames();
   const fileStatus = await status();
-  await page.screenshot({ path: join(outDir, "demo-file.png") });
+  await page.screenshot({ path: join(outDir, "demo-file.png"), clip: SHOT });
 
   if (problems.length) throw new Error(problems.join("; "));
   console.log(
