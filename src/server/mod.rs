@@ -26,6 +26,7 @@
 
 pub mod bench;
 pub mod metrics;
+pub mod mic;
 pub mod protocol;
 pub mod session;
 pub mod stream;
