@@ -33,6 +33,7 @@ pub mod clock;
 pub mod cluster;
 pub mod config;
 pub mod corpus;
+pub mod eval;
 pub mod hsmm;
 pub mod mocap;
 pub mod model;

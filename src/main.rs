@@ -13,12 +13,13 @@ use gestus::config::Config;
 use gestus::corpus::import::{import, Layout};
 use gestus::corpus::synth::{write_corpus, SynthConfig};
 use gestus::corpus::Corpus;
+use gestus::eval::{evaluate, plots, report, EvalConfig};
 use gestus::hsmm::emission::Structure;
 use gestus::mocap::bvh::Bvh;
 use gestus::model::Model;
 use gestus::pipeline::{Pipeline, PipelineConfig};
 use gestus::prosody::{ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
-use gestus::train::{train, TrainConfig};
+use gestus::train::{train, HatAffect, TrainConfig};
 
 #[derive(Parser)]
 #[command(
@@ -100,6 +101,41 @@ enum Command {
         /// Structures to train, comma-separated (p, a, ap, p|a, p|ahat, p|A, …).
         #[arg(long, value_delimiter = ',', default_value = "p,a,ap,p|a,p|ahat")]
         structures: Vec<Structure>,
+        #[arg(long, default_value_t = TrainConfig::default().seed)]
+        seed: u64,
+    },
+    /// Leave-one-group-out evaluation: the paper's metrics for every structure (Tables 1–4, Fig. 4).
+    Eval {
+        /// The corpus folder (with corpus.toml) or the manifest itself.
+        corpus: PathBuf,
+        /// Folder for the tables (Markdown, CSV) and plots (SVG); created if missing.
+        #[arg(long)]
+        out: PathBuf,
+        /// Held-out groups to run, comma-separated (default: every group).
+        #[arg(long, value_delimiter = ',')]
+        folds: Option<Vec<String>>,
+        /// Structures to evaluate, comma-separated (default: all seventeen).
+        #[arg(long, value_delimiter = ',')]
+        structures: Option<Vec<Structure>>,
+        /// Gesture classes M.
+        #[arg(long, default_value_t = TrainConfig::default().classes)]
+        classes: usize,
+        /// Gaussian components per class K.
+        #[arg(long, default_value_t = TrainConfig::default().mixtures)]
+        mixtures: usize,
+        /// The M values of the Fig. 4 sweep, comma-separated (`none` to skip it).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "10,20,30,40,50,60,70,80,90"
+        )]
+        sweep: Vec<String>,
+        /// Resampling iterations of the significance tests.
+        #[arg(long, default_value_t = EvalConfig::default().resamples)]
+        resamples: usize,
+        /// Affect the `p|…hat` joint mixture is trained on: annotated or estimated.
+        #[arg(long, default_value_t = TrainConfig::default().hat_affect)]
+        hat_affect: HatAffect,
         #[arg(long, default_value_t = TrainConfig::default().seed)]
         seed: u64,
     },
@@ -257,6 +293,58 @@ fn run(cli: Cli) -> Result<()> {
                 report.load.as_secs_f64(),
                 report.cluster.as_secs_f64(),
                 report.emissions_and_affect.as_secs_f64(),
+                peak_memory(),
+                out.display()
+            );
+            Ok(())
+        }
+        Command::Eval {
+            corpus,
+            out,
+            folds,
+            structures,
+            classes,
+            mixtures,
+            sweep,
+            resamples,
+            hat_affect,
+            seed,
+        } => {
+            let sweep_classes = if sweep.iter().any(|s| s == "none") {
+                Vec::new()
+            } else {
+                sweep
+                    .iter()
+                    .map(|s| s.parse::<usize>())
+                    .collect::<Result<_, _>>()
+                    .with_context(|| format!("--sweep {}: want whole numbers", sweep.join(",")))?
+            };
+            let corpus = Corpus::open(&corpus)?;
+            let defaults = EvalConfig::default();
+            let config = EvalConfig {
+                train: TrainConfig {
+                    classes,
+                    mixtures,
+                    structures: structures.unwrap_or(defaults.train.structures.clone()),
+                    seed,
+                    hat_affect,
+                    ..defaults.train.clone()
+                },
+                folds,
+                sweep_classes,
+                resamples,
+                progress: true,
+                ..defaults
+            };
+            std::fs::create_dir_all(&out)
+                .with_context(|| format!("{}: cannot create", out.display()))?;
+            let result = evaluate(&corpus, &config)?;
+            report::write(&result, &out)?;
+            plots::write(&result, &out)?;
+            print!("{}", report::markdown(&result));
+            eprintln!(
+                "evaluated in {:.1} s; peak memory {}; wrote {}",
+                result.timing.total.as_secs_f64(),
                 peak_memory(),
                 out.display()
             );

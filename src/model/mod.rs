@@ -296,15 +296,18 @@ impl Model {
     }
 
     /// The emission model of `structure`: stored, or derived from a stored
-    /// joint mixture.
+    /// joint mixture — one trained on the same affect stream first (a model
+    /// trained with `HatAffect::Estimated` stores `p|ahat`, and every
+    /// `p|…hat` derives from it rather than from `ap`).
     pub fn emission_model(&self, structure: Structure) -> Result<EmissionModel, ModelError> {
         let part = format!("emission structure `{structure}`");
         if let Some(stored) = self.emissions.iter().find(|e| e.structure == structure) {
             return EmissionModel::from_parameters(stored.clone()).map_err(|e| invalid(part, e));
         }
-        let mut source = self
-            .emissions
-            .iter()
+        let mut candidates: Vec<&EmissionParameters> = self.emissions.iter().collect();
+        candidates.sort_by_key(|e| e.structure.affect_source() != structure.affect_source());
+        let mut source = candidates
+            .into_iter()
             .map(|e| EmissionModel::from_parameters(e.clone()).and_then(|m| m.derive(structure)));
         source.find_map(Result::ok).ok_or_else(|| {
             let stored: Vec<String> = self

@@ -20,12 +20,15 @@ pub mod hsmm;
 
 use std::time::{Duration, Instant};
 
-use ndarray::ArrayView2;
+use ndarray::{Array2, ArrayView2};
+use rayon::prelude::*;
 
-use crate::affect::{AffectConfig, AffectError, AffectModel};
-use crate::cluster::{ClusterConfig, ClusterError, GestureSegment};
+use crate::affect::{AffectConfig, AffectError, AffectModel, AffectParams};
+use crate::cluster::{ClusterConfig, ClusterError, ClusterFit, GestureSegment};
 use crate::corpus::{Corpus, CorpusError, SessionData};
-use crate::hsmm::emission::{frames_by_class, EmissionError, EmissionModel, Structure};
+use crate::hsmm::emission::{
+    frames_by_class, AffectSource, EmissionError, EmissionModel, Structure,
+};
 use crate::hsmm::{HsmmError, D_MAX_FRAMES};
 use crate::mocap::bvh::Skeleton;
 use crate::mocap::joints::{ArmBone, JointMap};
@@ -46,6 +49,41 @@ pub struct TrainConfig {
     pub affect: AffectConfig,
     /// Show progress bars (clustering) on a terminal.
     pub progress: bool,
+    /// The affect the `p|…hat` structures' joint mixture is trained on.
+    pub hat_affect: HatAffect,
+}
+
+/// The affect stream the joint mixture behind the `p|…hat` structures is
+/// trained on (issue 4; the module doc has the measurement).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum HatAffect {
+    /// The annotated affect, as in the paper: `p|…hat` share `ap`'s mixture.
+    Annotated,
+    /// The SVRs' cross-fitted estimate (each group's from SVRs trained on
+    /// the other groups): a joint mixture of its own, stored as `p|ahat`,
+    /// trained on what synthesis will feed it.
+    Estimated,
+}
+
+impl std::str::FromStr for HatAffect {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "annotated" => Ok(HatAffect::Annotated),
+            "estimated" => Ok(HatAffect::Estimated),
+            _ => Err(format!("`{s}`: want annotated or estimated")),
+        }
+    }
+}
+
+impl std::fmt::Display for HatAffect {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            HatAffect::Annotated => "annotated",
+            HatAffect::Estimated => "estimated",
+        })
+    }
 }
 
 impl Default for TrainConfig {
@@ -58,6 +96,7 @@ impl Default for TrainConfig {
             prosody: ProsodyConfig::default(),
             affect: AffectConfig::default(),
             progress: false,
+            hat_affect: HatAffect::Annotated,
         }
     }
 }
@@ -92,11 +131,16 @@ pub struct TrainReport {
 }
 
 /// The emission structures that are trained (rather than derived): every
-/// `p|…` comes from `ap`.
-fn trained_structures(requested: &[Structure]) -> Vec<Structure> {
+/// `p|…` comes from `ap`, except that with [`HatAffect::Estimated`] the
+/// `p|…hat` ones come from `p|ahat`, a joint mixture of its own.
+fn trained_structures(requested: &[Structure], hat: HatAffect) -> Vec<Structure> {
     let mut out = Vec::new();
     for &s in requested {
         let t = match s {
+            Structure::ProsodyGivenAffect {
+                source: AffectSource::Estimated,
+                ..
+            } if hat == HatAffect::Estimated => Structure::PROSODY_GIVEN_ESTIMATED_AFFECT,
             Structure::ProsodyGivenAffect { .. } => Structure::Joint,
             other => other,
         };
@@ -107,52 +151,148 @@ fn trained_structures(requested: &[Structure]) -> Vec<Structure> {
     out
 }
 
-/// Trains a model on `corpus`.
-pub fn train(corpus: &Corpus, config: &TrainConfig) -> Result<(Model, TrainReport), TrainError> {
+/// A corpus loaded and clustered: what every model trained on the corpus,
+/// or on some of its sessions, shares (`eval` trains one per fold from it).
+#[derive(Clone, Debug)]
+pub struct Prepared {
+    /// Every session's streams, in manifest order.
+    pub data: Vec<SessionData>,
+    /// `T × 6` prosody features `f^p` of every session.
+    pub prosody: Vec<Array2<f32>>,
+    /// The clustering of every session's motion into M classes.
+    pub fit: ClusterFit,
+    /// The gesture segments of [`ClusterFit::gestures`], session then time
+    /// order.
+    pub gestures: Vec<GestureSegment>,
+    pub load: Duration,
+    pub cluster: Duration,
+}
+
+impl TrainConfig {
+    /// The clustering settings of this configuration, for `classes` classes.
+    pub fn cluster_config(&self, classes: usize) -> ClusterConfig {
+        ClusterConfig {
+            n_classes: classes,
+            seed: self.seed,
+            progress: self.progress,
+            ..ClusterConfig::default()
+        }
+    }
+}
+
+/// Stages 1–2: loads every session of `corpus` and clusters all of their
+/// motion into `config.classes` classes.
+pub fn prepare(corpus: &Corpus, config: &TrainConfig) -> Result<Prepared, TrainError> {
     let start = Instant::now();
-    let mut report = TrainReport::default();
     let prosody_params = config
         .prosody
         .clone()
         .check()
         .map_err(|e| TrainError::Invalid(e.to_string()))?;
+    let data = corpus.load(&prosody_params)?;
+    let load = start.elapsed();
+    let t = Instant::now();
+    let views: Vec<ArrayView2<'_, f32>> = data.iter().map(|s| s.gesture.view()).collect();
+    let fit = config.cluster_config(config.classes).check()?.fit(&views)?;
+    let gestures = fit.gestures();
+    let prosody = data.iter().map(SessionData::prosody_features).collect();
+    Ok(Prepared {
+        data,
+        prosody,
+        fit,
+        gestures,
+        load,
+        cluster: t.elapsed(),
+    })
+}
+
+/// Trains a model on `corpus`: [`prepare`], then [`train_prepared`] on
+/// every session.
+pub fn train(corpus: &Corpus, config: &TrainConfig) -> Result<(Model, TrainReport), TrainError> {
+    let start = Instant::now();
+    if config.structures.is_empty() {
+        return Err(TrainError::Invalid("no structures to train".into()));
+    }
+    let prepared = prepare(corpus, config)?;
+    let all: Vec<usize> = (0..prepared.data.len()).collect();
+    let (model, mut report) = train_prepared(corpus, &prepared, &all, config)?;
+    report.total = start.elapsed();
+    Ok((model, report))
+}
+
+/// Stages 3–6 on the sessions `sessions` (indices into the corpus) of a
+/// prepared corpus: the HSMM, the emissions and the SVRs learn from those
+/// sessions only, and the pool holds only their gestures.
+pub fn train_prepared(
+    corpus: &Corpus,
+    prepared: &Prepared,
+    sessions: &[usize],
+    config: &TrainConfig,
+) -> Result<(Model, TrainReport), TrainError> {
+    let start = Instant::now();
     let affect_params = config.affect.clone().check()?;
     if config.structures.is_empty() {
         return Err(TrainError::Invalid("no structures to train".into()));
     }
-
-    let data = corpus.load(&prosody_params)?;
-    report.sessions = data.len();
-    report.frames = data.iter().map(SessionData::frames).sum();
-    report.load = start.elapsed();
-
-    let t = Instant::now();
-    let views: Vec<ArrayView2<'_, f32>> = data.iter().map(|s| s.gesture.view()).collect();
-    let fit = ClusterConfig {
-        n_classes: config.classes,
-        seed: config.seed,
-        progress: config.progress,
-        ..ClusterConfig::default()
+    if sessions.is_empty() || sessions.iter().any(|&s| s >= prepared.data.len()) {
+        return Err(TrainError::Invalid(format!(
+            "sessions {sessions:?}: want a non-empty subset of the corpus's {}",
+            prepared.data.len()
+        )));
     }
-    .check()?
-    .fit(&views)?;
-    let gestures = fit.gestures();
-    report.gestures = gestures.len();
-    report.cluster = t.elapsed();
+    let chosen = |s: usize| sessions.contains(&s);
+    let gestures: Vec<GestureSegment> = prepared
+        .gestures
+        .iter()
+        .filter(|g| chosen(g.session))
+        .copied()
+        .collect();
+    let segments: Vec<GestureSegment> = prepared
+        .fit
+        .segments
+        .iter()
+        .filter(|g| chosen(g.session))
+        .copied()
+        .collect();
+    let data: Vec<SessionData> = sessions.iter().map(|&s| prepared.data[s].clone()).collect();
+    let mut report = TrainReport {
+        sessions: data.len(),
+        frames: data.iter().map(SessionData::frames).sum(),
+        gestures: gestures.len(),
+        load: prepared.load,
+        cluster: prepared.cluster,
+        ..TrainReport::default()
+    };
 
     let hsmm = hsmm::estimate_hsmm(&gestures, config.classes, D_MAX_FRAMES)?;
 
     let t = Instant::now();
-    let prosody: Vec<_> = data.iter().map(SessionData::prosody_features).collect();
-    let prosody_views: Vec<_> = prosody.iter().map(|p| p.view()).collect();
-    let affect_views: Vec<_> = data.iter().map(|s| s.affect.view()).collect();
-    let frames = frames_by_class(&fit.segments, &prosody_views, &affect_views, config.classes)?;
+    let prosody_views: Vec<_> = prepared.prosody.iter().map(|p| p.view()).collect();
+    let affect_views: Vec<_> = prepared.data.iter().map(|s| s.affect.view()).collect();
+    let frames = frames_by_class(&segments, &prosody_views, &affect_views, config.classes)?;
+    let to_train = trained_structures(&config.structures, config.hat_affect);
+    let estimated_frames = if to_train.contains(&Structure::PROSODY_GIVEN_ESTIMATED_AFFECT) {
+        let estimated = cross_fitted_affect(prepared, sessions, &affect_params, config.seed)?;
+        let estimated_views: Vec<_> = estimated.iter().map(|a| a.view()).collect();
+        Some(frames_by_class(
+            &segments,
+            &prosody_views,
+            &estimated_views,
+            config.classes,
+        )?)
+    } else {
+        None
+    };
     let (emissions, affect) = rayon::join(
         || {
-            trained_structures(&config.structures)
+            to_train
                 .into_iter()
                 .map(|s| {
-                    EmissionModel::fit(s, &frames, config.mixtures, config.seed)
+                    let frames = match (&estimated_frames, s) {
+                        (Some(e), Structure::ProsodyGivenAffect { .. }) => e,
+                        _ => &frames,
+                    };
+                    EmissionModel::fit(s, frames, config.mixtures, config.seed)
                         .map(|f| f.model.parameters())
                 })
                 .collect::<Result<Vec<_>, _>>()
@@ -162,7 +302,7 @@ pub fn train(corpus: &Corpus, config: &TrainConfig) -> Result<(Model, TrainRepor
     let (emissions, affect) = (emissions?, affect?);
     report.emissions_and_affect = t.elapsed();
 
-    let pool = gesture_pool(corpus, &data, &gestures)?;
+    let pool = gesture_pool(corpus, &prepared.data, &gestures)?;
     let first = corpus
         .sessions()
         .first()
@@ -203,6 +343,65 @@ pub fn train(corpus: &Corpus, config: &TrainConfig) -> Result<(Model, TrainRepor
         skeleton,
     };
     Ok((model, report))
+}
+
+/// The SVRs' affect estimate for every session in `sessions` (the others
+/// get an empty `0 × 3`), each from SVRs that did not see it: one SVR set
+/// per group of `sessions`, trained on the other groups (by session if all
+/// are one group; in-sample from SVRs on all of them if there is only one
+/// session). This is the affect a `p|…hat` structure sees at synthesis, on a
+/// speaker it was not trained on.
+fn cross_fitted_affect(
+    prepared: &Prepared,
+    sessions: &[usize],
+    params: &AffectParams,
+    seed: u64,
+) -> Result<Vec<Array2<f32>>, TrainError> {
+    let group_of = |s: usize| prepared.data[s].group.as_str();
+    let mut groups: Vec<&str> = sessions.iter().map(|&s| group_of(s)).collect();
+    groups.sort_unstable();
+    groups.dedup();
+    let held_out: Vec<Vec<usize>> = if groups.len() > 1 {
+        groups
+            .iter()
+            .map(|g| {
+                sessions
+                    .iter()
+                    .copied()
+                    .filter(|&s| group_of(s) == *g)
+                    .collect()
+            })
+            .collect()
+    } else {
+        sessions.iter().map(|&s| vec![s]).collect()
+    };
+    let mut out = vec![Array2::zeros((0, 3)); prepared.data.len()];
+    if held_out.len() < 2 {
+        let data: Vec<SessionData> = sessions.iter().map(|&s| prepared.data[s].clone()).collect();
+        let model = AffectModel::train(&data, params, seed)?;
+        for &s in sessions {
+            out[s] = model.predict(&prepared.data[s].prosody)?;
+        }
+        return Ok(out);
+    }
+    let estimates: Vec<Vec<(usize, Array2<f32>)>> = held_out
+        .par_iter()
+        .map(|test| -> Result<_, TrainError> {
+            let data: Vec<SessionData> = sessions
+                .iter()
+                .filter(|s| !test.contains(s))
+                .map(|&s| prepared.data[s].clone())
+                .collect();
+            let model = AffectModel::train(&data, params, seed)?;
+            test.iter()
+                .map(|&s| Ok((s, model.predict(&prepared.data[s].prosody)?)))
+                .collect()
+        })
+        .collect::<Result<_, _>>()?;
+    for (s, a) in estimates.into_iter().flatten() {
+        out[s] = a;
+    }
+    Ok(out)
 }
 
 /// Every gesture with its 40 fps arm rotations and mean annotated affect.
