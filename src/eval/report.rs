@@ -56,13 +56,9 @@ fn column_name(s: Structure) -> String {
     s.to_string()
 }
 
-fn f2(x: f64) -> String {
-    format!("{x:.2}")
-}
-
-fn f3(x: f64) -> String {
-    format!("{x:.3}")
-}
+/// Decimals of the Markdown tables (the paper's) and of the CSV files.
+const MARKDOWN_DECIMALS: usize = 2;
+const CSV_DECIMALS: usize = 5;
 
 fn present<'a>(report: &'a EvalReport, wanted: &[Structure]) -> Vec<&'a StructureScores> {
     wanted.iter().filter_map(|&s| report.scores(s)).collect()
@@ -83,7 +79,7 @@ fn header(first: &str, columns: &[&StructureScores]) -> Vec<String> {
         .collect()
 }
 
-fn duration_rows(columns: &[&StructureScores]) -> Vec<Vec<String>> {
+fn duration_rows(columns: &[&StructureScores], f2: &dyn Fn(f64) -> String) -> Vec<Vec<String>> {
     DURATION_ROWS
         .iter()
         .enumerate()
@@ -103,8 +99,11 @@ fn subsets(source: AffectSource) -> Vec<Structure> {
         .collect()
 }
 
-/// Every table of the report, in print order.
-pub fn tables(report: &EvalReport) -> Vec<Table> {
+/// Every table of the report, in print order, numbers with `decimals`
+/// decimals (one more for correlations and MSEs).
+pub fn tables(report: &EvalReport, decimals: usize) -> Vec<Table> {
+    let f2 = move |x: f64| format!("{x:.decimals$}");
+    let f3 = move |x: f64| format!("{x:.*}", decimals + 1);
     let mut out = Vec::new();
     let paper = present(report, &Structure::PAPER);
     let last_q = *report.quantisation_levels.last().unwrap_or(&64);
@@ -113,7 +112,7 @@ pub fn tables(report: &EvalReport) -> Vec<Table> {
             name: "table1_duration_kld",
             title: "Table 1: mean and std of the duration KLD (nats; mean of the resamples)".into(),
             header: header("", &paper),
-            rows: duration_rows(&paper),
+            rows: duration_rows(&paper, &f2),
         });
         out.push(Table {
             name: "table2_gesture_prosody_kld",
@@ -148,7 +147,7 @@ pub fn tables(report: &EvalReport) -> Vec<Table> {
         if columns.is_empty() {
             continue;
         }
-        let mut rows = duration_rows(&columns);
+        let mut rows = duration_rows(&columns, &f2);
         rows.push(
             std::iter::once(format!("D_KL^gp({last_q})"))
                 .chain(
@@ -165,7 +164,7 @@ pub fn tables(report: &EvalReport) -> Vec<Table> {
             rows,
         });
     }
-    out.push(significance(report));
+    out.push(significance(report, &f2));
     out.push(Table {
         name: "affect_estimation",
         title: "Affect estimation on the held-out groups (§5.1)".into(),
@@ -227,7 +226,7 @@ pub fn tables(report: &EvalReport) -> Vec<Table> {
 
 /// Paired t-tests against the baselines: the mean difference, the p-value
 /// and how often the structure was the smaller.
-fn significance(report: &EvalReport) -> Table {
+fn significance(report: &EvalReport, f2: &dyn Fn(f64) -> String) -> Table {
     let mut rows = Vec::new();
     for s in &report.scores {
         for sig in &s.significance {
@@ -272,7 +271,7 @@ pub fn markdown(report: &EvalReport) -> String {
         report.held_out_frames as f64 / 2400.0,
         report.resamples
     );
-    for t in tables(report) {
+    for t in tables(report, MARKDOWN_DECIMALS) {
         out += &t.markdown();
         out += "\n";
     }
@@ -298,7 +297,7 @@ pub fn write(report: &EvalReport, dir: &Path) -> Result<(), EvalError> {
             message: e.to_string(),
         })
     };
-    for t in tables(report) {
+    for t in tables(report, CSV_DECIMALS) {
         write(format!("{}.csv", t.name), t.csv())?;
     }
     write("report.md".into(), markdown(report))

@@ -41,6 +41,23 @@
 //! that class to the HSMM's durations and transitions; the fit reports it
 //! ([`ClassFit::fallback`]) and logs a warning.
 //!
+//! **The affect floor.** In the joint mixtures (`ap` and every `p|…`) the
+//! affect dimensions are floored at [`AFFECT_VARIANCE_FLOOR_RATIO`] (3 %)
+//! of their pooled variance rather than the 0.1 % of the prosody ones.
+//! Affect moves over tens of seconds, so a class's frames from a few
+//! training speakers hold only a few distinct affect values: a component
+//! then sees almost constant affect, Σ_aa is tiny, and the regression
+//! Σ_pa Σ_aa⁻¹ of eq. (9) turns session accidents into steep slopes that a
+//! new speaker's affect extrapolates wildly. Measured with `gestus eval`
+//! on the default synthetic corpus at M = 8 (`p|a` against `p`, lower is
+//! better): floor 0.1 %: D_KL^d 3.92 vs 3.85, D_KL^gp(16) 0.17 vs 0.21;
+//! floor 3 %: 3.77 vs 3.85, 0.13 vs 0.21 — only with the floor does the
+//! conditional beat prosody alone on both metrics, as the paper's Tables
+//! 1–2 and the corpus's planted affect→prosody dependence say it should
+//! (`tests/eval.rs`). At M = 40, where each class has fewer frames, the
+//! floor changes little: `p|a` D_KL^d 3.47 → 3.51, D_KL^gp(16/32/64)
+//! 0.65/0.84/1.07 → 0.64/0.86/1.09 (`p`: 3.71, 0.90/1.14/1.51).
+//!
 //! # Per frame
 //! [`EmissionModel::log_likelihoods`] writes log b_i for all M classes:
 //! O(M·K·d²), allocation-free (factors precomputed at fit or load time).
@@ -62,6 +79,10 @@ use super::gmm::{
     ConditionalGmm, Covariance, FitReport, Gmm, GmmConfig, GmmError, GmmParams, Mixture,
 };
 use crate::cluster::GestureSegment;
+
+/// Variance floor of the affect dimensions of the joint mixtures, as a
+/// fraction of their variance pooled over all classes (module doc).
+pub const AFFECT_VARIANCE_FLOOR_RATIO: f64 = 0.03;
 
 /// Dimensions of f^p.
 pub const PROSODY_DIMS: usize = 6;
@@ -614,7 +635,15 @@ impl EmissionModel {
                 pooled.nrows()
             )));
         }
-        let reference_variance = pooled.var_axis(Axis(0), 0.0).to_vec();
+        let mut reference_variance = pooled.var_axis(Axis(0), 0.0).to_vec();
+        if structure.uses_joint() {
+            // The affect dimensions' floor is AFFECT_VARIANCE_FLOOR_RATIO of
+            // their pooled variance, whatever the configured ratio.
+            let boost = AFFECT_VARIANCE_FLOOR_RATIO / params.config().variance_floor_ratio;
+            for v in &mut reference_variance[..AFFECT_DIMS] {
+                *v *= boost.max(1.0);
+            }
+        }
         let broad = if features.iter().any(|f| f.nrows() < d) {
             let one = GmmConfig {
                 components: 1,

@@ -1,0 +1,178 @@
+//! `gestus eval` and the evaluation library on synthetic corpora: the
+//! planted truth of the paper's Tables 1–2, the files the command writes,
+//! and its errors.
+
+mod common;
+
+use common::gestus;
+use gestus::corpus::synth::{write_corpus, SynthConfig};
+use gestus::corpus::Corpus;
+use gestus::eval::{evaluate, EvalConfig};
+use gestus::hsmm::emission::Structure;
+use gestus::train::TrainConfig;
+
+fn corpus(dir: &std::path::Path, config: SynthConfig) -> Corpus {
+    write_corpus(dir, &config.check().unwrap()).unwrap();
+    Corpus::open(dir).unwrap()
+}
+
+/// The synthetic corpus plants prosody that depends on affect, and gesture
+/// timing that prosody (a stressed syllable per stroke) carries and affect
+/// alone does not. So, as in the paper's Tables 1–2: `p|a` beats `p` on the
+/// duration KLD and on the gesture–prosody KLD at every Q, and `a` has the
+/// worst duration KLD. The default corpus (8 sessions × 2 min, 4 speakers)
+/// at its planted M = 8; the SVRs (which none of these structures uses)
+/// train on fewer frames to keep the test quick.
+#[test]
+fn the_conditional_structure_beats_prosody_and_affect_is_worst_on_duration() {
+    let dir = tempfile::tempdir().unwrap();
+    let corpus = corpus(dir.path(), SynthConfig::default());
+    let mut train = TrainConfig {
+        classes: 8,
+        structures: vec![
+            Structure::Prosody,
+            Structure::Affect,
+            Structure::PROSODY_GIVEN_AFFECT,
+        ],
+        ..TrainConfig::default()
+    };
+    train.affect.max_training_frames = Some(300);
+    let config = EvalConfig {
+        train,
+        sweep_classes: Vec::new(),
+        ..EvalConfig::default()
+    };
+    let report = evaluate(&corpus, &config).unwrap();
+    let [p, a, pa] = [
+        Structure::Prosody,
+        Structure::Affect,
+        Structure::PROSODY_GIVEN_AFFECT,
+    ]
+    .map(|s| report.scores(s).unwrap());
+    for s in [p, a, pa] {
+        println!(
+            "{}: D_KL^d {:.3} (std {:.3}), D_KL^gp {:?}",
+            s.structure, s.duration.mean, s.duration.std, s.gesture_prosody
+        );
+    }
+    assert_eq!(report.folds.len(), 4);
+    assert_eq!(report.held_out_frames, 8 * 2 * 60 * 40);
+    assert!(pa.duration.mean < p.duration.mean);
+    assert!(a.duration.mean > p.duration.mean && a.duration.mean > pa.duration.mean);
+    for (q, (level, kld)) in pa.gesture_prosody.iter().enumerate() {
+        assert!(*kld < p.gesture_prosody[q].1, "Q = {level}");
+    }
+    // The gesture–prosody gain is not a resampling accident: significant
+    // against `p` at the paper's 0.01 level for every Q.
+    for sig in pa
+        .significance
+        .iter()
+        .filter(|s| s.baseline == Structure::Prosody && s.metric.starts_with("D_KL^gp"))
+    {
+        assert!(
+            sig.test.mean_difference < 0.0 && sig.test.p_value < 0.01,
+            "{sig:?}"
+        );
+    }
+}
+
+#[test]
+fn the_command_writes_tables_and_plots_and_refuses_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let corpus_dir = dir.path().join("corpus");
+    corpus(
+        &corpus_dir,
+        SynthConfig {
+            seed: 5,
+            sessions: 4,
+            minutes_per_session: 0.5,
+            groups: 2,
+            classes: 4,
+        },
+    );
+    let out = dir.path().join("out");
+    let c = corpus_dir.to_str().unwrap();
+    let o = out.to_str().unwrap();
+    let (code, stdout, stderr) = gestus(&[
+        "eval",
+        c,
+        "--out",
+        o,
+        "--classes",
+        "4",
+        "--sweep",
+        "3,4",
+        "--structures",
+        "p,a,p|a,p|Ahat",
+        "--resamples",
+        "10",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    for title in [
+        "Table 1",
+        "Table 2",
+        "Table 4",
+        "Fig. 4",
+        "Affect estimation",
+    ] {
+        assert!(stdout.contains(title), "no {title} in\n{stdout}");
+    }
+    assert!(
+        !stdout.contains("Table 3"),
+        "no annotated subset was asked for"
+    );
+    for file in [
+        "report.md",
+        "table1_duration_kld.csv",
+        "table2_gesture_prosody_kld.csv",
+        "table4_estimated_subsets.csv",
+        "significance.csv",
+        "affect_estimation.csv",
+        "fig4_cca.csv",
+        "animator_proxies.csv",
+        "fig4_cca.svg",
+        "durations.svg",
+        "gesture_prosody.svg",
+    ] {
+        let text = std::fs::read_to_string(out.join(file)).unwrap_or_default();
+        assert!(!text.is_empty(), "{file} missing or empty");
+        if file.ends_with(".svg") {
+            assert!(text.contains("<svg") && text.contains("<text"), "{file}");
+        }
+    }
+    let table1 = std::fs::read_to_string(out.join("table1_duration_kld.csv")).unwrap();
+    assert!(table1.starts_with(",p,a,p|a\n"), "{table1}");
+    assert_eq!(table1.lines().count(), 7);
+
+    // Bad input: one line naming the problem, exit 1.
+    let missing = dir.path().join("nowhere");
+    let one_line = |args: &[&str], needle: &str| {
+        let (code, _, stderr) = gestus(args);
+        assert_eq!(code, 1, "{args:?}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    };
+    one_line(&["eval", missing.to_str().unwrap(), "--out", o], "nowhere");
+    one_line(
+        &[
+            "eval", c, "--out", o, "--folds", "nobody", "--sweep", "none",
+        ],
+        "no group `nobody`",
+    );
+    one_line(&["eval", c, "--out", o, "--sweep", "ten"], "--sweep");
+    let single = dir.path().join("single");
+    corpus(
+        &single,
+        SynthConfig {
+            seed: 5,
+            sessions: 2,
+            minutes_per_session: 0.3,
+            groups: 1,
+            classes: 4,
+        },
+    );
+    one_line(
+        &["eval", single.to_str().unwrap(), "--out", o],
+        "at least 2 groups",
+    );
+}
