@@ -101,6 +101,9 @@ enum Command {
         /// Structures to train, comma-separated (p, a, ap, p|a, p|ahat, p|A, …).
         #[arg(long, value_delimiter = ',', default_value = "p,a,ap,p|a,p|ahat")]
         structures: Vec<Structure>,
+        /// Affect the `p|…hat` joint mixture is trained on: annotated or estimated.
+        #[arg(long, default_value_t = TrainConfig::default().hat_affect)]
+        hat_affect: HatAffect,
         #[arg(long, default_value_t = TrainConfig::default().seed)]
         seed: u64,
     },
@@ -269,6 +272,7 @@ fn run(cli: Cli) -> Result<()> {
             classes,
             mixtures,
             structures,
+            hat_affect,
             seed,
         } => {
             let corpus = Corpus::open(&corpus)?;
@@ -276,6 +280,7 @@ fn run(cli: Cli) -> Result<()> {
                 classes,
                 mixtures,
                 structures,
+                hat_affect,
                 seed,
                 progress: true,
                 ..TrainConfig::default()

@@ -5,7 +5,7 @@ use gestus::corpus::synth::{write_corpus, SynthConfig};
 use gestus::corpus::Corpus;
 use gestus::hsmm::emission::{EmissionModel, Structure};
 use gestus::hsmm::Hsmm;
-use gestus::train::{train, TrainConfig};
+use gestus::train::{train, HatAffect, TrainConfig};
 use ndarray::{Array1, Array2};
 
 #[test]
@@ -77,4 +77,53 @@ fn a_small_corpus_trains_a_complete_model() {
     assert_eq!(model.skeleton.units, "cm");
     assert_eq!(model.skeleton.up_axis, "y");
     model.affect.validate().unwrap();
+}
+
+/// `HatAffect::Estimated`: the `p|…hat` structures get a joint mixture of
+/// their own (stored as `p|ahat`, trained on cross-fitted SVR estimates),
+/// and every `p|…hat` subset derives from it, not from `ap`.
+#[test]
+fn estimated_affect_training_stores_its_own_joint_for_the_hat_structures() {
+    let dir = tempfile::tempdir().unwrap();
+    let params = SynthConfig {
+        seed: 4,
+        sessions: 4,
+        minutes_per_session: 0.5,
+        groups: 2,
+        classes: 4,
+    }
+    .check()
+    .unwrap();
+    write_corpus(dir.path(), &params).unwrap();
+    let corpus = Corpus::open(dir.path()).unwrap();
+    let mut config = TrainConfig {
+        classes: 4,
+        mixtures: 2,
+        structures: vec![
+            Structure::Joint,
+            Structure::PROSODY_GIVEN_AFFECT,
+            Structure::PROSODY_GIVEN_ESTIMATED_AFFECT,
+            "p|Dhat".parse().unwrap(),
+        ],
+        hat_affect: HatAffect::Estimated,
+        ..TrainConfig::default()
+    };
+    config.affect.max_training_frames = Some(300);
+    let (model, _) = train(&corpus, &config).unwrap();
+    let stored: Vec<String> = model
+        .emissions
+        .iter()
+        .map(|e| e.structure.to_string())
+        .collect();
+    assert_eq!(stored, ["ap", "p|ahat"]);
+    let joint = |s: &str| {
+        model
+            .emission_model(s.parse().unwrap())
+            .unwrap()
+            .parameters()
+            .classes
+    };
+    assert_eq!(joint("p|Dhat"), joint("p|ahat"));
+    assert_eq!(joint("p|D"), joint("ap"));
+    assert_ne!(joint("p|ahat"), joint("ap"));
 }

@@ -14,7 +14,25 @@
 //!    affect, for unit selection (§3.3, §4.4).
 //!
 //! Stages 4 and 5 run side by side (rayon inside each). [`TrainReport`]
-//! keeps what each stage took.
+//! keeps what each stage took. [`prepare`] does stages 1–2 once and
+//! [`train_prepared`] stages 3–6 on any subset of the sessions, so that
+//! `eval` trains one model per leave-one-group-out fold without reloading
+//! or re-clustering.
+//!
+//! # The `p|…hat` structures' training affect (issue 4)
+//! Their joint mixture can learn from the annotated affect (as `ap` and
+//! `p|a` do; the paper's reading) or from the affect the SVRs estimate —
+//! what synthesis will feed them ([`HatAffect`]). The estimate is
+//! cross-fitted: each training group's from SVRs trained on the other
+//! groups, so the mixture sees the errors the SVRs make on an unseen
+//! speaker, not their near-perfect fit on frames they were trained on; it
+//! costs one SVR training per group. Measured by `gestus eval` on the
+//! default synthetic corpus (M = 40; lower is better; the README has the
+//! whole tables): see `HATAFFECT_FIGURES` below. The two are within the
+//! resampling noise of each other, so the default stays
+//! [`HatAffect::Annotated`]: the paper's choice, one joint mixture for every
+//! `p|…`, and no extra SVR trainings. `gestus train --hat-affect estimated`
+//! and `gestus eval --hat-affect estimated` offer the other.
 
 pub mod hsmm;
 
