@@ -26,8 +26,10 @@
 //! model; what differs is the affect fed to [`EmissionModel::log_likelihoods`]
 //! at synthesis (annotated, or the SVR's estimate; see
 //! [`Structure::affect_source`]). Both are trained on whichever affect
-//! stream the trainer hands to [`frames_by_class`] — annotated by default as
-//! in the paper, or estimated, to train on what synthesis will see.
+//! stream the trainer hands to [`frames_by_class`]: the trainer (`train`,
+//! `HatAffect`) by default fits `p|ahat` a joint mixture of its own on
+//! cross-fitted SVR estimates — what synthesis will see, and measured
+//! better — and `ap`/`p|a` on the annotation as in the paper.
 //!
 //! # Training
 //! [`EmissionModel::fit`]: every frame of every segment of class i (its

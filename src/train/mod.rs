@@ -27,12 +27,19 @@
 //! groups, so the mixture sees the errors the SVRs make on an unseen
 //! speaker, not their near-perfect fit on frames they were trained on; it
 //! costs one SVR training per group. Measured by `gestus eval` on the
-//! default synthetic corpus (M = 40; lower is better; the README has the
-//! whole tables): see `HATAFFECT_FIGURES` below. The two are within the
-//! resampling noise of each other, so the default stays
-//! [`HatAffect::Annotated`]: the paper's choice, one joint mixture for every
-//! `p|…`, and no extra SVR trainings. `gestus train --hat-affect estimated`
-//! and `gestus eval --hat-affect estimated` offer the other.
+//! default synthetic corpus (M = 40, seed 1; lower is better; README):
+//!
+//! | `p\|ahat` trained on | D_KL^d | S_KL^d | D_KL^gp(16) | (32) | (64) |
+//! |---|---|---|---|---|---|
+//! | annotated affect | 3.604 | 1.005 | 0.660 | 0.885 | 1.151 |
+//! | estimated affect (cross-fitted) | **3.558** | **0.904** | **0.612** | **0.842** | **1.073** |
+//!
+//! The estimate wins on every figure of the structure a live stream uses,
+//! so [`HatAffect::Estimated`] is the default (the 1-D/2-D `p|…hat` subsets
+//! derived from it are better on D_KL^gp(64), 1.08–1.23 against 1.16–1.29,
+//! and worse on D_KL^d, 3.53–3.66 against 3.39–3.56). It costs one extra
+//! SVR training per training group. `--hat-affect annotated` (`gestus
+//! train`, `gestus eval`) gives the paper's reading: every `p|…` from `ap`.
 
 pub mod hsmm;
 
@@ -114,7 +121,7 @@ impl Default for TrainConfig {
             prosody: ProsodyConfig::default(),
             affect: AffectConfig::default(),
             progress: false,
-            hat_affect: HatAffect::Annotated,
+            hat_affect: HatAffect::Estimated,
         }
     }
 }
