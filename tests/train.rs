@@ -43,13 +43,14 @@ fn a_small_corpus_trains_a_complete_model() {
     .unwrap();
     assert_eq!(hsmm.states(), m);
     assert_eq!(hsmm.max_duration_frames(), 200);
-    // The trained structures: p, a and ap; p|a and p|ahat derive from ap.
+    // The trained structures: p, a, ap and (trained on estimated affect,
+    // the default) p|ahat; p|a and the subsets derive from ap.
     let names: Vec<String> = model
         .emissions
         .iter()
         .map(|e| e.structure.to_string())
         .collect();
-    assert_eq!(names, ["p", "a", "ap"]);
+    assert_eq!(names, ["p", "a", "ap", "p|ahat"]);
     let ap = EmissionModel::from_parameters(model.emissions[2].clone()).unwrap();
     for s in ["p|a", "p|ahat", "p|AV"] {
         let derived = ap.derive(s.parse::<Structure>().unwrap()).unwrap();
