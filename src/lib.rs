@@ -16,6 +16,7 @@
 //! | HSMM | [`hsmm`] | Λ = (A, B, D, Π) over M gesture classes (§3.1–3.2, §4.2) | — |
 //! | HSMM decoding | [`hsmm::decode`] | per-frame log emission scores (M) → committed gesture class of frame t − L, provisional class + expected remaining duration; offline: eq. (2) Viterbi segments (§3.2) | L frames (configurable); offline: whole sequence |
 //! | training | [`train`] | corpus → clustering → Π, A, D (eq. 1), emissions, SVRs, gesture pool | offline |
+//! | evaluation (offline) | [`eval`] | corpus → leave-one-group-out: a model per fold, Viterbi on the held-out group, the metrics of eq. 11–15, resampled t-tests, Tables 1–4, Fig. 4 (§4.3, §5) | offline |
 //! | model bundle | [`model`] | everything `synth`/`serve` need, one versioned gzip-JSON file; a default built in | — |
 //! | animation | [`animation`] | committed class + predicted remaining duration, affect, speech flag → one arm pose per frame: unit selection (eq. 16–17), slerp resampling, exponential boundary blend, rest pose (§3.3, §4.4) | 0 frames (causal blend); offline: whole sequence (DP) |
 //!
