@@ -23,8 +23,10 @@
 //!   training s: 500 frames 0.79 / 329 / 0.3; 1000 0.78 / 625 / 0.8; 2000
 //!   0.78 / 1210 / 2; 4000 0.77 / 2332 / 9; all (≈ 9600) 0.75 / 10 266 / 132.
 //!   Neighbouring frames are near duplicates under a 5 s window, so the cap
-//!   costs nothing here; prediction at 2000 is ≈ 50 µs per frame for all
-//!   three attributes.
+//!   costs nothing here. The three SVRs share one kernel row ([`SvrSet`]):
+//!   the default model's 3 904 support vectors are 1 899 distinct frames,
+//!   so an evaluation computes 1 899 kernel values, ≈ 15 µs, every 4th
+//!   frame (`cargo bench --bench pipeline`: 3.8 µs per frame).
 //! - **Smoothing**: a one-pole low-pass on the clamped SVR outputs, τ =
 //!   0.5 s (delay 19.5 frames). Over the 5 s window it changes little
 //!   (activation r 0.78 at τ = 0, 0.5, 1 s; 0.74 at 4 s) but removes the
@@ -65,7 +67,7 @@ use crate::corpus::{SeededRng, SessionData};
 use crate::prosody::ProsodyFrame;
 pub use context::{Context, ContextWindow, Smoother};
 pub use params::{AffectConfig, AffectParams};
-pub use svr::SvrModel;
+pub use svr::{SvrModel, SvrSet};
 
 /// The attributes, in the order of every `[A, V, D]` array.
 pub const ATTRIBUTES: [&str; 3] = ["activation", "valence", "dominance"];
@@ -165,6 +167,17 @@ impl AffectModel {
         params: &AffectParams,
         seed: u64,
     ) -> Result<AffectModel, AffectError> {
+        AffectModel::train_with_progress(sessions, params, seed, &|| ())
+    }
+
+    /// [`AffectModel::train`], calling `svr_done` as each attribute's SVR
+    /// is fitted (from the worker threads; for a progress bar).
+    pub fn train_with_progress(
+        sessions: &[SessionData],
+        params: &AffectParams,
+        seed: u64,
+        svr_done: &(dyn Fn() + Sync),
+    ) -> Result<AffectModel, AffectError> {
         let context = params.context;
         let dims = context.dims();
         let mut inputs = Vec::new();
@@ -205,7 +218,9 @@ impl AffectModel {
             .par_iter()
             .map(|t| {
                 let y: Vec<f64> = keep.iter().map(|&k| t[k]).collect();
-                svr::fit(&x, dims, &y, &settings)
+                let fitted = svr::fit(&x, dims, &y, &settings);
+                svr_done();
+                fitted
             })
             .collect::<Result<_, _>>()?;
         let [activation, valence, dominance]: [SvrModel; 3] = fitted
@@ -316,6 +331,7 @@ pub const SVR_EVERY_FRAMES: u64 = 4;
 #[derive(Clone, Debug)]
 pub struct AffectEstimator {
     model: AffectModel,
+    svrs: SvrSet,
     window: ContextWindow,
     smoother: Smoother,
     input: Vec<f64>,
@@ -328,6 +344,7 @@ impl AffectEstimator {
     pub fn new(model: AffectModel) -> Result<Self, AffectError> {
         model.validate()?;
         Ok(AffectEstimator {
+            svrs: SvrSet::new(&model.svrs()),
             window: ContextWindow::new(model.context),
             smoother: Smoother::new(model.smoothing_time_constant_s),
             input: vec![0.0; model.context.dims()],
@@ -358,10 +375,11 @@ impl AffectEstimator {
                 column,
             });
         }
-        self.window.push(&frame.features, &mut self.input);
+        self.window.add(&frame.features);
         if self.frames % SVR_EVERY_FRAMES == 0 {
-            let svrs = self.model.svrs();
-            self.raw = std::array::from_fn(|d| svrs[d].predict(&self.input).clamp(-1.0, 1.0));
+            self.window.input(&mut self.input);
+            self.svrs.predict(&self.input, &mut self.raw);
+            self.raw = self.raw.map(|v| v.clamp(-1.0, 1.0));
         }
         self.frames += 1;
         Ok(self.smoother.push(self.raw).map(|v| v as f32))

@@ -14,7 +14,11 @@
 //!    affect, for unit selection (§3.3, §4.4).
 //!
 //! Stages 4 and 5 run side by side (rayon inside each). [`TrainReport`]
-//! keeps what each stage took. [`prepare`] does stages 1–2 once and
+//! keeps what each stage took. With [`TrainConfig::progress`] every long
+//! stage draws an indicatif bar on stderr — sessions loaded, clustering,
+//! emission structures fitted, affect SVRs fitted — and none is drawn when
+//! stderr is not a terminal (pipes, tests), as the clustering bar does.
+//! [`prepare`] does stages 1–2 once and
 //! [`train_prepared`] stages 3–6 on any subset of the sessions, so that
 //! `eval` trains one model per leave-one-group-out fold without reloading
 //! or re-clustering.
@@ -43,8 +47,10 @@
 
 pub mod hsmm;
 
+use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ndarray::{Array2, ArrayView2};
 use rayon::prelude::*;
 
@@ -72,7 +78,8 @@ pub struct TrainConfig {
     pub seed: u64,
     pub prosody: ProsodyConfig,
     pub affect: AffectConfig,
-    /// Show progress bars (clustering) on a terminal.
+    /// Show progress bars (loading, clustering, emissions, SVRs) on a
+    /// terminal.
     pub progress: bool,
     /// The affect the `p|…hat` structures' joint mixture is trained on.
     pub hat_affect: HatAffect,
@@ -176,6 +183,50 @@ fn trained_structures(requested: &[Structure], hat: HatAffect) -> Vec<Structure>
     out
 }
 
+/// Progress bars on stderr, or hidden ones when not wanted or stderr is
+/// not a terminal. Stages that run one after another get a bar each; the
+/// two that run side by side share one [`MultiProgress`] so they do not
+/// draw over each other.
+struct Bars {
+    draw: bool,
+}
+
+impl Bars {
+    fn new(enabled: bool) -> Bars {
+        Bars {
+            draw: enabled && std::io::stderr().is_terminal(),
+        }
+    }
+
+    fn target(&self) -> ProgressDrawTarget {
+        if self.draw {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        }
+    }
+
+    /// A bar of `steps` steps named `what`, counting `unit`.
+    fn bar(&self, what: &str, steps: usize, unit: &str) -> ProgressBar {
+        let bar = ProgressBar::with_draw_target(Some(steps as u64), self.target());
+        let template = format!("{what:<15} {{bar:30}} {{pos}}/{{len}} {unit}  {{elapsed}}");
+        if let Ok(style) = ProgressStyle::with_template(&template) {
+            bar.set_style(style);
+        }
+        if self.draw {
+            bar.enable_steady_tick(Duration::from_millis(250));
+        }
+        bar
+    }
+
+    /// Bars for stages that run at the same time.
+    fn side_by_side(&self, bars: [(&str, usize, &str); 2]) -> (MultiProgress, [ProgressBar; 2]) {
+        let multi = MultiProgress::with_draw_target(self.target());
+        let bars = bars.map(|(what, steps, unit)| multi.add(self.bar(what, steps, unit)));
+        (multi, bars)
+    }
+}
+
 /// A corpus loaded and clustered: what every model trained on the corpus,
 /// or on some of its sessions, shares (`eval` trains one per fold from it).
 #[derive(Clone, Debug)]
@@ -214,7 +265,10 @@ pub fn prepare(corpus: &Corpus, config: &TrainConfig) -> Result<Prepared, TrainE
         .clone()
         .check()
         .map_err(|e| TrainError::Invalid(e.to_string()))?;
-    let data = corpus.load(&prosody_params)?;
+    let bars = Bars::new(config.progress);
+    let loading = bars.bar("loading", corpus.sessions().len(), "sessions");
+    let data = corpus.load_with_progress(&prosody_params, &|| loading.inc(1))?;
+    loading.finish();
     let load = start.elapsed();
     let t = Instant::now();
     let views: Vec<ArrayView2<'_, f32>> = data.iter().map(|s| s.gesture.view()).collect();
@@ -308,6 +362,11 @@ pub fn train_prepared(
     } else {
         None
     };
+    let bars = Bars::new(config.progress);
+    let (_multi, [fitting, svrs]) = bars.side_by_side([
+        ("emission models", to_train.len(), "structures"),
+        ("affect SVRs", 3, "attributes"),
+    ]);
     let (emissions, affect) = rayon::join(
         || {
             to_train
@@ -317,13 +376,17 @@ pub fn train_prepared(
                         (Some(e), Structure::ProsodyGivenAffect { .. }) => e,
                         _ => &frames,
                     };
-                    EmissionModel::fit(s, frames, config.mixtures, config.seed)
-                        .map(|f| f.model.parameters())
+                    let fit = EmissionModel::fit(s, frames, config.mixtures, config.seed)
+                        .map(|f| f.model.parameters());
+                    fitting.inc(1);
+                    fit
                 })
                 .collect::<Result<Vec<_>, _>>()
         },
-        || AffectModel::train(&data, &affect_params, config.seed),
+        || AffectModel::train_with_progress(&data, &affect_params, config.seed, &|| svrs.inc(1)),
     );
+    fitting.finish();
+    svrs.finish();
     let (emissions, affect) = (emissions?, affect?);
     report.emissions_and_affect = t.elapsed();
 
