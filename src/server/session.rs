@@ -100,12 +100,13 @@ impl Engine {
             lag_frames,
             affect: settings.affect,
         };
-        let pipeline = Pipeline::with_pool(model, Arc::clone(pool), &config).map_err(|e| match e {
-            PipelineError::Audio(_) | PipelineError::Model(_) => {
-                Failure::new(ErrorCode::Unsupported, e.to_string())
-            }
-            e => Failure::new(ErrorCode::Internal, e.to_string()),
-        })?;
+        let pipeline =
+            Pipeline::with_pool(model, Arc::clone(pool), &config).map_err(|e| match e {
+                PipelineError::Audio(_) | PipelineError::Model(_) => {
+                    Failure::new(ErrorCode::Unsupported, e.to_string())
+                }
+                e => Failure::new(ErrorCode::Internal, e.to_string()),
+            })?;
         let hop_ms = HOP_S * 1000.0;
         let delay_ms = pipeline.delay_frames() as f64 * hop_ms;
         // Frames are due one frame (or one resampler chunk, if longer)
