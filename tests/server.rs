@@ -32,23 +32,7 @@ fn synth_frames(samples: &[f32], lag_ms: u64) -> Vec<String> {
     let dir = tempfile::tempdir().unwrap();
     let wav = dir.path().join("in.wav");
     gestus::audio::wav::write_mono_i16(&wav, 16_000, samples).unwrap();
-    let frames = dir.path().join("frames.jsonl");
-    let (code, _, err) = common::gestus(&[
-        "synth",
-        wav.to_str().unwrap(),
-        "--out",
-        dir.path().join("out.bvh").to_str().unwrap(),
-        "--frames",
-        frames.to_str().unwrap(),
-        "--lag-ms",
-        &lag_ms.to_string(),
-    ]);
-    assert_eq!(code, 0, "{err}");
-    std::fs::read_to_string(frames)
-        .unwrap()
-        .lines()
-        .map(String::from)
-        .collect()
+    common::synth_frames(&wav, lag_ms)
 }
 
 /// Sends `bytes` in random chunk sizes (whole samples), then `stop`.
