@@ -24,7 +24,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use server_common::{drain, next, Seen};
+use server_common::{drain, frames_of, next, Seen};
 
 /// How long a started server may take to listen.
 const STARTUP: Duration = Duration::from_secs(60);
@@ -180,14 +180,6 @@ fn write_wav(path: &Path, samples: &[i16]) {
         w.write_sample(s).unwrap();
     }
     w.finalize().unwrap();
-}
-
-fn frames_of(texts: &[String]) -> Vec<String> {
-    texts
-        .iter()
-        .filter(|t| t.starts_with(r#"{"type":"frame""#))
-        .cloned()
-        .collect()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

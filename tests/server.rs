@@ -47,14 +47,6 @@ async fn send_in_random_chunks(ws: &mut Ws, bytes: &[u8], seed: u64) {
     send_json(ws, json!({"type":"stop"})).await;
 }
 
-fn frames_of(texts: &[String]) -> Vec<String> {
-    texts
-        .iter()
-        .filter(|t| t.starts_with(r#"{"type":"frame""#))
-        .cloned()
-        .collect()
-}
-
 fn assert_contiguous(frames: &[String]) {
     for (k, f) in frames.iter().enumerate() {
         let v: Value = serde_json::from_str(f).unwrap();

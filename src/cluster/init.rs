@@ -13,7 +13,7 @@ use ndarray::{s, Array2, ArrayView2};
 use rand_chacha::ChaCha8Rng;
 
 use super::kmeans::kmeans;
-use super::model::{GlobalStats, RawSegment, SessionAlignment};
+use super::model::{class_members, GlobalStats, RawSegment, SessionAlignment};
 use super::{ClusterError, ClusterParams};
 
 /// Arm speed per frame: the norm of the velocity columns, moving-averaged
@@ -368,17 +368,7 @@ pub(super) fn reseed_empty_classes(
         else {
             return reseeded;
         };
-        let members: Vec<(usize, usize)> = alignments
-            .iter()
-            .enumerate()
-            .flat_map(|(session, a)| {
-                a.segments
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, s)| s.class == donor)
-                    .map(move |(i, _)| (session, i))
-            })
-            .collect();
+        let members = class_members(alignments, donor);
         let member_segments: Vec<(usize, RawSegment)> = members
             .iter()
             .map(|&(session, i)| (session, alignments[session].segments[i]))

@@ -29,6 +29,21 @@ pub(super) struct SessionAlignment {
     pub within_state: Vec<u8>,
 }
 
+/// Every segment of `class`, as (session, segment index), in session order.
+pub(super) fn class_members(alignments: &[SessionAlignment], class: usize) -> Vec<(usize, usize)> {
+    alignments
+        .iter()
+        .enumerate()
+        .flat_map(|(session, a)| {
+            a.segments
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| s.class == class)
+                .map(move |(i, _)| (session, i))
+        })
+        .collect()
+}
+
 /// Column statistics over all training frames.
 #[derive(Debug, Clone)]
 pub(super) struct GlobalStats {

@@ -34,7 +34,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::init::{split_evenly, summaries, velocity_mask};
 use super::kmeans::kmeans;
-use super::model::{RawSegment, SessionAlignment, StateStats};
+use super::model::{class_members, RawSegment, SessionAlignment, StateStats};
 use super::ClusterParams;
 
 /// A proposed split of `class`: the segments (session, index) that leave
@@ -152,17 +152,7 @@ fn split_halves(
     rng: &mut ChaCha8Rng,
 ) -> Option<Vec<(usize, usize)>> {
     let config = params.config();
-    let members: Vec<(usize, usize)> = alignments
-        .iter()
-        .enumerate()
-        .flat_map(|(session, a)| {
-            a.segments
-                .iter()
-                .enumerate()
-                .filter(|(_, s)| s.class == class)
-                .map(move |(i, _)| (session, i))
-        })
-        .collect();
+    let members = class_members(alignments, class);
     if members.len() < 2 {
         return None;
     }

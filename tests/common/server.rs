@@ -160,6 +160,15 @@ pub async fn next(ws: &mut Ws) -> Seen {
     }
 }
 
+/// The `frame` messages among `texts`, in order.
+pub fn frames_of(texts: &[String]) -> Vec<String> {
+    texts
+        .iter()
+        .filter(|t| t.starts_with(r#"{"type":"frame""#))
+        .cloned()
+        .collect()
+}
+
 /// The next message as raw text (validated too), for byte-exact comparisons.
 pub async fn next_text(ws: &mut Ws) -> Option<String> {
     loop {
