@@ -178,6 +178,17 @@ where
     t.errors += errors;
 }
 
+/// A WebSocket client with Nagle's algorithm off, as a real-time client
+/// would have it.
+async fn connect(
+    url: String,
+) -> tokio_tungstenite::tungstenite::Result<(
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>,
+    tokio_tungstenite::tungstenite::handshake::client::Response,
+)> {
+    tokio_tungstenite::connect_async_with_config(url, None, true).await
+}
+
 /// One streaming client and its subscriber.
 async fn session(
     addr: String,
@@ -190,8 +201,7 @@ async fn session(
     let fail =
         |tally: &Arc<Mutex<Tally>>| tally.lock().unwrap_or_else(|p| p.into_inner()).errors += 1;
     tokio::time::sleep(phase).await;
-    let Ok((mut ws, _)) = tokio_tungstenite::connect_async(format!("ws://{addr}/v1/stream")).await
-    else {
+    let Ok((mut ws, _)) = connect(format!("ws://{addr}/v1/stream")).await else {
         return fail(&tally);
     };
     let start = r#"{"type":"start","sample_rate":16000,"format":"s16le","channels":1,"pace":"realtime","lag_ms":250}"#;
@@ -206,9 +216,7 @@ async fn session(
     else {
         return fail(&tally);
     };
-    let Ok((mut sub, _)) =
-        tokio_tungstenite::connect_async(format!("ws://{addr}/v1/sessions/{id}/frames")).await
-    else {
+    let Ok((mut sub, _)) = connect(format!("ws://{addr}/v1/sessions/{id}/frames")).await else {
         return fail(&tally);
     };
     if !matches!(sub.next().await, Some(Ok(Message::Text(_)))) {

@@ -42,8 +42,9 @@ use axum::http::{header, HeaderMap, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
+use axum::serve::{ListenerExt, TapIo};
 use axum::{Json, Router};
-use tokio::net::TcpListener;
+use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::watch;
 
 pub use metrics::Metrics;
@@ -106,7 +107,7 @@ impl Server {
         };
         // Returns once plain HTTP requests are done; upgraded WebSockets are
         // the sessions', waited for below.
-        let result = axum::serve(listener, router(app))
+        let result = axum::serve(no_delay(listener), router(app))
             .with_graceful_shutdown(signal)
             .await;
         let sessions = self.sessions;
@@ -121,6 +122,19 @@ impl Server {
         }
         result.map_err(ServerError::Io)
     }
+}
+
+/// `listener` with Nagle's algorithm off on every connection. With it on,
+/// a subscriber (which sends nothing, so its ACKs are delayed) had each
+/// small frame held until the previous one was acknowledged: frames left in
+/// bunches of four, up to 21 ms late.
+fn no_delay(listener: TcpListener) -> TapIo<TcpListener, fn(&mut TcpStream)> {
+    fn set(tcp: &mut TcpStream) {
+        if let Err(e) = tcp.set_nodelay(true) {
+            tracing::warn!("cannot set TCP_NODELAY: {e}");
+        }
+    }
+    listener.tap_io(set)
 }
 
 /// Runs a server on `listener` until `shutdown` resolves (see [`Server`]).
@@ -265,4 +279,20 @@ async fn metrics_route(State(app): State<App>) -> impl IntoResponse {
         )],
         app.sessions.metrics().render(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use axum::serve::Listener;
+
+    /// Regression: subscribers' frames were delayed by Nagle's algorithm.
+    #[tokio::test]
+    async fn accepted_connections_have_nagle_off() {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let mut listener = super::no_delay(listener);
+        let _client = tokio::net::TcpStream::connect(addr).await.unwrap();
+        let (io, _) = listener.accept().await;
+        assert!(io.nodelay().unwrap());
+    }
 }
