@@ -179,14 +179,18 @@ where
 }
 
 /// A WebSocket client with Nagle's algorithm off, as a real-time client
-/// would have it.
+/// would have it, and a read buffer of 16 KiB (tungstenite's 128 KiB
+/// default is zero-filled before every read: the generator would cost more
+/// than the server).
 async fn connect(
     url: String,
 ) -> tokio_tungstenite::tungstenite::Result<(
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>,
     tokio_tungstenite::tungstenite::handshake::client::Response,
 )> {
-    tokio_tungstenite::connect_async_with_config(url, None, true).await
+    let config = tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
+        .read_buffer_size(16 * 1024);
+    tokio_tungstenite::connect_async_with_config(url, Some(config), true).await
 }
 
 /// One streaming client and its subscriber.

@@ -32,6 +32,7 @@ pub mod session;
 pub mod stream;
 pub mod subscribe;
 pub mod web;
+pub mod workers;
 
 use std::future::Future;
 use std::sync::Arc;
@@ -250,9 +251,16 @@ fn forbidden_origin(headers: &HeaderMap, allowed: &[String]) -> Option<String> {
     (!own && !listed).then(|| origin.to_string())
 }
 
+/// The WebSocket read buffer per connection. tungstenite zero-fills the
+/// buffer's free capacity before every read, so its default of 128 KiB cost
+/// a 128 KiB memset per PCM chunk and per poll (a fifth of the server's CPU
+/// under load); bigger messages simply take several reads.
+const READ_BUFFER_BYTES: usize = 8 * 1024;
+
 async fn stream_route(State(app): State<App>, ws: WebSocketUpgrade) -> Response {
     let limit = app.sessions.params().max_message_bytes;
-    ws.max_message_size(limit)
+    ws.read_buffer_size(READ_BUFFER_BYTES)
+        .max_message_size(limit)
         .max_frame_size(limit)
         .on_upgrade(move |socket| stream::serve(socket, app.sessions, app.shutdown))
 }
@@ -263,7 +271,8 @@ async fn subscribe_route(
     ws: WebSocketUpgrade,
 ) -> Response {
     // Subscribers send nothing but control frames.
-    ws.max_message_size(4096)
+    ws.read_buffer_size(READ_BUFFER_BYTES)
+        .max_message_size(4096)
         .on_upgrade(move |socket| subscribe::serve(socket, app.sessions, id))
 }
 

@@ -4,15 +4,10 @@
 //! Delay: the pipeline's (prosody look-ahead + decoder lag); the engine adds
 //! none.
 //!
-//! Threads: a WebSocket stream's engine runs on a dedicated OS thread fed by
-//! a bounded channel, so the async workers only move bytes and a slow
-//! session can never hold up another (the kernel's scheduler shares the
-//! cores fairly). A worker pool would save the threads' stacks (mostly
-//! untouched virtual memory) and some wake-ups, but a session pinned to a
-//! busy worker waits behind the others there; at the session counts the
-//! pipeline's cost allows on two cores (a few hundred, see the README's
-//! load figures) a thread each is cheap and fair. A [`LocalSession`] runs
-//! its engine on the caller's thread.
+//! Threads: a WebSocket stream's engine runs on the server's pool of
+//! workers ([`super::workers`] says why a pool, and how it stays fair), so
+//! the async workers only move bytes. A [`LocalSession`] runs its engine on
+//! the caller's thread.
 //!
 //! Allocation: the engine allocates in `new` (the pipeline) and then only
 //! serialises: one `String` per outgoing message.
@@ -31,6 +26,7 @@ use super::protocol::{
     to_json, AffectMessage, EndMessage, ErrorCode, Failure, Pace, SampleFormat, SegmentMessage,
     SessionMessage, SkeletonMessage, StreamSettings,
 };
+use super::workers::Workers;
 use crate::animation::{Frame, UnitPool};
 use crate::audio::AudioError;
 use crate::clock::{frame_centre_s, FPS, HOP_S};
@@ -131,6 +127,13 @@ impl Engine {
     /// Audio seconds in `bytes` of PCM.
     pub fn audio_s(&self, bytes: usize) -> f64 {
         (bytes / self.format.bytes()) as f64 / (self.channels as f64 * self.sample_rate_hz as f64)
+    }
+
+    /// Bytes of PCM in `seconds` of audio: a whole number of sample
+    /// frames, at least one.
+    pub fn bytes_in(&self, seconds: f64) -> usize {
+        let frame_bytes = self.format.bytes() * self.channels;
+        ((seconds * self.sample_rate_hz as f64) as usize).max(1) * frame_bytes
     }
 
     /// Pushes PCM in the stream's format (a whole number of samples: the
@@ -313,6 +316,7 @@ pub struct Sessions {
     /// One gesture pool for every session: its unit-selection bounds are
     /// computed once per process, not once per session.
     pool: Arc<UnitPool>,
+    workers: Workers,
     params: Arc<ServerParams>,
     metrics: Arc<Metrics>,
     live: Mutex<HashMap<String, Arc<Entry>>>,
@@ -345,8 +349,10 @@ impl Sessions {
         model: Arc<Model>,
         params: Arc<ServerParams>,
         metrics: Arc<Metrics>,
-    ) -> Result<Self, PipelineError> {
+    ) -> Result<Self, super::ServerError> {
+        let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
         Ok(Sessions {
+            workers: Workers::new(threads, metrics.clone())?,
             pool: unit_pool(&model)?,
             model,
             params,
@@ -372,6 +378,11 @@ impl Sessions {
 
     pub(crate) fn params(&self) -> &ServerParams {
         &self.params
+    }
+
+    /// The threads that run the stream sessions' engines.
+    pub(crate) fn workers(&self) -> &Workers {
+        &self.workers
     }
 
     pub(crate) fn metrics(&self) -> &Arc<Metrics> {

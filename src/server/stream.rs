@@ -3,13 +3,15 @@
 //! its own beyond `realtime` pacing.
 //!
 //! One task per connection moves bytes: it reads the client's messages and
-//! hands PCM to the session's thread (bounded channel), and writes what the
-//! thread produces to the socket and to the subscribers. `realtime`: message
+//! hands them to the session's job on the worker pool ([`super::workers`]),
+//! and writes what the engine produces to the socket and to the
+//! subscribers. `realtime`: message
 //! of frame `k` leaves at `T0 + t_k + latency`, `T0` being the arrival of
 //! the first PCM; `asap`: at once. Backpressure instead of buffering: the
-//! connection stops reading the client while the session's input queue is
-//! full, and stops taking output while [`MAX_HELD`] messages wait for their
-//! time, so a fast client is slowed by TCP, not by server memory.
+//! connection stops reading the client while it has no input credit left
+//! ([`INPUT_CREDITS`]), and stops taking output while [`MAX_HELD`] messages
+//! wait for their time, so a fast client is slowed by TCP, not by server
+//! memory.
 
 use std::collections::VecDeque;
 use std::sync::atomic::Ordering;
@@ -19,35 +21,18 @@ use std::time::Duration;
 use axum::body::Bytes;
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket};
 use futures_util::SinkExt;
-use tokio::sync::{mpsc, watch};
+use tokio::sync::{watch, OwnedSemaphorePermit, Semaphore};
 use tokio::time::{sleep_until, timeout, Instant};
 
 use super::protocol::{ClientMessage, ErrorCode, Failure, Pace, StreamSettings};
-use super::session::{Engine, Outgoing, Registration, Sessions};
+use super::session::{Engine, Registration, Sessions};
+use super::workers::{Input, Output, INPUT_CREDITS};
 use crate::clock::frame_centre_s;
-use crate::pipeline::ClientAffect;
 
-/// PCM messages queued for a session's thread.
-const INPUT_QUEUE: usize = 16;
-/// Messages queued from a session's thread to its connection.
-const OUTPUT_QUEUE: usize = 256;
 /// `realtime` messages held for their time before output is paused.
 pub const MAX_HELD: usize = 2048;
 /// Audio a `realtime` client may send ahead of the rate limit, seconds.
 const RATE_BURST_S: f64 = 1.0;
-
-/// To the session's thread.
-enum Input {
-    Pcm(Bytes),
-    Affect(Option<ClientAffect>),
-    Stop,
-}
-
-/// From the session's thread.
-enum Output {
-    Message(Outgoing, std::time::Instant),
-    Failed(Failure),
-}
 
 /// How long a closing connection waits for the client's close frame.
 const CLOSE_WAIT: Duration = Duration::from_secs(2);
@@ -192,46 +177,6 @@ fn too_big(limit: usize) -> Failure {
     )
 }
 
-/// The session's thread: the engine on its input until `stop` or the
-/// connection goes.
-fn engine_thread(
-    mut engine: Engine,
-    mut input: mpsc::Receiver<Input>,
-    output: mpsc::Sender<Output>,
-    sessions: Arc<Sessions>,
-) {
-    let out = &output;
-    let mut emit = |m: Outgoing| {
-        let _ = out.blocking_send(Output::Message(m, std::time::Instant::now()));
-    };
-    while let Some(i) = input.blocking_recv() {
-        let result = match i {
-            Input::Pcm(bytes) => {
-                let started = std::time::Instant::now();
-                let r = engine.push_bytes(&bytes, &mut emit);
-                sessions
-                    .metrics()
-                    .pipeline(engine.audio_s(bytes.len()), started.elapsed());
-                r
-            }
-            Input::Affect(a) => {
-                engine.set_affect(a);
-                Ok(())
-            }
-            Input::Stop => {
-                if let Err(f) = engine.finish(&mut emit) {
-                    let _ = out.blocking_send(Output::Failed(f));
-                }
-                return;
-            }
-        };
-        if let Err(f) = result {
-            let _ = out.blocking_send(Output::Failed(f));
-            return;
-        }
-    }
-}
-
 /// A message waiting for its time.
 struct Held {
     due: Instant,
@@ -254,13 +199,9 @@ async fn run(
     let bytes_per_s =
         settings.format.bytes() as f64 * settings.channels as f64 * settings.sample_rate_hz as f64;
     let sample_bytes = settings.format.bytes();
-    let (in_tx, in_rx) = mpsc::channel(INPUT_QUEUE);
-    let (out_tx, mut out_rx) = mpsc::channel(OUTPUT_QUEUE);
-    let thread_sessions = sessions.clone();
-    std::thread::Builder::new()
-        .name(format!("gestus-{}", entry.id))
-        .spawn(move || engine_thread(engine, in_rx, out_tx, thread_sessions))
-        .map_err(|e| Failure::new(ErrorCode::Internal, format!("cannot start a thread: {e}")))?;
+    let (job, mut out_rx) = sessions.workers().start(engine);
+    let credits = Arc::new(Semaphore::new(INPUT_CREDITS));
+    let mut credit: Option<OwnedSemaphorePermit> = None;
 
     let mut pace = settings.pace;
     let mut held: VecDeque<Held> = VecDeque::new();
@@ -273,7 +214,7 @@ async fn run(
     let mut ping =
         tokio::time::interval_at(Instant::now() + params.ping_interval, params.ping_interval);
     if draining {
-        let _ = in_tx.try_send(Input::Stop);
+        job.push(Input::Stop, None);
         stopped = true;
     }
 
@@ -289,9 +230,7 @@ async fn run(
                 }
                 if !stopped {
                     stopped = true;
-                    // The input queue may be full: wait for room, output keeps flowing in the thread.
-                    let tx = in_tx.clone();
-                    tokio::spawn(async move { let _ = tx.send(Input::Stop).await; });
+                    job.push(Input::Stop, None);
                 }
             }
             out = out_rx.recv(), if held.len() < MAX_HELD => match out {
@@ -309,8 +248,9 @@ async fn run(
                         held.push_back(h);
                     }
                 }
+                Some(Output::Credit(c)) => drop(c),
                 Some(Output::Failed(f)) => return Err(Some(f)),
-                // The thread is done: after `stop`, everything has been sent.
+                // The engine is done: after `stop`, everything has been sent.
                 None => {
                     while let Some(h) = held.pop_front() {
                         tokio::time::sleep_until(h.due).await;
@@ -330,7 +270,8 @@ async fn run(
                 }
                 socket.flush().await.map_err(|_| None)?;
             }
-            msg = socket.recv(), if !stopped && in_tx.capacity() > 0 => {
+            c = credits.clone().acquire_owned(), if !stopped && credit.is_none() => credit = c.ok(),
+            msg = socket.recv(), if !stopped && credit.is_some() => {
                 last_heard = Instant::now();
                 idle_deadline = last_heard + params.idle_timeout;
                 match msg {
@@ -353,12 +294,12 @@ async fn run(
                             }
                         }
                         if !bytes.is_empty() {
-                            let _ = in_tx.try_send(Input::Pcm(bytes));
+                            job.push(Input::Pcm(bytes), credit.take());
                         }
                     }
                     Some(Ok(Message::Text(t))) => match ClientMessage::parse(&t)? {
-                        ClientMessage::Affect(a) => { let _ = in_tx.try_send(Input::Affect(a.check()?)); }
-                        ClientMessage::Stop => { stopped = true; let _ = in_tx.try_send(Input::Stop); }
+                        ClientMessage::Affect(a) => job.push(Input::Affect(a.check()?), credit.take()),
+                        ClientMessage::Stop => { stopped = true; job.push(Input::Stop, credit.take()); }
                         ClientMessage::Start(_) => return Err(Some(Failure::new(ErrorCode::BadMessage, "`start` twice"))),
                     },
                     Some(Ok(Message::Ping(_) | Message::Pong(_))) => {}
