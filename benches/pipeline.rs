@@ -23,7 +23,7 @@ use gestus::corpus::speech::{synthesise, Voice};
 use gestus::hsmm::decode::FixedLagDecoder;
 use gestus::hsmm::emission::Structure;
 use gestus::model::Model;
-use gestus::pipeline::{Pipeline, PipelineConfig};
+use gestus::pipeline::{Pipeline, PipelineConfig, SharedModel};
 use gestus::prosody::{ProsodyExtractor, ProsodyFrame};
 
 const SECONDS: f64 = 60.0;
@@ -40,9 +40,10 @@ struct Data {
     /// A pool no animator has used: its unit-selection bound cache is empty,
     /// as for a session with a pool of its own.
     cold_pool: UnitPool,
-    /// The pool the stage inputs were made with (its cache warm), as a
+    /// The model's shared tables, whose pool the stage inputs were made with
+    /// (its cache warm), as a
     /// server shares one between sessions.
-    warm_pool: Arc<UnitPool>,
+    shared: Arc<SharedModel>,
     audio_16k: Vec<f32>,
     audio_44k1: Vec<f32>,
     prosody: Vec<ProsodyFrame>,
@@ -82,7 +83,7 @@ impl Data {
         let model = Model::default_model().unwrap_or_else(|e| panic!("{e}"));
         let structure: Structure = STRUCTURE.parse().unwrap();
         let cold_pool = UnitPool::new(&model.pool, &model.skeleton, CANDIDATES_PER_CLASS).unwrap();
-        let warm_pool = Arc::new(cold_pool.clone());
+        let shared = SharedModel::new(&model).unwrap();
         let audio_16k = synthesise(SECONDS, &Voice::default(), &[], 3).samples;
         let audio_44k1 = to_44k1(&audio_16k);
         let prosody = run_prosody(&model, &audio_16k);
@@ -113,7 +114,7 @@ impl Data {
                 });
             }
         }
-        let mut animator = StreamingAnimator::new(Arc::clone(&warm_pool));
+        let mut animator = StreamingAnimator::new(Arc::clone(shared.pool()));
         let poses = animator_inputs
             .iter()
             .map(|i| (i.class, *animator.push(i).unwrap()))
@@ -122,7 +123,7 @@ impl Data {
             model,
             structure,
             cold_pool,
-            warm_pool,
+            shared,
             audio_16k,
             audio_44k1,
             prosody,
@@ -137,7 +138,7 @@ impl Data {
         self.prosody.len()
     }
 
-    fn pipeline(&self, rate_hz: u32, pool: Option<&Arc<UnitPool>>) -> Pipeline {
+    fn pipeline(&self, rate_hz: u32, shared: Option<&SharedModel>) -> Pipeline {
         let config = PipelineConfig {
             sample_rate_hz: rate_hz,
             channels: 1,
@@ -145,8 +146,8 @@ impl Data {
             lag_frames: LAG_FRAMES,
             affect: None,
         };
-        match pool {
-            Some(pool) => Pipeline::with_pool(&self.model, Arc::clone(pool), &config),
+        match shared {
+            Some(shared) => Pipeline::with_shared(&self.model, shared, &config),
             None => Pipeline::new(&self.model, &config),
         }
         .unwrap()
@@ -308,7 +309,7 @@ fn stages() -> Vec<Stage> {
         ),
         stage(
             "animator, shared pool",
-            Box::new(|d, laps| animate(d, Arc::clone(&d.warm_pool), laps)),
+            Box::new(|d, laps| animate(d, Arc::clone(d.shared.pool()), laps)),
         ),
         stage(
             "frame fill",
@@ -347,13 +348,13 @@ fn animate(d: &Data, pool: Arc<UnitPool>, laps: &mut Laps) -> usize {
 
 /// The whole pipeline at `rate_hz` in, 10 ms chunks, with its own gesture
 /// pool or a shared one; returns frames out.
-fn whole(d: &Data, rate_hz: u32, pool: Option<&Arc<UnitPool>>, laps: &mut Laps) -> usize {
+fn whole(d: &Data, rate_hz: u32, shared: Option<&SharedModel>, laps: &mut Laps) -> usize {
     let (audio, chunk) = if rate_hz == 16_000 {
         (&d.audio_16k, 16 * CHUNK_MS)
     } else {
         (&d.audio_44k1, 441 * CHUNK_MS / 10)
     };
-    let mut p = d.pipeline(rate_hz, pool);
+    let mut p = d.pipeline(rate_hz, shared);
     let mut frames = 0;
     laps.start();
     for (i, c) in audio.chunks(chunk).enumerate() {
@@ -429,12 +430,12 @@ fn summary() {
         "  {:<26} {stage_sum:>8.2} µs/frame",
         "sum of stages (16 kHz)"
     );
-    for (rate_hz, pool, what) in [
-        (16_000, None, "own pool"),
-        (44_100, None, "own pool"),
-        (16_000, Some(&d.warm_pool), "shared warm pool"),
+    for (rate_hz, shared, what) in [
+        (16_000, None, "own tables"),
+        (44_100, None, "own tables"),
+        (16_000, Some(&*d.shared), "shared tables"),
     ] {
-        let (secs, frames) = best_of(reps, |laps| whole(&d, rate_hz, pool, laps));
+        let (secs, frames) = best_of(reps, |laps| whole(&d, rate_hz, shared, laps));
         assert_eq!(frames, d.frames(), "one frame out per frame in");
         let us = secs * 1e6 / frames as f64;
         println!(

@@ -23,14 +23,15 @@
 //! and `affect` messages); a client's affect may change mid-stream
 //! ([`Pipeline::set_affect`]).
 
-use std::sync::Arc;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
 
-use crate::affect::{AffectError, AffectEstimator};
+use crate::affect::{AffectError, AffectEstimator, SharedAffect};
 use crate::animation::{
     predicted_remaining_frames, AnimationError, AnimatorInput, Frame, StreamingAnimator, UnitPool,
 };
 use crate::audio::{AudioError, AudioInput};
-use crate::hsmm::decode::{Committed, DecodeError, FixedLagDecoder};
+use crate::hsmm::decode::{Committed, DecodeError, DecoderTables, FixedLagDecoder};
 use crate::hsmm::emission::{EmissionModel, Structure};
 use crate::model::{Model, ModelError};
 use crate::prosody::{ProsodyExtractor, ProsodyFrame};
@@ -106,7 +107,7 @@ pub struct Pipeline {
 struct Stages {
     affect: AffectEstimator,
     affect_override: Option<ClientAffect>,
-    emission: EmissionModel,
+    emission: Arc<EmissionModel>,
     decoder: FixedLagDecoder,
     animator: StreamingAnimator,
     frame: Frame,
@@ -116,33 +117,72 @@ struct Stages {
     error: Option<PipelineError>,
 }
 
-/// The gesture pool as pipelines of `model` use it. A server builds it once
-/// per model and hands it to every session ([`Pipeline::with_pool`]): the
-/// pool caches unit-selection bounds as streams meet class pairs, so shared,
-/// each pair is computed once per process instead of once per session.
-pub fn unit_pool(model: &Model) -> Result<Arc<UnitPool>, PipelineError> {
-    Ok(Arc::new(UnitPool::new(
-        &model.pool,
-        &model.skeleton,
-        CANDIDATES_PER_CLASS,
-    )?))
+/// What every pipeline of one model reads and none writes, built once:
+/// the gesture pool (whose unit-selection bounds it caches as streams meet
+/// class pairs), the affect SVRs, the decoder's tables and each structure's
+/// emission densities (built when a stream first asks for the structure).
+/// A server hands one to all its sessions ([`Pipeline::with_shared`]), so a
+/// session holds only its own state (about 0.3 MiB, against 1.3 MiB with
+/// copies of its own) and the model's tables stay in the caches however
+/// many sessions take turns on a core (`examples/interleaved.rs` measures
+/// it).
+pub struct SharedModel {
+    pool: Arc<UnitPool>,
+    affect: Arc<SharedAffect>,
+    decoder: Arc<DecoderTables>,
+    emissions: Mutex<HashMap<Structure, Arc<EmissionModel>>>,
+}
+
+impl SharedModel {
+    pub fn new(model: &Model) -> Result<Arc<Self>, PipelineError> {
+        Ok(Arc::new(SharedModel {
+            pool: Arc::new(UnitPool::new(
+                &model.pool,
+                &model.skeleton,
+                CANDIDATES_PER_CLASS,
+            )?),
+            affect: SharedAffect::new(model.affect.clone())?,
+            decoder: DecoderTables::new(&model.hsmm()?),
+            emissions: Mutex::new(HashMap::new()),
+        }))
+    }
+
+    /// The gesture pool.
+    pub fn pool(&self) -> &Arc<UnitPool> {
+        &self.pool
+    }
+
+    fn emission(
+        &self,
+        model: &Model,
+        structure: Structure,
+    ) -> Result<Arc<EmissionModel>, PipelineError> {
+        // A panic elsewhere while holding the lock leaves the map intact.
+        let mut built = self.emissions.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(e) = built.get(&structure) {
+            return Ok(e.clone());
+        }
+        let e = Arc::new(model.emission_model(structure)?);
+        built.insert(structure, e.clone());
+        Ok(e)
+    }
 }
 
 impl Pipeline {
-    /// A stream of `model` with a gesture pool of its own.
+    /// A stream of `model` with tables of its own.
     pub fn new(model: &Model, config: &PipelineConfig) -> Result<Self, PipelineError> {
-        Pipeline::with_pool(model, unit_pool(model)?, config)
+        let shared = SharedModel::new(model)?;
+        Pipeline::with_shared(model, &shared, config)
     }
 
-    /// A stream of `model` sharing `pool`, which must be [`unit_pool`] of
-    /// the same model.
-    pub fn with_pool(
+    /// A stream of `model` sharing `shared`, which must be
+    /// [`SharedModel::new`] of the same model.
+    pub fn with_shared(
         model: &Model,
-        pool: Arc<UnitPool>,
+        shared: &SharedModel,
         config: &PipelineConfig,
     ) -> Result<Self, PipelineError> {
-        let emission = model.emission_model(config.structure)?;
-        let hsmm = model.hsmm()?;
+        let emission = shared.emission(model, config.structure)?;
         let prosody = model
             .prosody
             .clone()
@@ -152,11 +192,11 @@ impl Pipeline {
             audio: AudioInput::new(config.sample_rate_hz, config.channels)?,
             prosody: ProsodyExtractor::new(prosody),
             stages: Stages {
-                affect: AffectEstimator::new(model.affect.clone())?,
+                affect: AffectEstimator::with_shared(shared.affect.clone()),
                 affect_override: config.affect.map(|avd| ClientAffect { avd, weight: 1.0 }),
                 scores: vec![0.0; model.classes()],
-                decoder: FixedLagDecoder::new(&hsmm, config.lag_frames),
-                animator: StreamingAnimator::new(pool),
+                decoder: FixedLagDecoder::with_tables(shared.decoder.clone(), config.lag_frames),
+                animator: StreamingAnimator::new(shared.pool.clone()),
                 frame: Frame::new(&model.skeleton)?,
                 emission,
                 pending: vec![Pending::default(); config.lag_frames.saturating_add(1).min(1 << 20)],

@@ -59,6 +59,8 @@ pub mod metrics;
 pub mod params;
 pub mod svr;
 
+use std::sync::Arc;
+
 use ndarray::Array2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -330,8 +332,8 @@ pub const SVR_EVERY_FRAMES: u64 = 4;
 /// [−1, 1] out. Allocates in `new` only.
 #[derive(Clone, Debug)]
 pub struct AffectEstimator {
-    model: AffectModel,
-    svrs: SvrSet,
+    shared: Arc<SharedAffect>,
+    kernel: Vec<f64>,
     window: ContextWindow,
     smoother: Smoother,
     input: Vec<f64>,
@@ -339,29 +341,56 @@ pub struct AffectEstimator {
     frames: u64,
 }
 
+/// The read-only part of affect estimation: the checked model and its
+/// SVRs' support vectors laid out for [`SvrSet::predict`]. One per model,
+/// shared by every stream (a server's sessions): 180 KiB of support vectors
+/// read every fourth frame stay in the caches instead of one copy per
+/// session.
+#[derive(Debug)]
+pub struct SharedAffect {
+    model: AffectModel,
+    svrs: SvrSet,
+}
+
+impl SharedAffect {
+    /// Checks the model ([`AffectModel::validate`]).
+    pub fn new(model: AffectModel) -> Result<Arc<Self>, AffectError> {
+        model.validate()?;
+        Ok(Arc::new(SharedAffect {
+            svrs: SvrSet::new(&model.svrs()),
+            model,
+        }))
+    }
+}
+
 impl AffectEstimator {
     /// Checks the model ([`AffectModel::validate`]) and sets up the stream.
     pub fn new(model: AffectModel) -> Result<Self, AffectError> {
-        model.validate()?;
-        Ok(AffectEstimator {
-            svrs: SvrSet::new(&model.svrs()),
-            window: ContextWindow::new(model.context),
-            smoother: Smoother::new(model.smoothing_time_constant_s),
-            input: vec![0.0; model.context.dims()],
+        Ok(AffectEstimator::with_shared(SharedAffect::new(model)?))
+    }
+
+    /// A stream of an already checked model, shared with other streams.
+    pub fn with_shared(shared: Arc<SharedAffect>) -> Self {
+        let context = shared.model.context;
+        AffectEstimator {
+            kernel: vec![0.0; shared.svrs.distinct_support_vectors()],
+            window: ContextWindow::new(context),
+            smoother: Smoother::new(shared.model.smoothing_time_constant_s),
+            input: vec![0.0; context.dims()],
             raw: [0.0; 3],
             frames: 0,
-            model,
-        })
+            shared,
+        }
     }
 
     pub fn model(&self) -> &AffectModel {
-        &self.model
+        &self.shared.model
     }
 
     /// The estimate's delay behind the prosody, frames: the window's centre,
     /// the hold between SVR evaluations and the smoother's group delay.
     pub fn delay_frames(&self) -> f64 {
-        (self.model.context.frames() - 1) as f64 / 2.0
+        (self.shared.model.context.frames() - 1) as f64 / 2.0
             + (SVR_EVERY_FRAMES - 1) as f64 / 2.0
             + self.smoother.delay_frames()
     }
@@ -378,7 +407,9 @@ impl AffectEstimator {
         self.window.add(&frame.features);
         if self.frames % SVR_EVERY_FRAMES == 0 {
             self.window.input(&mut self.input);
-            self.svrs.predict(&self.input, &mut self.raw);
+            self.shared
+                .svrs
+                .predict(&self.input, &mut self.kernel, &mut self.raw);
             self.raw = self.raw.map(|v| v.clamp(-1.0, 1.0));
         }
         self.frames += 1;

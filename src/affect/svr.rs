@@ -143,8 +143,8 @@ pub struct SvrSet {
     /// Per model: its bias, and for each of its support vectors in order the
     /// index of its pair and its coefficient.
     models: Vec<(f64, Vec<(u32, f64)>)>,
-    /// Scratch: the kernel value of each pair at the latest input.
-    kernel: Vec<f64>,
+    /// Distinct pairs.
+    len: usize,
 }
 
 impl SvrSet {
@@ -190,20 +190,23 @@ impl SvrSet {
             columns,
             neg_gamma,
             models: members,
-            kernel: vec![0.0; len],
+            len,
         }
     }
 
-    /// Distinct support vectors over all models (the kernel row's length).
+    /// Distinct support vectors over all models: the length of the kernel
+    /// row [`SvrSet::predict`] needs.
     pub fn distinct_support_vectors(&self) -> usize {
-        self.kernel.len()
+        self.len
     }
 
     /// Every model's regression value at `x` (`x.len()` the shared
-    /// dimension), written to `out` in model order.
-    pub fn predict(&mut self, x: &[f64], out: &mut [f64]) {
-        let len = self.kernel.len();
-        let k = &mut self.kernel[..];
+    /// dimension), written to `out` in model order. `kernel` is the
+    /// caller's scratch of [`SvrSet::distinct_support_vectors`] values, so
+    /// one set serves any number of streams.
+    pub fn predict(&self, x: &[f64], kernel: &mut [f64], out: &mut [f64]) {
+        let len = self.len;
+        let k = &mut kernel[..len];
         k.fill(0.0);
         // ‖x_s − x‖², summed over the dimensions in order as
         // `squared_distance` does.
@@ -632,7 +635,8 @@ mod tests {
             .collect();
         models.push(fit(&x, 3, &targets[0], &settings(2.0)).unwrap());
         let refs: Vec<&SvrModel> = models.iter().collect();
-        let mut set = SvrSet::new(&refs);
+        let set = SvrSet::new(&refs);
+        let mut kernel = vec![0.0; set.distinct_support_vectors()];
         let per_model: usize = models.iter().map(|m| m.support_vector_count()).sum();
         let first_three: usize = models[..3].iter().map(|m| m.support_vector_count()).sum();
         let distinct = set.distinct_support_vectors();
@@ -652,7 +656,7 @@ mod tests {
             .take(40)
             .chain([[9.0, -9.0, 0.5].as_slice()])
         {
-            set.predict(probe, &mut out);
+            set.predict(probe, &mut kernel, &mut out);
             for (m, o) in models.iter().zip(out) {
                 assert_eq!(m.predict(probe).to_bits(), o.to_bits());
             }

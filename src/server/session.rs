@@ -27,13 +27,13 @@ use super::protocol::{
     SessionMessage, SkeletonMessage, StreamSettings,
 };
 use super::workers::Workers;
-use crate::animation::{Frame, UnitPool};
+use crate::animation::Frame;
 use crate::audio::AudioError;
 use crate::clock::{frame_centre_s, FPS, HOP_S};
 use crate::config::ServerParams;
 use crate::model::Model;
 use crate::pipeline::{
-    unit_pool, ClientAffect, FrameContext, Pipeline, PipelineConfig, PipelineError,
+    ClientAffect, FrameContext, Pipeline, PipelineConfig, PipelineError, SharedModel,
 };
 
 /// An `affect` message goes out every this many frames (5 per second).
@@ -85,7 +85,7 @@ impl Engine {
     /// audio stage refuses the settings).
     pub fn new(
         model: &Model,
-        pool: &Arc<UnitPool>,
+        shared: &SharedModel,
         settings: &StreamSettings,
     ) -> Result<Self, Failure> {
         let lag_frames = (settings.lag_ms as usize).div_ceil((HOP_S * 1000.0) as usize);
@@ -96,13 +96,12 @@ impl Engine {
             lag_frames,
             affect: settings.affect,
         };
-        let pipeline =
-            Pipeline::with_pool(model, Arc::clone(pool), &config).map_err(|e| match e {
-                PipelineError::Audio(_) | PipelineError::Model(_) => {
-                    Failure::new(ErrorCode::Unsupported, e.to_string())
-                }
-                e => Failure::new(ErrorCode::Internal, e.to_string()),
-            })?;
+        let pipeline = Pipeline::with_shared(model, shared, &config).map_err(|e| match e {
+            PipelineError::Audio(_) | PipelineError::Model(_) => {
+                Failure::new(ErrorCode::Unsupported, e.to_string())
+            }
+            e => Failure::new(ErrorCode::Internal, e.to_string()),
+        })?;
         let hop_ms = HOP_S * 1000.0;
         let delay_ms = pipeline.delay_frames() as f64 * hop_ms;
         // Frames are due one frame (or one resampler chunk, if longer)
@@ -313,9 +312,8 @@ pub struct SessionInfo {
 /// The live sessions of one server.
 pub struct Sessions {
     model: Arc<Model>,
-    /// One gesture pool for every session: its unit-selection bounds are
-    /// computed once per process, not once per session.
-    pool: Arc<UnitPool>,
+    /// The model's read-only tables, one copy for every session.
+    shared: Arc<SharedModel>,
     workers: Workers,
     params: Arc<ServerParams>,
     metrics: Arc<Metrics>,
@@ -353,7 +351,7 @@ impl Sessions {
         let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
         Ok(Sessions {
             workers: Workers::new(threads, metrics.clone())?,
-            pool: unit_pool(&model)?,
+            shared: SharedModel::new(&model)?,
             model,
             params,
             metrics,
@@ -372,8 +370,8 @@ impl Sessions {
         &self.model
     }
 
-    pub(crate) fn pool(&self) -> &Arc<UnitPool> {
-        &self.pool
+    pub(crate) fn shared(&self) -> &Arc<SharedModel> {
+        &self.shared
     }
 
     pub(crate) fn params(&self) -> &ServerParams {
@@ -527,7 +525,7 @@ impl Sessions {
             structure: self.params.structure,
             affect: None,
         };
-        let engine = Engine::new(&self.model, &self.pool, &settings)?;
+        let engine = Engine::new(&self.model, &self.shared, &settings)?;
         let message = engine.session_message(name, &settings, &self.model);
         let registration = self.register(name.to_string(), "local", settings, message)?;
         Ok(LocalSession {

@@ -155,9 +155,9 @@ async fn open(
     }
     // Building a pipeline takes a few milliseconds: not on a runtime worker.
     let model = sessions.model().clone();
-    let pool = sessions.pool().clone();
+    let shared = sessions.shared().clone();
     let s = settings.clone();
-    let engine = tokio::task::spawn_blocking(move || Engine::new(&model, &pool, &s))
+    let engine = tokio::task::spawn_blocking(move || Engine::new(&model, &shared, &s))
         .await
         .map_err(|e| Failure::new(ErrorCode::Internal, e.to_string()))??;
     let id = sessions.new_id();

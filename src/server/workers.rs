@@ -301,9 +301,10 @@ mod tests {
     use super::*;
     use crate::config::ServerParams;
     use crate::model::Model;
+    use crate::pipeline::SharedModel;
     use crate::server::protocol::{Pace, SampleFormat, StreamSettings};
 
-    fn engine(model: &Model, pool: &Arc<crate::animation::UnitPool>) -> Engine {
+    fn engine(model: &Model, shared: &SharedModel) -> Engine {
         let params = ServerParams::default();
         let settings = StreamSettings {
             sample_rate_hz: 16_000,
@@ -314,7 +315,7 @@ mod tests {
             structure: params.structure,
             affect: None,
         };
-        Engine::new(model, pool, &settings).unwrap()
+        Engine::new(model, shared, &settings).unwrap()
     }
 
     /// `seconds` of a 150 Hz tone as f32le.
@@ -342,10 +343,10 @@ mod tests {
     #[test]
     fn a_long_chunk_is_run_in_turns_so_a_short_session_finishes_first() {
         let model = Model::default_model().unwrap();
-        let pool = crate::pipeline::unit_pool(&model).unwrap();
+        let shared = SharedModel::new(&model).unwrap();
         let workers = Workers::new(1, Metrics::new()).unwrap();
-        let (long, mut long_rx) = workers.start(engine(&model, &pool));
-        let (short, mut short_rx) = workers.start(engine(&model, &pool));
+        let (long, mut long_rx) = workers.start(engine(&model, &shared));
+        let (short, mut short_rx) = workers.start(engine(&model, &shared));
         long.push(Input::Pcm(pcm(20.0)), None);
         long.push(Input::Stop, None);
         short.push(Input::Pcm(pcm(0.5)), None);
@@ -374,10 +375,10 @@ mod tests {
     #[test]
     fn a_credit_comes_back_after_its_input_s_output() {
         let model = Model::default_model().unwrap();
-        let pool = crate::pipeline::unit_pool(&model).unwrap();
+        let shared = SharedModel::new(&model).unwrap();
         let workers = Workers::new(1, Metrics::new()).unwrap();
         let credits = Arc::new(tokio::sync::Semaphore::new(1));
-        let (job, mut rx) = workers.start(engine(&model, &pool));
+        let (job, mut rx) = workers.start(engine(&model, &shared));
         let credit = credits.clone().try_acquire_owned().unwrap();
         job.push(Input::Pcm(pcm(3.0)), Some(credit));
         let mut frames = 0;
@@ -398,19 +399,20 @@ mod tests {
     #[test]
     fn dropping_the_handle_discards_the_input_and_frees_the_engine() {
         let model = Model::default_model().unwrap();
-        let pool = crate::pipeline::unit_pool(&model).unwrap();
+        let shared = SharedModel::new(&model).unwrap();
         let workers = Workers::new(1, Metrics::new()).unwrap();
-        let (job, mut rx) = workers.start(engine(&model, &pool));
+        let (job, mut rx) = workers.start(engine(&model, &shared));
         for _ in 0..50 {
             job.push(Input::Pcm(pcm(1.0)), None);
         }
         drop(job);
-        // The channel closes without `end`, and nothing holds the pool but us.
+        // The channel closes without `end`, and nothing holds the model's
+        // tables but us.
         let texts = drain(&mut rx);
         assert!(texts.iter().all(|t| !t.starts_with(r#"{"type":"end""#)));
         assert!(texts.len() < 50 * 40, "the queued input was run");
         for _ in 0..1000 {
-            if Arc::strong_count(&pool) == 1 {
+            if Arc::strong_count(&shared) == 1 {
                 return;
             }
             std::thread::sleep(std::time::Duration::from_millis(5));

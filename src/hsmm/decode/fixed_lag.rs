@@ -29,7 +29,9 @@
 //! `E[dur − e | dur ≥ e] = Σ_{u>e} S(u) / S(e)`, from a table built in `new`
 //! — what a renderer needs to start a gesture before it is committed.
 
-use super::lattice::{trace_back, Lattice};
+use std::sync::Arc;
+
+use super::lattice::{trace_back, Lattice, LatticeTables};
 use super::DecodeError;
 use crate::hsmm::Hsmm;
 
@@ -65,19 +67,25 @@ pub struct FixedLagDecoder {
     committed_frames: usize,
     /// Scratch for `finish`: the labels of the uncommitted frames.
     pending_labels: Vec<usize>,
+    tables: Arc<DecoderTables>,
+}
+
+/// What every fixed-lag decoder of one HSMM reads and none writes: the
+/// recursion's tables and the expected-remaining-duration table, built
+/// once. A server hands one to all its sessions, so the 200 KiB they take
+/// at M = 40, D = 200 are in the caches once, not once per session.
+#[derive(Debug)]
+pub struct DecoderTables {
+    lattice: Arc<LatticeTables>,
     /// `[i·(D + 1) + e]`: E[dur − e | dur ≥ e] for class `i`, e = 0..=D.
     expected_remaining_frames: Vec<f64>,
     /// The most likely first class, for `provisional` before any frame.
     initial_class: usize,
 }
 
-impl FixedLagDecoder {
-    /// A decoder for `hsmm` committing each frame `lag_frames` frames after
-    /// it arrives. Allocates everything it will use.
-    pub fn new(hsmm: &Hsmm, lag_frames: usize) -> Self {
-        let lattice = Lattice::new(hsmm);
-        let (m, d) = (lattice.states(), lattice.max_duration_frames());
-        let window_frames = lag_frames + 1;
+impl DecoderTables {
+    pub fn new(hsmm: &Hsmm) -> Arc<Self> {
+        let (m, d) = (hsmm.states(), hsmm.max_duration_frames());
         let survival = hsmm.log_survival();
         let mut expected_remaining_frames = vec![0.0; m * (d + 1)];
         for i in 0..m {
@@ -106,6 +114,26 @@ impl FixedLagDecoder {
                 }
             })
             .0;
+        Arc::new(DecoderTables {
+            lattice: Arc::new(LatticeTables::new(hsmm)),
+            expected_remaining_frames,
+            initial_class,
+        })
+    }
+}
+
+impl FixedLagDecoder {
+    /// A decoder for `hsmm` committing each frame `lag_frames` frames after
+    /// it arrives. Allocates everything it will use.
+    pub fn new(hsmm: &Hsmm, lag_frames: usize) -> Self {
+        FixedLagDecoder::with_tables(DecoderTables::new(hsmm), lag_frames)
+    }
+
+    /// [`FixedLagDecoder::new`] on tables shared with other decoders.
+    pub fn with_tables(tables: Arc<DecoderTables>, lag_frames: usize) -> Self {
+        let lattice = Lattice::new(tables.lattice.clone());
+        let m = lattice.states();
+        let window_frames = lag_frames + 1;
         FixedLagDecoder {
             lattice,
             lag_frames,
@@ -114,8 +142,7 @@ impl FixedLagDecoder {
             entry_from: vec![0; window_frames * m],
             committed_frames: 0,
             pending_labels: vec![0; lag_frames.max(1)],
-            expected_remaining_frames,
-            initial_class,
+            tables,
         }
     }
 
@@ -175,12 +202,12 @@ impl FixedLagDecoder {
         let d = self.lattice.max_duration_frames();
         let (class, elapsed_frames) = match self.lattice.open() {
             Some(open) => (open.class, open.elapsed_frames),
-            None => (self.initial_class, 0),
+            None => (self.tables.initial_class, 0),
         };
         Provisional {
             class,
             elapsed_frames,
-            expected_remaining_frames: self.expected_remaining_frames
+            expected_remaining_frames: self.tables.expected_remaining_frames
                 [class * (d + 1) + elapsed_frames],
         }
     }

@@ -4,6 +4,8 @@
 //! the formulation). Backpointers are written into buffers the caller owns,
 //! so the offline decoder keeps all of them and the streaming one a window.
 
+use std::sync::Arc;
+
 use super::DecodeError;
 use crate::hsmm::Hsmm;
 
@@ -17,8 +19,10 @@ pub(super) struct OpenBest {
     pub log_score: f64,
 }
 
-#[derive(Clone, Debug)]
-pub(super) struct Lattice {
+/// The model's side of the recursion, laid out for it: read-only, so one
+/// copy serves every stream of a model ([`super::DecoderTables`]).
+#[derive(Debug)]
+pub(super) struct LatticeTables {
     states: usize,
     max_duration_frames: usize,
     log_initial: Vec<f64>,
@@ -29,6 +33,36 @@ pub(super) struct Lattice {
     log_duration_rev: Vec<f64>,
     /// log S_i(τ), laid out like `log_duration_rev`.
     log_survival_rev: Vec<f64>,
+}
+
+impl LatticeTables {
+    pub fn new(hsmm: &Hsmm) -> Self {
+        let m = hsmm.states();
+        let d = hsmm.max_duration_frames();
+        let reversed = |table: ndarray::ArrayView2<'_, f64>| -> Vec<f64> {
+            (0..m)
+                .flat_map(|i| (0..d).rev().map(move |c| table[[i, c]]))
+                .collect()
+        };
+        let a = hsmm.log_transition();
+        LatticeTables {
+            states: m,
+            max_duration_frames: d,
+            log_initial: hsmm.log_initial().to_vec(),
+            log_into: (0..m)
+                .flat_map(|i| (0..m).map(move |j| a[[j, i]]))
+                .collect(),
+            log_duration_rev: reversed(hsmm.log_duration()),
+            log_survival_rev: reversed(hsmm.log_survival()),
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub(super) struct Lattice {
+    states: usize,
+    max_duration_frames: usize,
+    tables: Arc<LatticeTables>,
     /// `ε_s(i) − C_s(i)` for the last D entry points `s` (`s = −1` is the
     /// start, entered with log π), M rows of 2D: entry point `s` is at
     /// `p = (s + 1) mod D` and again at `p + D`, so the window of the last D
@@ -106,24 +140,12 @@ fn max_plus_first_and_max(a: &[f64], b: &[f64], c: &[f64]) -> ((f64, usize), f64
 }
 
 impl Lattice {
-    pub fn new(hsmm: &Hsmm) -> Self {
-        let m = hsmm.states();
-        let d = hsmm.max_duration_frames();
-        let reversed = |table: ndarray::ArrayView2<'_, f64>| -> Vec<f64> {
-            (0..m)
-                .flat_map(|i| (0..d).rev().map(move |c| table[[i, c]]))
-                .collect()
-        };
-        let a = hsmm.log_transition();
+    pub fn new(tables: Arc<LatticeTables>) -> Self {
+        let (m, d) = (tables.states, tables.max_duration_frames);
         let mut lattice = Lattice {
             states: m,
             max_duration_frames: d,
-            log_initial: hsmm.log_initial().to_vec(),
-            log_into: (0..m)
-                .flat_map(|i| (0..m).map(move |j| a[[j, i]]))
-                .collect(),
-            log_duration_rev: reversed(hsmm.log_duration()),
-            log_survival_rev: reversed(hsmm.log_survival()),
+            tables,
             entry_minus_sum: vec![f64::NEG_INFINITY; m * 2 * d],
             emission_sum: vec![0.0; m],
             possible_from: vec![0; m],
@@ -143,7 +165,7 @@ impl Lattice {
     pub fn reset(&mut self) {
         let d = self.max_duration_frames;
         self.entry_minus_sum.fill(f64::NEG_INFINITY);
-        for (i, &log_pi) in self.log_initial.iter().enumerate() {
+        for (i, &log_pi) in self.tables.log_initial.iter().enumerate() {
             // Entry point s = −1, at slot 0 and its copy D; C_{−1} = 0.
             self.entry_minus_sum[i * 2 * d] = log_pi;
             self.entry_minus_sum[i * 2 * d + d] = log_pi;
@@ -222,9 +244,9 @@ impl Lattice {
             let longest = (t + 1 - from).min(d);
             let first = d - longest;
             let window = &self.entry_minus_sum[i * 2 * d + base + first..i * 2 * d + base + d];
-            let durations = &self.log_duration_rev[i * d + first..(i + 1) * d];
+            let durations = &self.tables.log_duration_rev[i * d + first..(i + 1) * d];
             let (best, k) = if open {
-                let survival = &self.log_survival_rev[i * d + first..(i + 1) * d];
+                let survival = &self.tables.log_survival_rev[i * d + first..(i + 1) * d];
                 let (ending, still_open) = max_plus_first_and_max(window, durations, survival);
                 self.open_scores[i] = sum + still_open;
                 ending
@@ -246,7 +268,7 @@ impl Lattice {
             let first = d - longest;
             let window =
                 &self.entry_minus_sum[class * 2 * d + base + first..class * 2 * d + base + d];
-            let survival = &self.log_survival_rev[class * d + first..(class + 1) * d];
+            let survival = &self.tables.log_survival_rev[class * d + first..(class + 1) * d];
             Some(OpenBest {
                 class,
                 elapsed_frames: longest - max_plus_first(window, survival).1,
@@ -262,6 +284,7 @@ impl Lattice {
         self.open = open_best;
         // ε_t(i) overwrites entry point t − D, which no later frame needs.
         for (i, (into, from_slot)) in self
+            .tables
             .log_into
             .chunks_exact(m)
             .zip(entry_from.iter_mut())

@@ -46,7 +46,7 @@ mod fixed_lag;
 mod lattice;
 mod offline;
 
-pub use fixed_lag::{Committed, FixedLagDecoder, Provisional};
+pub use fixed_lag::{Committed, DecoderTables, FixedLagDecoder, Provisional};
 pub use offline::{viterbi, Segment, ViterbiPath};
 
 /// Why a sequence of log emission scores cannot be decoded.

@@ -3,9 +3,11 @@
 //! right-censored (see the parent module). O(T·(M² + M·D)) time, O(T·M)
 //! memory for the backpointers. Delay: the whole sequence.
 
+use std::sync::Arc;
+
 use ndarray::ArrayView2;
 
-use super::lattice::{trace_back, Lattice};
+use super::lattice::{trace_back, Lattice, LatticeTables};
 use super::DecodeError;
 use crate::hsmm::Hsmm;
 
@@ -48,7 +50,7 @@ pub fn viterbi(
             log_score: 0.0,
         });
     }
-    let mut lattice = Lattice::new(hsmm);
+    let mut lattice = Lattice::new(Arc::new(LatticeTables::new(hsmm)));
     let mut duration_back = vec![0u32; frames * m];
     let mut entry_from = vec![0u32; frames * m];
     let mut row = vec![0.0; m];
