@@ -1,9 +1,8 @@
 //! The pipeline's cost per frame when N sessions take turns on one core,
 //! 20 ms chunks round-robin, as the server's workers run them: what a
-//! session costs once its state no longer stays in the caches.
+//! session costs once its state no longer stays in the caches. CPU time of
+//! the thread, so other jobs on the machine change it little.
 //! `cargo run --release --example interleaved -- 1 10 100 300`
-
-use std::time::Instant;
 
 use gestus::corpus::speech::{synthesise, Voice};
 use gestus::model::Model;
@@ -37,7 +36,7 @@ fn main() {
             }
         }
         let rss1 = rss_kib();
-        let started = Instant::now();
+        let started = thread_cpu_s();
         for c in 50..chunks {
             for (i, p) in pipelines.iter_mut().enumerate() {
                 let at = ((c + i * 37) * chunk) % (speech.len() - chunk);
@@ -45,7 +44,7 @@ fn main() {
                     .unwrap();
             }
         }
-        let us = started.elapsed().as_secs_f64() * 1e6 / frames as f64;
+        let us = (thread_cpu_s() - started) * 1e6 / frames as f64;
         let kib = (rss1 - rss0) as f64 / n as f64;
         println!(
             "{n:>5} sessions: {us:6.1} µs per frame ({frames} frames), {kib:.0} KiB per session"
@@ -63,4 +62,16 @@ fn rss_kib() -> i64 {
                 .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
         })
         .unwrap_or(0)
+}
+
+/// CPU time of the calling thread, seconds.
+fn thread_cpu_s() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid timespec for clock_gettime to fill.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
 }

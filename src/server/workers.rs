@@ -70,6 +70,9 @@ struct Shared {
 
 struct Ready {
     queue: VecDeque<Arc<Job>>,
+    /// Workers waiting for a job: a notification (a futex system call
+    /// each) only when one is.
+    idle: usize,
     closed: bool,
 }
 
@@ -106,6 +109,7 @@ impl Workers {
         let shared = Arc::new(Shared {
             ready: Mutex::new(Ready {
                 queue: VecDeque::new(),
+                idle: 0,
                 closed: false,
             }),
             wake: Condvar::new(),
@@ -157,7 +161,9 @@ impl Shared {
                     if let Some(job) = ready.queue.pop_front() {
                         break job;
                     }
+                    ready.idle += 1;
                     ready = self.wake.wait(ready).unwrap_or_else(|p| p.into_inner());
+                    ready.idle -= 1;
                 }
             };
             job.turn(&self.metrics);
@@ -165,8 +171,12 @@ impl Shared {
     }
 
     fn schedule(&self, job: Arc<Job>) {
-        lock(&self.ready).queue.push_back(job);
-        self.wake.notify_one();
+        let mut ready = lock(&self.ready);
+        ready.queue.push_back(job);
+        if ready.idle > 0 {
+            drop(ready);
+            self.wake.notify_one();
+        }
     }
 }
 
