@@ -17,6 +17,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use axum::body::Bytes;
 use futures_util::{SinkExt, StreamExt};
 use tokio::time::Instant;
 use tokio_tungstenite::tungstenite::Message;
@@ -179,7 +180,7 @@ where
 }
 
 /// A WebSocket client with Nagle's algorithm off, as a real-time client
-/// would have it, and a read buffer of 16 KiB (tungstenite's 128 KiB
+/// would have it, and a read buffer of 4 KiB (tungstenite's 128 KiB
 /// default is zero-filled before every read: the generator would cost more
 /// than the server).
 async fn connect(
@@ -189,14 +190,14 @@ async fn connect(
     tokio_tungstenite::tungstenite::handshake::client::Response,
 )> {
     let config = tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
-        .read_buffer_size(16 * 1024);
+        .read_buffer_size(4 * 1024);
     tokio_tungstenite::connect_async_with_config(url, Some(config), true).await
 }
 
 /// One streaming client and its subscriber.
 async fn session(
     addr: String,
-    audio: Arc<Vec<u8>>,
+    audio: Bytes,
     phase: Duration,
     offset_bytes: usize,
     seconds: f64,
@@ -241,9 +242,9 @@ async fn session(
         if at + chunk_bytes > audio.len() {
             at = 0;
         }
-        let chunk = audio[at..at + chunk_bytes].to_vec();
+        let chunk = audio.slice(at..at + chunk_bytes);
         at += chunk_bytes;
-        if sink.send(Message::Binary(chunk.into())).await.is_err() {
+        if sink.send(Message::Binary(chunk)).await.is_err() {
             return fail(&tally);
         }
     }
@@ -260,7 +261,7 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 /// Runs one step of `n` sessions for `seconds` against `server`.
-async fn step(server: &ServerProcess, audio: &Arc<Vec<u8>>, n: usize, seconds: f64) -> LoadStep {
+async fn step(server: &ServerProcess, audio: &Bytes, n: usize, seconds: f64) -> LoadStep {
     let pid = server.child.id().to_string();
     let rss_idle = rss_kib(&pid);
     let tally = Arc::new(Mutex::new(Tally::default()));
@@ -326,11 +327,11 @@ pub fn run_load(exe: &Path, sessions: &[usize], seconds: f64) -> Result<Vec<Load
     let max = sessions.iter().copied().max().unwrap_or(1);
     let server = spawn_server(exe, max.max(1))?;
     let speech = synthesise(10.0, &Voice::default(), &[], 1).samples;
-    let audio: Arc<Vec<u8>> = Arc::new(
+    let audio = Bytes::from(
         speech
             .iter()
             .flat_map(|&s| ((s.clamp(-1.0, 1.0) * 32767.0).round() as i16).to_le_bytes())
-            .collect(),
+            .collect::<Vec<u8>>(),
     );
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

@@ -21,7 +21,7 @@ use std::time::Duration;
 use axum::body::Bytes;
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket};
 use futures_util::SinkExt;
-use tokio::sync::{watch, OwnedSemaphorePermit, Semaphore};
+use tokio::sync::{mpsc, watch, OwnedSemaphorePermit, Semaphore};
 use tokio::time::{sleep_until, timeout, Instant};
 
 use super::protocol::{ClientMessage, ErrorCode, Failure, Pace, StreamSettings};
@@ -207,19 +207,50 @@ async fn run(
     let mut held: VecDeque<Held> = VecDeque::new();
     let mut t0: Option<Instant> = None;
     let mut audio_bytes: u64 = 0;
+    // Frames taken from the engine: the next one has this `seq`.
+    let mut frames_taken: u64 = 0;
+    let mut engine_done = false;
     let mut stopped = false;
     let mut draining = *shutdown.borrow();
-    let mut idle_deadline = Instant::now() + params.idle_timeout;
     let mut last_heard = Instant::now();
     let mut ping =
         tokio::time::interval_at(Instant::now() + params.ping_interval, params.ping_interval);
+    // Both timers live across events: one made per loop would be added to
+    // and removed from tokio's timer wheel on every message.
+    let wake = sleep_until(Instant::now());
+    tokio::pin!(wake);
+    let mut wake_armed: Option<Instant> = None;
+    let idle = sleep_until(last_heard + params.idle_timeout);
+    tokio::pin!(idle);
     if draining {
         job.push(Input::Stop, None);
         stopped = true;
     }
 
     loop {
-        let next_due = held.front().map(|h| h.due);
+        let due_of = |seq: u64| {
+            t0.filter(|_| pace == Pace::Realtime)
+                .map(|t0| t0 + Duration::from_secs_f64(frame_centre_s(seq)) + latency)
+        };
+        // `realtime`: output is taken when it is due (the timer), not as it
+        // is made, which would wake this task twice per frame; it is
+        // awaited only once the next frame is late, the input has run out
+        // of credits (they come back with the output), or the stream ends.
+        let next_frame_due = due_of(frames_taken);
+        let now = Instant::now();
+        // Once the next frame is late, its arrival wakes the task instead.
+        let wake_at = held
+            .front()
+            .map(|h| h.due)
+            .or(next_frame_due.filter(|&d| d > now));
+        if let Some(at) = wake_at.filter(|&at| wake_armed != Some(at)) {
+            wake.as_mut().reset(at);
+            wake_armed = Some(at);
+        }
+        let starved = credit.is_none() && credits.available_permits() == 0;
+        let take_output = !engine_done
+            && held.len() < MAX_HELD
+            && (stopped || starved || next_frame_due.is_none_or(|d| d <= now));
         tokio::select! {
             biased;
             _ = shutdown.changed(), if !draining => {
@@ -233,47 +264,22 @@ async fn run(
                     job.push(Input::Stop, None);
                 }
             }
-            out = out_rx.recv(), if held.len() < MAX_HELD => match out {
-                Some(Output::Message(m, made)) => {
-                    metrics.frame_queue_seconds.observe(made.elapsed().as_secs_f64());
-                    let due = match (pace, t0) {
-                        (Pace::Realtime, Some(t0)) => t0 + Duration::from_secs_f64(frame_centre_s(m.seq)) + latency,
-                        _ => Instant::now(),
-                    };
-                    let h = Held { due, is_frame: m.is_frame, text: m.text.into() };
-                    if held.is_empty() && due <= Instant::now() {
-                        send(socket, &entry, &metrics, h, pace).await?;
-                        socket.flush().await.map_err(|_| None)?;
-                    } else {
-                        held.push_back(h);
-                    }
+            out = out_rx.recv(), if take_output => match out {
+                Some(o) => {
+                    take(o, &mut held, &mut frames_taken, due_of, &metrics)?;
+                    engine_done = drain(&mut out_rx, &mut held, &mut frames_taken, due_of, &metrics)?;
                 }
-                Some(Output::Credit(c)) => drop(c),
-                Some(Output::Failed(f)) => return Err(Some(f)),
-                // The engine is done: after `stop`, everything has been sent.
-                None => {
-                    while let Some(h) = held.pop_front() {
-                        tokio::time::sleep_until(h.due).await;
-                        send(socket, &entry, &metrics, h, pace).await?;
-                    }
-                    socket.flush().await.map_err(|_| None)?;
-                    close(socket, if draining { 1001 } else { 1000 }).await;
-                    return Ok(());
-                }
+                None => engine_done = true,
             },
-            _ = sleep_until(next_due.unwrap_or_else(Instant::now)), if next_due.is_some() => {
-                let now = Instant::now();
-                while held.front().is_some_and(|h| h.due <= now) {
-                    if let Some(h) = held.pop_front() {
-                        send(socket, &entry, &metrics, h, pace).await?;
-                    }
+            _ = &mut wake, if wake_at.is_some() => {
+                wake_armed = None;
+                if !engine_done {
+                    engine_done = drain(&mut out_rx, &mut held, &mut frames_taken, due_of, &metrics)?;
                 }
-                socket.flush().await.map_err(|_| None)?;
             }
             c = credits.clone().acquire_owned(), if !stopped && credit.is_none() => credit = c.ok(),
             msg = socket.recv(), if !stopped && credit.is_some() => {
                 last_heard = Instant::now();
-                idle_deadline = last_heard + params.idle_timeout;
                 match msg {
                     Some(Ok(Message::Binary(bytes))) => {
                         if bytes.len() % sample_bytes != 0 {
@@ -315,11 +321,88 @@ async fn run(
                 }
                 socket.send(Message::Ping(Bytes::new())).await.map_err(|_| None)?;
             }
-            _ = sleep_until(idle_deadline), if !stopped => {
-                return Err(Some(Failure::new(ErrorCode::Timeout, format!("no message for {:?}", params.idle_timeout))));
+            _ = &mut idle, if !stopped => {
+                // Moved on lazily: resetting it on every message would cost
+                // a timer-wheel update each.
+                let deadline = last_heard + params.idle_timeout;
+                if deadline > Instant::now() {
+                    idle.as_mut().reset(deadline);
+                } else {
+                    return Err(Some(Failure::new(ErrorCode::Timeout, format!("no message for {:?}", params.idle_timeout))));
+                }
             }
         }
+        // Everything due leaves in one write.
+        let now = Instant::now();
+        let mut sent = false;
+        while held.front().is_some_and(|h| h.due <= now) {
+            if let Some(h) = held.pop_front() {
+                send(socket, &entry, &metrics, h, pace).await?;
+                sent = true;
+            }
+        }
+        if sent {
+            socket.flush().await.map_err(|_| None)?;
+        }
+        if engine_done {
+            // After `stop`, everything has been sent once its time comes.
+            while let Some(h) = held.pop_front() {
+                tokio::time::sleep_until(h.due).await;
+                send(socket, &entry, &metrics, h, pace).await?;
+                socket.flush().await.map_err(|_| None)?;
+            }
+            close(socket, if draining { 1001 } else { 1000 }).await;
+            return Ok(());
+        }
     }
+}
+
+/// Takes one output of the engine: a message is held for its time.
+fn take(
+    o: Output,
+    held: &mut VecDeque<Held>,
+    frames_taken: &mut u64,
+    due_of: impl Fn(u64) -> Option<Instant>,
+    metrics: &super::metrics::Metrics,
+) -> Result<(), Option<Failure>> {
+    match o {
+        Output::Message(m, made) => {
+            metrics
+                .frame_queue_seconds
+                .observe(made.elapsed().as_secs_f64());
+            if m.is_frame {
+                *frames_taken = m.seq + 1;
+            }
+            let due = due_of(m.seq).unwrap_or_else(Instant::now);
+            held.push_back(Held {
+                due,
+                is_frame: m.is_frame,
+                text: m.text.into(),
+            });
+        }
+        Output::Credit(c) => drop(c),
+        Output::Failed(f) => return Err(Some(f)),
+    }
+    Ok(())
+}
+
+/// Takes whatever output is ready without waiting; whether the engine is
+/// done (its channel closed).
+fn drain(
+    out_rx: &mut mpsc::UnboundedReceiver<Output>,
+    held: &mut VecDeque<Held>,
+    frames_taken: &mut u64,
+    due_of: impl Fn(u64) -> Option<Instant> + Copy,
+    metrics: &super::metrics::Metrics,
+) -> Result<bool, Option<Failure>> {
+    while held.len() < MAX_HELD {
+        match out_rx.try_recv() {
+            Ok(o) => take(o, held, frames_taken, due_of, metrics)?,
+            Err(mpsc::error::TryRecvError::Empty) => return Ok(false),
+            Err(mpsc::error::TryRecvError::Disconnected) => return Ok(true),
+        }
+    }
+    Ok(false)
 }
 
 /// Queues one message for the client (the caller flushes: messages due
@@ -345,7 +428,7 @@ async fn send(
     let _ = entry.broadcast.send(h.text.clone());
     let started = std::time::Instant::now();
     // A failed write means the client is gone: nothing to tell it.
-    socket.send(Message::Text(h.text)).await.map_err(|_| None)?;
+    socket.feed(Message::Text(h.text)).await.map_err(|_| None)?;
     metrics
         .frame_send_seconds
         .observe(started.elapsed().as_secs_f64());
