@@ -480,14 +480,10 @@ fn serve(params: gestus::config::ServerParams, mic_device: Option<Option<String>
         None => Model::default_model()?,
     };
     let listen = params.listen;
-    let server = gestus::server::Server::new(params, std::sync::Arc::new(model))?;
-    let mic = match &mic_device {
-        Some(device) => Some(gestus::server::mic::start(
-            server.sessions(),
-            device.as_deref(),
-        )?),
-        None => None,
-    };
+    let mut server = gestus::server::Server::new(params, std::sync::Arc::new(model))?;
+    if let Some(device) = &mic_device {
+        server.start_mic(device.as_deref())?;
+    }
     let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
     runtime.block_on(async {
         let listener = tokio::net::TcpListener::bind(listen)
@@ -495,13 +491,9 @@ fn serve(params: gestus::config::ServerParams, mic_device: Option<Option<String>
             .with_context(|| format!("cannot listen on {listen}"))?;
         let addr = listener.local_addr()?;
         eprintln!("gestus: listening on {addr} (http://{addr}/)");
-        let shutdown = async move {
-            gestus::server::shutdown_signal().await;
-            if let Some(mic) = mic {
-                let _ = tokio::task::spawn_blocking(move || mic.stop()).await;
-            }
-        };
-        server.run(listener, shutdown).await?;
+        server
+            .run(listener, gestus::server::shutdown_signal())
+            .await?;
         Ok(())
     })
 }

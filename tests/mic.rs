@@ -257,8 +257,15 @@ async fn the_mic_session_streams_exactly_what_the_sound_card_captured() {
     // releases ALSA's blocked read.
     serve.terminate();
     drop(fifo);
-    let (rest, _close) = drain(&mut sub).await;
+    let (rest, close) = drain(&mut sub).await;
     texts.extend(rest);
+    assert_eq!(close, 1001, "the subscriber: the tail, `end`, going away");
+    assert_eq!(
+        texts
+            .last()
+            .map(|t| serde_json::from_str::<serde_json::Value>(t).unwrap()["type"].clone()),
+        Some("end".into())
+    );
     let (status, stderr) = serve.wait(Duration::from_secs(30));
     assert_eq!(
         status,

@@ -104,17 +104,7 @@ async fn a_stalled_subscriber_loses_messages_and_is_told_and_slows_nothing() {
     let mut ws = server.connect("/v1/stream").await;
     let session = start(&mut ws, start_s16(16_000, "asap", 250)).await;
     let path = format!("/v1/sessions/{}/frames", session["id"].as_str().unwrap());
-    // A subscriber that never reads, with a tiny receive buffer so the
-    // server's writes to it back up at once.
-    let socket = tokio::net::TcpSocket::new_v4().unwrap();
-    socket.set_recv_buffer_size(1024).unwrap();
-    let stream = socket.connect(server.addr).await.unwrap();
-    let (mut stalled, _) = tokio_tungstenite::client_async(
-        server.url(&path),
-        tokio_tungstenite::MaybeTlsStream::Plain(stream),
-    )
-    .await
-    .unwrap();
+    let mut stalled = connect_stalled(server.addr, &path).await;
     let mut healthy = server.connect(&path).await;
     assert_eq!(next(&mut healthy).await, Seen::Json(session.clone()));
     let reader = tokio::spawn(async move { drain(&mut healthy).await });
@@ -327,6 +317,111 @@ async fn shutdown_drains_every_session_with_end() {
         assert_eq!(frames_of(&texts).len(), 40);
     }
     println!("shutdown with 3 live sessions took {waited:?}");
+}
+
+/// `/v1/stream` client: `start` (asap, lag 250 ms) and a subscriber's
+/// connection, which has read the `session` message.
+async fn stream_and_subscriber(addr: std::net::SocketAddr, pace: &str) -> (Ws, Ws, String) {
+    let mut ws = connect(addr, "/v1/stream").await;
+    let session = start(&mut ws, start_s16(16_000, pace, 250)).await;
+    let path = format!("/v1/sessions/{}/frames", session["id"].as_str().unwrap());
+    let mut sub = connect(addr, &path).await;
+    assert_eq!(next(&mut sub).await, Seen::Json(session));
+    (ws, sub, path)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_mid_stream_ends_client_and_subscriber_with_1001_before_run_returns() {
+    // The server's runtime goes when `run` returns: a subscriber that `run`
+    // did not wait for would lose its tail and close frame (1006).
+    let server = ServeThread::start(ServerParams {
+        shutdown_deadline: std::time::Duration::from_secs(30),
+        ..params()
+    });
+    let (mut ws, mut sub, _) = stream_and_subscriber(server.addr, "realtime").await;
+    // 1 s of audio, the burst a realtime stream may send at once: most of
+    // its frames are still held for their time when the shutdown comes.
+    send_pcm(&mut ws, s16le(&speech(1.0, 2))).await;
+    let first = next_text(&mut ws).await.unwrap();
+    assert_eq!(next_text(&mut sub).await.as_ref(), Some(&first));
+    let client = tokio::spawn(async move { drain(&mut ws).await });
+    let subscriber = tokio::spawn(async move { drain(&mut sub).await });
+
+    let took = server.shutdown().await;
+    let (texts, close) = client.await.unwrap();
+    assert_eq!(close, 1001, "the client: going away after {texts:?}");
+    let end: Value = serde_json::from_str(texts.last().unwrap()).unwrap();
+    assert_eq!(end, json!({"type":"end","frames": 40}));
+    assert_eq!(frames_of(&texts).len(), 40);
+    let (sub_texts, sub_close) = subscriber.await.unwrap();
+    assert_eq!(sub_close, 1001, "the subscriber: going away");
+    assert_eq!(
+        sub_texts, texts,
+        "the subscriber got the tail and `end` too"
+    );
+    println!("shutdown with a stream and a subscriber took {took:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_subscriber_that_never_reads_holds_shutdown_no_longer_than_the_deadline() {
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::Message;
+
+    let seconds = 30.0;
+    let server = ServeThread::start(ServerParams {
+        shutdown_deadline: std::time::Duration::from_secs(3),
+        ..params()
+    });
+    let (ws, mut sub, path) = stream_and_subscriber(server.addr, "asap").await;
+    let mut stalled = connect_stalled(server.addr, &path).await;
+    let (mut pcm, mut messages) = ws.split();
+    let subscriber = tokio::spawn(async move { drain(&mut sub).await });
+    let sender = tokio::spawn(async move {
+        for chunk in s16le(&speech(seconds, 4)).chunks(3200) {
+            if pcm
+                .send(Message::Binary(chunk.to_vec().into()))
+                .await
+                .is_err()
+            {
+                break;
+            }
+        }
+    });
+    // Mid-stream, once the stalled subscriber has had far more sent to it
+    // than its socket can hold.
+    let mut texts = Vec::new();
+    while frames_of(&texts).len() < 800 {
+        texts.push(next_text(&mut messages).await.unwrap());
+    }
+    let client = tokio::spawn(async move { drain(&mut messages).await });
+
+    let took = server.shutdown().await;
+    let (rest, close) = client.await.unwrap();
+    texts.extend(rest);
+    assert_eq!(close, 1001);
+    let frames = frames_of(&texts).len();
+    let end: Value = serde_json::from_str(texts.last().unwrap()).unwrap();
+    assert_eq!(end, json!({"type":"end","frames": frames}));
+    sender.await.unwrap();
+    let (sub_texts, sub_close) = subscriber.await.unwrap();
+    assert_eq!(
+        (sub_close, &sub_texts),
+        (1001, &texts),
+        "the reading subscriber"
+    );
+    let (stalled_texts, stalled_close) = drain(&mut stalled).await;
+    assert_eq!(
+        stalled_close, 1006,
+        "the stalled subscriber was dropped at the deadline, without a close frame"
+    );
+    assert!(!stalled_texts
+        .iter()
+        .any(|t| t.starts_with(r#"{"type":"end""#)));
+    println!(
+        "shutdown with a stalled subscriber took {took:?} (deadline 3 s); it had received {} messages of {}",
+        stalled_texts.len(),
+        texts.len()
+    );
 }
 
 #[test]

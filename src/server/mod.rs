@@ -18,9 +18,13 @@
 //! `Origin` (the server's own, or one in `allowed_origins`) before any
 //! WebSocket opens; refusals are HTTP 401/403 with an `error` body.
 //!
-//! Shutdown: when `shutdown` resolves the server stops accepting, every
-//! stream flushes its tail and gets `end` (close code 1001), and [`run`]
-//! returns once no session is left or `shutdown_deadline` has passed.
+//! Shutdown: when `shutdown` resolves the server stops accepting and stops
+//! the microphone; every stream flushes its tail and gets `end` (close code
+//! 1001), and so does every subscriber, once it has been sent all that its
+//! session produced. [`run`] returns once no session and no WebSocket
+//! connection is left, or when `shutdown_deadline` has passed: connections
+//! still open then (a peer that stopped reading) are dropped, so that none
+//! outlives `run`.
 //!
 //! [`Pipeline`]: crate::pipeline::Pipeline
 
@@ -36,7 +40,7 @@ pub mod web;
 use std::future::Future;
 use std::sync::Arc;
 
-use axum::extract::ws::WebSocketUpgrade;
+use axum::extract::ws::{WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, Request, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::middleware::{self, Next};
@@ -45,6 +49,8 @@ use axum::routing::get;
 use axum::{Json, Router};
 use tokio::net::TcpListener;
 use tokio::sync::watch;
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
 
 pub use metrics::Metrics;
 pub use protocol::{ErrorCode, Failure};
@@ -67,24 +73,38 @@ pub enum ServerError {
 /// ([`Sessions::open_local`], e.g. for the microphone).
 pub struct Server {
     sessions: Arc<Sessions>,
+    mic: Option<mic::LiveMic>,
 }
 
 #[derive(Clone)]
 struct App {
     sessions: Arc<Sessions>,
     shutdown: watch::Receiver<bool>,
+    /// Every WebSocket connection, from its upgrade request to its end.
+    connections: TaskTracker,
+    /// Cancelled at the shutdown deadline: drops the connections still open.
+    abandon: CancellationToken,
 }
 
 impl Server {
     pub fn new(params: ServerParams, model: Arc<Model>) -> Result<Self, ServerError> {
         Ok(Server {
             sessions: Arc::new(Sessions::new(model, Arc::new(params), Metrics::new())?),
+            mic: None,
         })
     }
 
     /// The server's sessions.
     pub fn sessions(&self) -> &Arc<Sessions> {
         &self.sessions
+    }
+
+    /// Starts the live session `mic` from the input device (`None`: the
+    /// default one, see [`mic::start`]); shutdown stops it (its subscribers
+    /// get its tail, `end` and close 1001).
+    pub fn start_mic(&mut self, device: Option<&str>) -> Result<(), mic::MicStartError> {
+        self.mic = Some(mic::start(&self.sessions, device)?);
+        Ok(())
     }
 
     /// Serves `listener` until `shutdown` resolves, then drains (module doc).
@@ -97,7 +117,10 @@ impl Server {
         let app = App {
             sessions: self.sessions.clone(),
             shutdown: stop_rx,
+            connections: TaskTracker::new(),
+            abandon: CancellationToken::new(),
         };
+        let (connections, abandon) = (app.connections.clone(), app.abandon.clone());
         let deadline = self.sessions.params().shutdown_deadline;
         let signal = async move {
             shutdown.await;
@@ -105,19 +128,30 @@ impl Server {
             let _ = stop_tx.send(true);
         };
         // Returns once plain HTTP requests are done; upgraded WebSockets are
-        // the sessions', waited for below.
+        // the connections', waited for below.
         let result = axum::serve(listener, router(app))
             .with_graceful_shutdown(signal)
             .await;
         let sessions = self.sessions;
-        if tokio::time::timeout(deadline, sessions.wait_empty())
-            .await
-            .is_err()
-        {
+        let mic = self.mic;
+        connections.close();
+        let drained = tokio::time::timeout(deadline, async {
+            if let Some(mic) = mic {
+                // Joins the capture's threads: not on a runtime worker.
+                let _ = tokio::task::spawn_blocking(move || mic.stop()).await;
+            }
+            sessions.wait_empty().await;
+            connections.wait().await;
+        })
+        .await;
+        if drained.is_err() {
             tracing::warn!(
-                "{} sessions still live after the {deadline:?} shutdown deadline",
-                sessions.len()
+                "{} sessions and {} connections still live after the {deadline:?} shutdown deadline: dropped",
+                sessions.len(),
+                connections.len()
             );
+            abandon.cancel();
+            connections.wait().await;
         }
         result.map_err(ServerError::Io)
     }
@@ -236,11 +270,33 @@ fn forbidden_origin(headers: &HeaderMap, allowed: &[String]) -> Option<String> {
     (!own && !listed).then(|| origin.to_string())
 }
 
+impl App {
+    /// Upgrades to a WebSocket served by `serve`. The connection counts as
+    /// live from this request on (so that shutdown waits for it) and is
+    /// dropped if still open at the shutdown deadline.
+    fn upgrade<F, Fut>(self, ws: WebSocketUpgrade, serve: F) -> Response
+    where
+        F: FnOnce(WebSocket, App) -> Fut + Send + 'static,
+        Fut: Future<Output = ()> + Send + 'static,
+    {
+        let live = self.connections.token();
+        ws.on_upgrade(move |socket| async move {
+            let _live = live;
+            let abandon = self.abandon.clone();
+            tokio::select! {
+                () = serve(socket, self) => {}
+                () = abandon.cancelled() => {}
+            }
+        })
+    }
+}
+
 async fn stream_route(State(app): State<App>, ws: WebSocketUpgrade) -> Response {
     let limit = app.sessions.params().max_message_bytes;
-    ws.max_message_size(limit)
-        .max_frame_size(limit)
-        .on_upgrade(move |socket| stream::serve(socket, app.sessions, app.shutdown))
+    let ws = ws.max_message_size(limit).max_frame_size(limit);
+    app.upgrade(ws, |socket, app| {
+        stream::serve(socket, app.sessions, app.shutdown)
+    })
 }
 
 async fn subscribe_route(
@@ -249,8 +305,9 @@ async fn subscribe_route(
     ws: WebSocketUpgrade,
 ) -> Response {
     // Subscribers send nothing but control frames.
-    ws.max_message_size(4096)
-        .on_upgrade(move |socket| subscribe::serve(socket, app.sessions, id))
+    app.upgrade(ws.max_message_size(4096), |socket, app| {
+        subscribe::serve(socket, app.sessions, id, app.shutdown)
+    })
 }
 
 async fn list_route(State(app): State<App>) -> Json<serde_json::Value> {

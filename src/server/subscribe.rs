@@ -1,27 +1,43 @@
 //! `WS /v1/sessions/{id}/frames`: a subscriber gets the session's `session`
 //! message, then every message the session sends (frames, segments,
-//! affect, `end`). Not a stage (no delay).
+//! affect, `end`), then close 1000 (1001 when the session ended because the
+//! server is shutting down). Not a stage (no delay).
 //!
 //! Each subscriber reads a tokio broadcast channel of the session's
 //! messages with room for `subscriber_queue` of them: the session never
 //! waits for a subscriber; one that falls further behind loses the oldest
-//! messages and gets a `dropped` message saying how many.
+//! messages and gets a `dropped` message saying how many. A peer that
+//! answers no ping within two ping intervals gets `error` `timeout`; one
+//! that reads nothing at all blocks the writes, so a write that cannot
+//! finish within two ping intervals drops the connection (nothing can be
+//! told to a peer that does not read).
 
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
+use std::time::Duration;
 
 use axum::extract::ws::{Message, Utf8Bytes, WebSocket};
 use futures_util::SinkExt;
-use tokio::sync::broadcast::error::{RecvError, TryRecvError};
-use tokio::time::Instant;
+use tokio::sync::broadcast::{
+    self,
+    error::{RecvError, TryRecvError},
+};
+use tokio::sync::watch;
+use tokio::time::{timeout, Instant};
 
 use super::metrics::Metrics;
 use super::protocol::{to_json, DroppedMessage, ErrorCode, Failure};
 use super::session::Sessions;
 use super::stream::{close, fail};
 
-/// Serves one subscriber to the end of its session.
-pub(crate) async fn serve(mut socket: WebSocket, sessions: Arc<Sessions>, id: String) {
+/// Serves one subscriber to the end of its session (`shutdown`: whether
+/// the server is draining, which makes the close code 1001).
+pub(crate) async fn serve(
+    mut socket: WebSocket,
+    sessions: Arc<Sessions>,
+    id: String,
+    shutdown: watch::Receiver<bool>,
+) {
     let Some((session, mut rx, entry)) = sessions.subscribe(&id) else {
         let f = Failure::new(ErrorCode::UnknownSession, format!("no live session {id:?}"));
         fail(&mut socket, &sessions, &f).await;
@@ -29,6 +45,8 @@ pub(crate) async fn serve(mut socket: WebSocket, sessions: Arc<Sessions>, id: St
     };
     let metrics = sessions.metrics().clone();
     let ping_interval = sessions.params().ping_interval;
+    // How long a peer may go without answering a ping, or without taking a write.
+    let patience = 2 * ping_interval;
     entry.subscribers.fetch_add(1, Ordering::Relaxed);
     metrics.subscribers.inc();
     // Holding the entry would keep the broadcast sender alive past the session.
@@ -40,31 +58,12 @@ pub(crate) async fn serve(mut socket: WebSocket, sessions: Arc<Sessions>, id: St
     while let Ok(None) = outcome {
         outcome = tokio::select! {
             m = rx.recv() => match m {
-                Ok(text) => {
-                    // Everything already queued leaves in one write.
-                    let mut next = Ok(text);
-                    let mut r = Ok(());
-                    while r.is_ok() {
-                        let message = match next {
-                            Ok(text) => {
-                                if text.as_str().starts_with(r#"{"type":"frame""#) {
-                                    metrics.frames_out.inc();
-                                }
-                                text
-                            }
-                            Err(TryRecvError::Lagged(n)) => dropped(&metrics, n),
-                            Err(_) => break,
-                        };
-                        r = socket.feed(Message::Text(message)).await;
-                        next = rx.try_recv();
-                    }
-                    r.and(socket.flush().await).map(|_| None)
-                }
+                Ok(text) => write_queued(&mut socket, &mut rx, &metrics, Ok(text), patience).await,
                 Err(RecvError::Lagged(n)) => {
-                    let notice = dropped(&metrics, n);
-                    socket.send(Message::Text(notice)).await.map(|_| None)
+                    let lost = Err(TryRecvError::Lagged(n));
+                    write_queued(&mut socket, &mut rx, &metrics, lost, patience).await
                 }
-                Err(RecvError::Closed) => Ok(Some(1000)),
+                Err(RecvError::Closed) => Ok(Some(if *shutdown.borrow() { 1001 } else { 1000 })),
             },
             m = socket.recv() => match m {
                 Some(Ok(Message::Close(_))) | None | Some(Err(_)) => Ok(Some(0)),
@@ -74,22 +73,61 @@ pub(crate) async fn serve(mut socket: WebSocket, sessions: Arc<Sessions>, id: St
                 }
             },
             _ = ping.tick() => {
-                if last_heard.elapsed() > 2 * ping_interval {
+                if last_heard.elapsed() > patience {
                     let f = Failure::new(ErrorCode::Timeout, "no pong within two ping intervals");
-                    fail(&mut socket, &sessions, &f).await;
+                    let _ = timeout(patience, fail(&mut socket, &sessions, &f)).await;
                     Ok(Some(0))
                 } else {
-                    socket.send(Message::Ping(Default::default())).await.map(|_| None)
+                    let ping = socket.send(Message::Ping(Default::default()));
+                    timeout(patience, ping).await.unwrap_or(Ok(())).map(|_| None)
                 }
             }
         };
     }
     if let Ok(Some(code @ 1000..)) = outcome {
-        close(&mut socket, code).await;
+        let _ = timeout(patience, close(&mut socket, code)).await;
     }
     metrics.subscribers.dec();
     if let Some(e) = subscribers.upgrade() {
         e.subscribers.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
+/// Writes `first` and everything already queued behind it in one write.
+/// `Ok(Some(0))`: the peer took nothing for `patience`, the connection is
+/// to be dropped; `Ok(None)`: written.
+async fn write_queued(
+    socket: &mut WebSocket,
+    rx: &mut broadcast::Receiver<Utf8Bytes>,
+    metrics: &Metrics,
+    first: Result<Utf8Bytes, TryRecvError>,
+    patience: Duration,
+) -> Result<Option<u16>, axum::Error> {
+    let write = async {
+        let mut next = first;
+        loop {
+            let message = match next {
+                Ok(text) => {
+                    if text.as_str().starts_with(r#"{"type":"frame""#) {
+                        metrics.frames_out.inc();
+                    }
+                    text
+                }
+                Err(TryRecvError::Lagged(n)) => dropped(metrics, n),
+                Err(_) => break,
+            };
+            socket.feed(Message::Text(message)).await?;
+            next = rx.try_recv();
+        }
+        socket.flush().await
+    };
+    match timeout(patience, write).await {
+        Ok(written) => written.map(|()| None),
+        Err(_) => {
+            metrics.error(ErrorCode::Timeout);
+            tracing::debug!("dropping a subscriber that reads nothing");
+            Ok(Some(0))
+        }
     }
 }
 

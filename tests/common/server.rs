@@ -1,6 +1,6 @@
 //! A gestus server on a free port and WebSocket clients for it, shared by
-//! `tests/server.rs` and `tests/server_errors.rs`. Every message the server
-//! sends is validated against its schema in `proto/stream-v1/server/`.
+//! the server tests. Every message the server sends is validated against
+//! its schema in `proto/stream-v1/server/`.
 #![allow(dead_code)]
 
 use std::collections::HashMap;
@@ -8,7 +8,7 @@ use std::net::SocketAddr;
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
-use futures_util::{SinkExt, StreamExt};
+use futures_util::{SinkExt, Stream, StreamExt};
 use gestus::config::ServerParams;
 use gestus::model::Model;
 use gestus::server::{Server, Sessions};
@@ -16,7 +16,7 @@ use serde_json::Value;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
-use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::{Error as WsError, Message};
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 
 pub type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
@@ -108,14 +108,11 @@ impl TestServer {
     }
 
     pub fn url(&self, path: &str) -> String {
-        format!("ws://{}{path}", self.addr)
+        url(self.addr, path)
     }
 
     pub async fn connect(&self, path: &str) -> Ws {
-        tokio_tungstenite::connect_async(self.url(path))
-            .await
-            .unwrap_or_else(|e| panic!("connect {path}: {e}"))
-            .0
+        connect(self.addr, path).await
     }
 
     /// A plain HTTP GET: (status, body).
@@ -131,6 +128,101 @@ impl TestServer {
         let status = out[9..12].parse().unwrap();
         let body = out.split_once("\r\n\r\n").map(|(_, b)| b).unwrap_or("");
         (status, body.to_string())
+    }
+}
+
+pub fn url(addr: SocketAddr, path: &str) -> String {
+    format!("ws://{addr}{path}")
+}
+
+pub async fn connect(addr: SocketAddr, path: &str) -> Ws {
+    tokio_tungstenite::connect_async(url(addr, path))
+        .await
+        .unwrap_or_else(|e| panic!("connect {path}: {e}"))
+        .0
+}
+
+/// A client of `path` that will never read, with a tiny receive buffer and
+/// segment size so that the server's writes to it back up at once (on
+/// loopback, a full-size segment would let the server's send buffer grow
+/// to megabytes).
+pub async fn connect_stalled(addr: SocketAddr, path: &str) -> Ws {
+    use std::os::fd::AsRawFd;
+    let socket = tokio::net::TcpSocket::new_v4().unwrap();
+    socket.set_recv_buffer_size(1024).unwrap();
+    let mss: libc::c_int = 536;
+    // SAFETY: a valid socket and a c_int option of its size.
+    let set = unsafe {
+        libc::setsockopt(
+            socket.as_raw_fd(),
+            libc::IPPROTO_TCP,
+            libc::TCP_MAXSEG,
+            (&mss as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    assert_eq!(set, 0, "TCP_MAXSEG: {}", std::io::Error::last_os_error());
+    let stream = socket.connect(addr).await.unwrap();
+    tokio_tungstenite::client_async(url(addr, path), MaybeTlsStream::Plain(stream))
+        .await
+        .unwrap_or_else(|e| panic!("connect {path}: {e}"))
+        .0
+}
+
+/// A server on a runtime of its own, dropped as soon as `run` returns (as
+/// in `gestus serve`): a connection that `run` did not wait for is cut off
+/// then, without its close frame.
+pub struct ServeThread {
+    pub addr: SocketAddr,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    gone: tokio::sync::oneshot::Receiver<()>,
+}
+
+impl ServeThread {
+    pub fn start(params: ServerParams) -> ServeThread {
+        let server = Server::new(params, model()).unwrap();
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        listener.set_nonblocking(true).unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let (gone_tx, gone) = tokio::sync::oneshot::channel();
+        std::thread::spawn(move || {
+            let runtime = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(2)
+                .enable_all()
+                .build()
+                .unwrap();
+            runtime.block_on(async {
+                let listener = tokio::net::TcpListener::from_std(listener).unwrap();
+                let shutdown = async {
+                    let _ = stopped.await;
+                };
+                server.run(listener, shutdown).await.unwrap();
+            });
+            // Cancels every task still running.
+            drop(runtime);
+            let _ = gone_tx.send(());
+        });
+        ServeThread {
+            addr,
+            stop: Some(stop),
+            gone,
+        }
+    }
+
+    /// Signals shutdown and waits until `run` has returned and its runtime
+    /// is gone (panics if that takes longer than [`PATIENCE`]); the time it
+    /// took.
+    pub async fn shutdown(mut self) -> Duration {
+        let started = std::time::Instant::now();
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        tokio::time::timeout(PATIENCE, self.gone)
+            .await
+            .expect("run did not return")
+            .expect("the server thread panicked");
+        started.elapsed()
     }
 }
 
@@ -170,7 +262,10 @@ pub fn frames_of(texts: &[String]) -> Vec<String> {
 }
 
 /// The next message as raw text (validated too), for byte-exact comparisons.
-pub async fn next_text(ws: &mut Ws) -> Option<String> {
+pub async fn next_text<S>(ws: &mut S) -> Option<String>
+where
+    S: Stream<Item = Result<Message, WsError>> + Unpin,
+{
     loop {
         let m = tokio::time::timeout(PATIENCE, ws.next())
             .await
@@ -186,8 +281,12 @@ pub async fn next_text(ws: &mut Ws) -> Option<String> {
     }
 }
 
-/// Reads until the close: the texts received and the close code.
-pub async fn drain(ws: &mut Ws) -> (Vec<String>, u16) {
+/// Reads until the close: the texts received and the close code (1006: the
+/// connection ended without a close frame).
+pub async fn drain<S>(ws: &mut S) -> (Vec<String>, u16)
+where
+    S: Stream<Item = Result<Message, WsError>> + Unpin,
+{
     let mut texts = Vec::new();
     loop {
         let m = tokio::time::timeout(PATIENCE, ws.next())
