@@ -1,12 +1,11 @@
 //! Bad input to the server, each case its own test: the documented error
 //! code and close code (or HTTP status before any WebSocket), and a
 //! session streaming at the same time on the same server is unharmed.
+//! (The timeouts are tests/server_timeouts.rs.)
 
 mod common;
 #[path = "common/server.rs"]
 mod server_common;
-
-use std::time::Duration;
 
 use futures_util::SinkExt;
 use gestus::clock::frames_in;
@@ -219,19 +218,6 @@ async fn a_realtime_stream_sending_too_fast() {
             error_and_close(&mut ws).await,
             ("rate_exceeded".into(), 1008)
         );
-    })
-    .await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn no_start_within_the_handshake_timeout() {
-    let p = ServerParams {
-        handshake_timeout: Duration::from_millis(300),
-        ..params()
-    };
-    case(p, async |s| {
-        let mut ws = opened(s).await;
-        assert_eq!(error_and_close(&mut ws).await, ("timeout".into(), 1008));
     })
     .await;
 }
