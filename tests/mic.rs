@@ -1,17 +1,31 @@
 //! `gestus serve --mic` through the real capture path (cpal → ALSA) with no
 //! sound card: ALSA's `file` plugin reads the "microphone" from a FIFO this
-//! test writes to (`HOME` points ALSA at the test's `.asoundrc`). Reads block
-//! on the FIFO, so the test paces the device; it writes 20 ms chunks, a whole
-//! number of ALSA periods, so every read gets a full period (a short read
-//! would be zero-filled by the plugin). The plugin sits directly on the
-//! `null` device: ALSA's converting plugins (`plug`, `linear`) drop periods
-//! when reading a file plugin, so the PCM's format is whatever gestus asks
-//! for — f32 at 16 kHz, mono, by its documented preference — and the test
-//! writes `f32le`.
+//! test writes to (`HOME` points ALSA at the test's `.asoundrc`). The file
+//! plugin must be the PCM cpal opens: it injects its input file only into
+//! plain reads, and ALSA's converting plugins (`plug`, `linear`, `rate`)
+//! read their slave through mmap, so in front of it they capture silence
+//! or drop periods. What the device offers is therefore set by the file
+//! plugin's slave:
 //!
-//! The mic session's frames must be exactly `gestus synth`'s on the same
-//! audio: proof that the capture delivered the file's samples, none lost,
-//! none added.
+//! - `null`: any format and rate, so gestus takes f32 at 16 kHz mono (its
+//!   documented preference); unpaced, so the test paces the device by
+//!   writing 20 ms chunks (a whole number of periods) at twice real time.
+//! - a JACK client on a `jackd` dummy backend (packages jackd2 and
+//!   libasound2-plugins), started by the test at 48 or 44.1 kHz: only that
+//!   rate, so gestus resamples; f32 only, or through `lfloat` every integer
+//!   format, of which gestus takes i16. JACK paces the reads; the FIFO is
+//!   kept ahead of them.
+//!
+//! A u16 device cannot be made this way: no ALSA plugin but `hw` offers u16
+//! without also offering i16 (`linear`, `lfloat`, `route` take any integer
+//! format), and gestus prefers i16; u16 is covered by the configuration
+//! choice's unit tests (src/audio/mic.rs) and cpal's own conversion.
+//!
+//! The mic session's frames must be exactly `gestus synth`'s on a WAV of the
+//! same samples at the same rate (synth resamples the same way, in chunks
+//! of its own, and the resampler's output does not depend on them): proof
+//! that the capture delivered the file's samples, none lost, none added,
+//! converted as the WAV reader converts them.
 #![cfg(feature = "mic")]
 
 mod common;
@@ -19,6 +33,7 @@ mod common;
 mod server_common;
 
 use std::io::{BufRead, BufReader, Write};
+use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
@@ -29,10 +44,19 @@ use server_common::{drain, frames_of, next, Seen};
 /// How long a started server may take to listen.
 const STARTUP: Duration = Duration::from_secs(60);
 
-/// A temporary HOME whose `.asoundrc` makes the default ALSA device (and one
-/// named `gestusmic`) read from `HOME/mic.fifo`; and that FIFO.
+/// A temporary HOME whose `.asoundrc` makes the default ALSA device (and
+/// maybe others) read from `HOME/mic.fifo`; and that FIFO.
 struct AlsaHome {
     dir: tempfile::TempDir,
+}
+
+/// An ALSA `file` PCM named `name` on `slave`, reading `fifo`.
+fn file_device(name: &str, slave: &str, fifo: &Path, hint: &str) -> String {
+    format!(
+        "pcm.{name} {{\n    type file\n    slave.pcm {slave}\n    file \"/dev/null\"\n    \
+         infile \"{}\"\n    format \"raw\"\n{hint}}}\n",
+        fifo.display()
+    )
 }
 
 impl AlsaHome {
@@ -43,25 +67,37 @@ impl AlsaHome {
         AlsaHome { dir }
     }
 
-    /// The file-plugin configuration described in the module doc.
-    fn capturing() -> AlsaHome {
-        let home = AlsaHome::new(|fifo| {
-            let device = |name: &str, hint: &str| {
-                format!(
-                    "pcm.{name} {{\n    type file\n    slave.pcm \"null\"\n    file \"/dev/null\"\n    \
-                     infile \"{}\"\n    format \"raw\"\n{hint}}}\n",
-                    fifo.display()
-                )
-            };
-            device("!default", "")
-                + &device(
-                    "gestusmic",
-                    "    hint { show on description \"gestus test microphone\" }\n",
-                )
-        });
+    fn with_fifo(asoundrc: impl FnOnce(&Path) -> String) -> AlsaHome {
+        let home = AlsaHome::new(asoundrc);
         let status = Command::new("mkfifo").arg(home.fifo()).status().unwrap();
         assert!(status.success(), "mkfifo failed");
         home
+    }
+
+    /// The file plugin on `null` (module doc), as the default device and as
+    /// one named `gestusmic`.
+    fn capturing() -> AlsaHome {
+        AlsaHome::with_fifo(|fifo| {
+            file_device("!default", "\"null\"", fifo, "")
+                + &file_device(
+                    "gestusmic",
+                    "\"null\"",
+                    fifo,
+                    "    hint { show on description \"gestus test microphone\" }\n",
+                )
+        })
+    }
+
+    /// The file plugin on a JACK client (module doc); `integer`: through
+    /// `lfloat`, so that the device offers integer formats only.
+    fn through_jack(integer: bool) -> AlsaHome {
+        let jack = r#"{ type jack capture_ports { 0 "system:capture_1" } }"#;
+        let slave = if integer {
+            format!("{{ type lfloat slave {{ pcm {jack} format FLOAT_LE }} }}")
+        } else {
+            jack.to_string()
+        };
+        AlsaHome::with_fifo(|fifo| file_device("!default", &slave, fifo, ""))
     }
 
     fn path(&self) -> &Path {
@@ -70,6 +106,65 @@ impl AlsaHome {
 
     fn fifo(&self) -> PathBuf {
         self.path().join("mic.fifo")
+    }
+}
+
+/// A `jackd` with the dummy backend (one capture port) at `rate_hz`, under
+/// a name of its own; stopped when dropped.
+struct Jackd {
+    child: Child,
+    name: String,
+}
+
+impl Jackd {
+    fn start(rate_hz: u32) -> Jackd {
+        let name = format!("gestus-test-{}-{rate_hz}", std::process::id());
+        let child = Command::new("jackd")
+            .args(["--no-realtime", "--name", &name, "-d", "dummy"])
+            .args(["-r", &rate_hz.to_string(), "-p", "1024", "-C", "1", "-P", "0"])
+            .env("JACK_NO_AUDIO_RESERVATION", "1")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| {
+                panic!("cannot run jackd ({e}): the test needs the apt packages jackd2 and libasound2-plugins")
+            });
+        let jackd = Jackd { child, name };
+        // It serves once its socket is in /dev/shm.
+        let socket = format!("jack_{}_", jackd.name);
+        let deadline = Instant::now() + STARTUP;
+        while !std::fs::read_dir("/dev/shm").unwrap().any(|e| {
+            e.unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with(&socket)
+        }) {
+            assert!(
+                Instant::now() < deadline,
+                "jackd {} did not start",
+                jackd.name
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        jackd
+    }
+
+    /// What a JACK client needs to find this server (and no other).
+    fn env(&self) -> [(&str, &str); 2] {
+        [
+            ("JACK_DEFAULT_SERVER", self.name.as_str()),
+            ("JACK_NO_START_SERVER", "1"),
+        ]
+    }
+}
+
+impl Drop for Jackd {
+    fn drop(&mut self) {
+        // SIGTERM, so that it removes its files from /dev/shm.
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        let _ = self.child.wait();
     }
 }
 
@@ -82,11 +177,12 @@ struct Serve {
 }
 
 impl Serve {
-    fn spawn(home: &AlsaHome, args: &[&str]) -> Serve {
+    fn spawn(home: &AlsaHome, args: &[&str], env: &[(&str, &str)]) -> Serve {
         let mut child = Command::new(env!("CARGO_BIN_EXE_gestus"))
             .arg("serve")
             .args(args)
             .args(["--listen", "127.0.0.1:0"])
+            .envs(env.iter().copied())
             .env("HOME", home.path())
             .env("RUST_LOG", "info")
             .stdout(Stdio::null())
@@ -168,10 +264,25 @@ fn speech() -> Vec<i16> {
     reader.samples::<i16>().map(Result::unwrap).collect()
 }
 
-fn write_wav(path: &Path, samples: &[i16]) {
+/// `samples` (16 kHz) at `rate_hz` by linear interpolation: any audio at
+/// that rate will do, since the comparison is with synth on the same samples.
+fn at_rate(samples: &[i16], rate_hz: u32) -> Vec<i16> {
+    let step = 16_000.0 / f64::from(rate_hz);
+    let n = (samples.len() as f64 / step) as usize;
+    (0..n)
+        .map(|i| {
+            let x = i as f64 * step;
+            let k = x as usize;
+            let (a, b) = (samples[k], *samples.get(k + 1).unwrap_or(&samples[k]));
+            (f64::from(a) + (x - k as f64) * (f64::from(b) - f64::from(a))).round() as i16
+        })
+        .collect()
+}
+
+fn write_wav(path: &Path, rate_hz: u32, samples: &[i16]) {
     let spec = hound::WavSpec {
         channels: 1,
-        sample_rate: 16_000,
+        sample_rate: rate_hz,
         bits_per_sample: 16,
         sample_format: hound::SampleFormat::Int,
     };
@@ -182,22 +293,43 @@ fn write_wav(path: &Path, samples: &[i16]) {
     w.finalize().unwrap();
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_mic_session_streams_exactly_what_the_sound_card_captured() {
+/// What a 16-bit WAV reads as (sample / 32768), as f32le.
+fn f32le(samples: &[i16]) -> Vec<u8> {
+    samples
+        .iter()
+        .flat_map(|&s| (f32::from(s) / 32768.0).to_le_bytes())
+        .collect()
+}
+
+fn s16le(samples: &[i16]) -> Vec<u8> {
+    samples.iter().flat_map(|s| s.to_le_bytes()).collect()
+}
+
+/// Runs `gestus serve --mic` (with `env`) on `home`'s default device, which
+/// captures at `rate_hz` in the format `encode` writes, and feeds it speech:
+/// the mic session's frames must be synth's on a WAV of the same samples.
+/// Then SIGTERM: the subscriber gets the tail, `end` and close 1001, and
+/// the server exits 0. Returns its stderr.
+async fn captured_is_synth(
+    home: &AlsaHome,
+    env: &[(&str, &str)],
+    rate_hz: u32,
+    encode: fn(&[i16]) -> Vec<u8>,
+) -> String {
     use futures_util::StreamExt;
 
     // 6 s of speech, then silence so that every speech frame is committed
     // (decoder lag 1 s + look-ahead) before the capture stops.
-    let mut audio = speech();
-    let speech_frames = gestus::clock::frames_in(audio.len() as f64 / 16_000.0) as usize;
-    audio.extend(std::iter::repeat_n(0, 16_000 * 5 / 2));
+    let mut audio = at_rate(&speech(), rate_hz);
+    let rate = f64::from(rate_hz);
+    let speech_frames = gestus::clock::frames_in(audio.len() as f64 / rate) as usize;
+    audio.extend(std::iter::repeat_n(0, rate_hz as usize * 5 / 2));
     let dir = tempfile::tempdir().unwrap();
     let wav = dir.path().join("captured.wav");
-    write_wav(&wav, &audio);
+    write_wav(&wav, rate_hz, &audio);
     let lag_ms = gestus::config::ServerParams::default().lag_ms;
     let expected = common::synth_frames(&wav, lag_ms);
 
-    let home = AlsaHome::capturing();
     // Read-write: opening never blocks, and the reader never sees EOF while
     // the test holds it.
     let fifo = std::fs::OpenOptions::new()
@@ -205,7 +337,16 @@ async fn the_mic_session_streams_exactly_what_the_sound_card_captured() {
         .write(true)
         .open(home.fifo())
         .unwrap();
-    let mut serve = Serve::spawn(&home, &["--mic"]);
+    // Room for seconds of audio, so that a reader paced by JACK, which the
+    // writer outruns, always finds whole periods.
+    // SAFETY: fcntl on an open descriptor.
+    let resized = unsafe { libc::fcntl(fifo.as_raw_fd(), libc::F_SETPIPE_SZ, 1 << 20) };
+    assert!(
+        resized > 0,
+        "F_SETPIPE_SZ: {}",
+        std::io::Error::last_os_error()
+    );
+    let mut serve = Serve::spawn(home, &["--mic"], env);
     let addr = serve.addr();
 
     let url = format!("ws://{addr}/v1/sessions/mic/frames");
@@ -216,22 +357,19 @@ async fn the_mic_session_streams_exactly_what_the_sound_card_captured() {
         panic!("no session message")
     };
     assert_eq!(session["id"], "mic");
-    assert_eq!(session["sample_rate"], 16_000, "{session}");
+    assert_eq!(session["sample_rate"], rate_hz, "{session}");
     assert_eq!(session["channels"], 1);
 
-    // The "sound card": 20 ms chunks at twice real time.
+    // The "sound card": half a second at once (so that the first reads find
+    // whole periods), then 20 ms chunks at twice real time.
     let writer = std::thread::spawn(move || {
         let mut fifo = fifo;
-        let chunk_s = 0.02;
+        let (first, rest) = audio.split_at(rate_hz as usize / 2);
+        fifo.write_all(&encode(first)).unwrap();
         let started = Instant::now();
-        for (k, chunk) in audio.chunks(320).enumerate() {
-            // What a 16-bit WAV reads as: sample / 32768.
-            let bytes: Vec<u8> = chunk
-                .iter()
-                .flat_map(|&s| (f32::from(s) / 32768.0).to_le_bytes())
-                .collect();
-            fifo.write_all(&bytes).unwrap();
-            let due = started + Duration::from_secs_f64(k as f64 * chunk_s / 2.0);
+        for (k, chunk) in rest.chunks(rate_hz as usize / 50).enumerate() {
+            fifo.write_all(&encode(chunk)).unwrap();
+            let due = started + Duration::from_secs_f64(k as f64 * 0.02 / 2.0);
             std::thread::sleep(due.saturating_duration_since(Instant::now()));
         }
         fifo
@@ -259,19 +397,15 @@ async fn the_mic_session_streams_exactly_what_the_sound_card_captured() {
     drop(fifo);
     let (rest, close) = drain(&mut sub).await;
     texts.extend(rest);
-    assert_eq!(close, 1001, "the subscriber: the tail, `end`, going away");
-    assert_eq!(
-        texts
-            .last()
-            .map(|t| serde_json::from_str::<serde_json::Value>(t).unwrap()["type"].clone()),
-        Some("end".into())
-    );
     let (status, stderr) = serve.wait(Duration::from_secs(30));
     assert_eq!(
         status,
         Some(0),
         "gestus serve did not exit cleanly:\n{stderr}"
     );
+    assert_eq!(close, 1001, "the subscriber: the tail, `end`, going away");
+    let last: serde_json::Value = serde_json::from_str(texts.last().unwrap()).unwrap();
+    assert_eq!(last["type"], "end", "{last}");
     assert!(stderr.contains("microphone capturing"), "{stderr}");
 
     let frames = frames_of(&texts);
@@ -280,11 +414,56 @@ async fn the_mic_session_streams_exactly_what_the_sound_card_captured() {
         expected[..speech_frames],
         "the mic session's frames are synth's on the same audio"
     );
+    stderr
+}
+
+/// The capture's log line, what the device was opened with, without the
+/// terminal colours.
+fn capturing_line(stderr: &str) -> String {
+    let line = stderr
+        .lines()
+        .find(|l| l.contains("microphone capturing"))
+        .unwrap();
+    let mut plain = String::new();
+    let mut rest = line;
+    while let Some((before, after)) = rest.split_once('\x1b') {
+        plain.push_str(before);
+        rest = after.split_once('m').map_or("", |(_, tail)| tail);
+    }
+    plain + rest
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_mic_session_streams_exactly_what_the_sound_card_captured() {
+    let stderr = captured_is_synth(&AlsaHome::capturing(), &[], 16_000, f32le).await;
+    let line = capturing_line(&stderr);
+    assert!(line.contains("sample_rate_hz=16000"), "{line}");
+    assert!(line.contains("format=f32"), "{line}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_48_khz_f32_device_is_resampled_as_synth_resamples() {
+    let jackd = Jackd::start(48_000);
+    let home = AlsaHome::through_jack(false);
+    let stderr = captured_is_synth(&home, &jackd.env(), 48_000, f32le).await;
+    let line = capturing_line(&stderr);
+    assert!(line.contains("sample_rate_hz=48000"), "{line}");
+    assert!(line.contains("format=f32"), "{line}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_44_1_khz_i16_device_is_converted_and_resampled_as_synth_does() {
+    let jackd = Jackd::start(44_100);
+    let home = AlsaHome::through_jack(true);
+    let stderr = captured_is_synth(&home, &jackd.env(), 44_100, s16le).await;
+    let line = capturing_line(&stderr);
+    assert!(line.contains("sample_rate_hz=44100"), "{line}");
+    assert!(line.contains("format=i16"), "{line}");
 }
 
 /// Runs `gestus serve ARGS` that must fail: its one-line error.
 fn serve_error(home: &AlsaHome, args: &[&str]) -> String {
-    let (status, stderr) = Serve::spawn(home, args).wait(Duration::from_secs(60));
+    let (status, stderr) = Serve::spawn(home, args, &[]).wait(Duration::from_secs(60));
     assert_eq!(status, Some(1), "{stderr}");
     let errors: Vec<&str> = stderr
         .lines()
