@@ -11,34 +11,9 @@ use gestus::model::{JointSpec, PoolSegment, SkeletonSpec};
 mod counting_alloc;
 use counting_alloc::allocations_in;
 
-fn skeleton() -> SkeletonSpec {
-    let joint = |name: &str, parent| JointSpec {
-        name: name.into(),
-        parent,
-        offset: [0.0, 1.0, 0.0],
-        channels: ["Zrotation", "Xrotation", "Yrotation"]
-            .map(String::from)
-            .to_vec(),
-    };
-    SkeletonSpec {
-        joints: vec![
-            joint("Hips", None),
-            joint("LeftArm", Some(0)),
-            joint("LeftForeArm", Some(1)),
-            joint("RightArm", Some(0)),
-            joint("RightForeArm", Some(3)),
-        ],
-        end_sites: Vec::new(),
-        arm_bones: vec![
-            (ArmBone::LeftUpperArm, 1),
-            (ArmBone::LeftLowerArm, 2),
-            (ArmBone::RightUpperArm, 3),
-            (ArmBone::RightLowerArm, 4),
-        ],
-        units: "cm".into(),
-        up_axis: "y".into(),
-    }
-}
+#[path = "common/skeleton.rs"]
+mod skeleton;
+use skeleton::skeleton;
 
 /// Segment `i` of class `i % 5`, rotating about a class-dependent axis.
 fn segment(i: usize) -> PoolSegment {

@@ -39,34 +39,9 @@ impl Rng {
 
 const BONES: usize = 4;
 
-fn skeleton() -> SkeletonSpec {
-    let joint = |name: &str, parent| JointSpec {
-        name: name.into(),
-        parent,
-        offset: [0.0, 1.0, 0.0],
-        channels: ["Zrotation", "Xrotation", "Yrotation"]
-            .map(String::from)
-            .to_vec(),
-    };
-    SkeletonSpec {
-        joints: vec![
-            joint("Hips", None),
-            joint("LeftArm", Some(0)),
-            joint("LeftForeArm", Some(1)),
-            joint("RightArm", Some(0)),
-            joint("RightForeArm", Some(3)),
-        ],
-        end_sites: Vec::new(),
-        arm_bones: vec![
-            (ArmBone::LeftUpperArm, 1),
-            (ArmBone::LeftLowerArm, 2),
-            (ArmBone::RightUpperArm, 3),
-            (ArmBone::RightLowerArm, 4),
-        ],
-        units: "cm".into(),
-        up_axis: "y".into(),
-    }
-}
+#[path = "../../tests/common/skeleton.rs"]
+mod skeleton;
+use skeleton::skeleton;
 
 fn xyzw(q: &UnitQuaternion<f64>) -> [f32; 4] {
     let c = q.coords;

@@ -1,7 +1,10 @@
 //! `gestus serve --mic [--device NAME]`: a live session named `mic` fed from
 //! a sound card ([`crate::audio::mic`], cargo feature `mic`). Its subscribers
 //! connect to `/v1/sessions/mic/frames`; the server's default lag and
-//! structure apply. Not a stage: the delay is the session's pipeline's.
+//! structure apply. [`Server::start_mic`](super::Server::start_mic) starts
+//! it and the server's shutdown stops it, after the server is marked as
+//! draining, so that its subscribers close with 1001. Not a stage: the
+//! delay is the session's pipeline's.
 //!
 //! Without the `mic` feature [`start`] says the binary was built without it.
 
