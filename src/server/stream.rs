@@ -215,6 +215,7 @@ async fn run(
     let mut last_heard = Instant::now();
     let mut ping =
         tokio::time::interval_at(Instant::now() + params.ping_interval, params.ping_interval);
+    let patience = 2 * params.ping_interval;
     // Both timers live across events: one made per loop would be added to
     // and removed from tokio's timer wheel on every message.
     let wake = sleep_until(Instant::now());
@@ -319,7 +320,7 @@ async fn run(
                 if last_heard.elapsed() > 2 * params.ping_interval && !stopped {
                     return Err(Some(Failure::new(ErrorCode::Timeout, "no pong within two ping intervals")));
                 }
-                socket.send(Message::Ping(Bytes::new())).await.map_err(|_| None)?;
+                within(patience, &metrics, socket.send(Message::Ping(Bytes::new()))).await?;
             }
             _ = &mut idle, if !stopped => {
                 // Moved on lazily: resetting it on every message would cost
@@ -334,25 +335,48 @@ async fn run(
         }
         // Everything due leaves in one write.
         let now = Instant::now();
-        let mut sent = false;
-        while held.front().is_some_and(|h| h.due <= now) {
-            if let Some(h) = held.pop_front() {
-                send(socket, &entry, &metrics, h, pace).await?;
-                sent = true;
-            }
-        }
-        if sent {
-            socket.flush().await.map_err(|_| None)?;
+        if held.front().is_some_and(|h| h.due <= now) {
+            let write = async {
+                while held.front().is_some_and(|h| h.due <= now) {
+                    if let Some(h) = held.pop_front() {
+                        send(socket, &entry, &metrics, h, pace).await?;
+                    }
+                }
+                socket.flush().await
+            };
+            within(patience, &metrics, write).await?;
         }
         if engine_done {
             // After `stop`, everything has been sent once its time comes.
             while let Some(h) = held.pop_front() {
                 tokio::time::sleep_until(h.due).await;
-                send(socket, &entry, &metrics, h, pace).await?;
-                socket.flush().await.map_err(|_| None)?;
+                let write = async {
+                    send(socket, &entry, &metrics, h, pace).await?;
+                    socket.flush().await
+                };
+                within(patience, &metrics, write).await?;
             }
             close(socket, if draining { 1001 } else { 1000 }).await;
             return Ok(());
+        }
+    }
+}
+
+/// Runs a write, which must finish within `patience`: a client that reads
+/// nothing would otherwise hold its connection (and its timers) forever.
+/// A failed or stalled write drops the connection: nothing can reach the
+/// client to tell it.
+async fn within(
+    patience: Duration,
+    metrics: &super::metrics::Metrics,
+    write: impl std::future::Future<Output = Result<(), axum::Error>>,
+) -> Result<(), Option<Failure>> {
+    match timeout(patience, write).await {
+        Ok(written) => written.map_err(|_| None),
+        Err(_) => {
+            metrics.error(ErrorCode::Timeout);
+            tracing::debug!("dropping a stream client that reads nothing");
+            Err(None)
         }
     }
 }
@@ -413,7 +437,7 @@ async fn send(
     metrics: &super::metrics::Metrics,
     h: Held,
     pace: Pace,
-) -> Result<(), Option<Failure>> {
+) -> Result<(), axum::Error> {
     if pace == Pace::Realtime && h.is_frame {
         metrics.frame_lateness_seconds.observe(
             Instant::now()
@@ -427,8 +451,7 @@ async fn send(
     }
     let _ = entry.broadcast.send(h.text.clone());
     let started = std::time::Instant::now();
-    // A failed write means the client is gone: nothing to tell it.
-    socket.feed(Message::Text(h.text)).await.map_err(|_| None)?;
+    socket.feed(Message::Text(h.text)).await?;
     metrics
         .frame_send_seconds
         .observe(started.elapsed().as_secs_f64());
