@@ -216,6 +216,60 @@ async fn realtime_pacing_is_measured() {
     server.shutdown().await;
 }
 
+/// Audio sent at 3× real time (a browser's fake capture, or a client
+/// streaming a file) still gets its frames at the session's pace: none
+/// before `T0 + t_k + latency`, `T0` being when the client sent its first
+/// PCM (the server's `T0`, its arrival, can only be later).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn realtime_frames_never_leave_early_when_audio_arrives_early() {
+    let seconds = 3.0;
+    let samples = speech(seconds, 10);
+    let server = TestServer::start(params()).await;
+    let mut ws = server.connect("/v1/stream").await;
+    let session = start(&mut ws, start_s16(16_000, "realtime", 250)).await;
+    let latency_s = session["latency_ms"].as_f64().unwrap() / 1000.0;
+    let (mut sink, mut stream) = futures_util::StreamExt::split(ws);
+    let t0 = tokio::time::Instant::now();
+    let bytes = s16le(&samples);
+    let sender = tokio::spawn(async move {
+        use futures_util::SinkExt;
+        let mut tick = tokio::time::interval(std::time::Duration::from_micros(20_000 / 3));
+        for chunk in bytes.chunks(640) {
+            tick.tick().await;
+            sink.send(tokio_tungstenite::tungstenite::Message::Binary(
+                chunk.to_vec().into(),
+            ))
+            .await
+            .unwrap();
+        }
+        sink.send(tokio_tungstenite::tungstenite::Message::Text(
+            json!({"type":"stop"}).to_string().into(),
+        ))
+        .await
+        .unwrap();
+        sink
+    });
+    let mut arrivals = Vec::new();
+    while let Some(Ok(m)) = futures_util::StreamExt::next(&mut stream).await {
+        if let tokio_tungstenite::tungstenite::Message::Text(t) = m {
+            let v = validated(&t);
+            if v["type"] == "frame" {
+                arrivals.push((v["seq"].as_u64().unwrap(), t0.elapsed().as_secs_f64()));
+            }
+        }
+    }
+    drop(sender.await.unwrap());
+    assert_eq!(arrivals.len() as u64, frames_in(seconds));
+    for &(k, at) in &arrivals {
+        let due = gestus::clock::frame_centre_s(k) + latency_s;
+        assert!(
+            at >= due,
+            "frame {k} arrived at {at:.4} s, before its time {due:.4} s"
+        );
+    }
+    server.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_local_session_fed_from_a_thread_reaches_subscribers() {
     let samples = speech(5.0, 11);
@@ -255,6 +309,56 @@ async fn a_local_session_fed_from_a_thread_reaches_subscribers() {
     assert_eq!(close, 1000);
     assert_eq!(frames_of(&texts), expected);
     assert!(server.sessions.is_empty());
+    server.shutdown().await;
+}
+
+/// A local session fed at 3× real time (as a file played into it would
+/// be) still sends each frame no earlier than `T0 + t_k + latency`, `T0`
+/// the first push; only the tail `finish` flushes leaves at once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_local_session_is_paced_like_a_realtime_stream() {
+    let seconds = 3.0;
+    let samples = speech(seconds, 12);
+    let server = Server::new(params(), model()).unwrap();
+    let mut mic = server.sessions().open_local("mic", 16_000, 1).unwrap();
+    let latency_s = mic.latency_ms() as f64 / 1000.0;
+    let server = TestServer::start_with(server).await;
+    let mut sub = server.connect("/v1/sessions/mic/frames").await;
+    assert!(matches!(next(&mut sub).await, Seen::Json(_)));
+    let t0 = std::time::Instant::now();
+    let feeder = std::thread::spawn(move || {
+        for chunk in samples.chunks(320) {
+            mic.push_f32(chunk).unwrap();
+            mic.publish_due();
+            std::thread::sleep(std::time::Duration::from_micros(20_000 / 3));
+        }
+        // Paced output keeps leaving while nothing is pushed.
+        let until = t0 + std::time::Duration::from_secs_f64(seconds + latency_s);
+        while std::time::Instant::now() < until {
+            mic.publish_due();
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let finished = t0.elapsed().as_secs_f64();
+        mic.finish().unwrap();
+        finished
+    });
+    let mut arrivals = Vec::new();
+    while let Seen::Json(v) = next(&mut sub).await {
+        if v["type"] == "frame" {
+            arrivals.push((v["seq"].as_u64().unwrap(), t0.elapsed().as_secs_f64()));
+        }
+    }
+    let finished = feeder.join().unwrap();
+    assert_eq!(arrivals.len() as u64, frames_in(seconds));
+    let paced: Vec<_> = arrivals.iter().filter(|(_, at)| *at < finished).collect();
+    assert!(paced.len() > 40, "{} frames before the finish", paced.len());
+    for &&(k, at) in &paced {
+        let due = gestus::clock::frame_centre_s(k) + latency_s;
+        assert!(
+            at >= due,
+            "frame {k} arrived at {at:.4} s, before its time {due:.4} s"
+        );
+    }
     server.shutdown().await;
 }
 

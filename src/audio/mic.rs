@@ -253,6 +253,9 @@ pub trait Sink: Send + 'static {
     /// Interleaved `f32` samples, whole frames, any count.
     /// [`ControlFlow::Break`] ends the capture's consumer.
     fn push(&mut self, samples: &[f32]) -> ControlFlow<()>;
+    /// Called when no samples are waiting, before the consumer sleeps for
+    /// [`POLL_MS`]: a sink that paces its output sends what is due.
+    fn idle(&mut self) {}
     /// The capture stopped (the [`Capture`] was dropped); not called after
     /// `push` said stop.
     fn end(self);
@@ -335,6 +338,7 @@ fn drain<S: Sink>(
             tracing::warn!(device, stream_errors = errors, "microphone stream error");
             errors_seen = errors;
         }
+        sink.idle();
         std::thread::sleep(Duration::from_millis(POLL_MS));
     }
 }

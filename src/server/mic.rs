@@ -88,6 +88,10 @@ impl crate::audio::mic::Sink for Feed {
         }
     }
 
+    fn idle(&mut self) {
+        self.0.publish_due();
+    }
+
     fn end(self) {
         if let Err(f) = self.0.finish() {
             tracing::error!(

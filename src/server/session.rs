@@ -12,10 +12,10 @@
 //! Allocation: the engine allocates in `new` (the pipeline) and then only
 //! serialises: one `String` per outgoing message.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use axum::extract::ws::Utf8Bytes;
 use serde::Serialize;
@@ -507,9 +507,9 @@ impl Sessions {
     }
 
     /// Opens a session named `name` fed in-process (the microphone): its
-    /// subscribers connect to `/v1/sessions/{name}/frames`. Frames leave as
-    /// soon as they are computed (the audio is live, so they are on time);
-    /// the server's default lag and structure apply.
+    /// subscribers connect to `/v1/sessions/{name}/frames`. Frames are
+    /// paced as a `realtime` stream's ([`LocalSession`]); the server's
+    /// default lag and structure apply.
     pub fn open_local(
         self: &Arc<Self>,
         name: &str,
@@ -532,6 +532,8 @@ impl Sessions {
             engine,
             registration,
             failed: None,
+            t0: None,
+            held: VecDeque::new(),
         })
     }
 }
@@ -539,10 +541,17 @@ impl Sessions {
 /// A session fed from this process (see [`Sessions::open_local`]). Not
 /// async: call it from a plain thread (e.g. the one draining the
 /// microphone's ring buffer). Dropping it ends the session.
+///
+/// Paced as a `realtime` stream: a message of frame `k` goes out at
+/// `T0 + t_k + latency`, `T0` being the first push, on the first
+/// [`LocalSession::push_f32`] or [`LocalSession::publish_due`] call after
+/// that time (the microphone's thread calls one every few milliseconds).
 pub struct LocalSession {
     engine: Engine,
     registration: Registration,
     failed: Option<Failure>,
+    t0: Option<Instant>,
+    held: VecDeque<(Instant, Outgoing)>,
 }
 
 impl LocalSession {
@@ -556,8 +565,9 @@ impl LocalSession {
         self.engine.latency_ms
     }
 
-    /// Pushes interleaved `f32` PCM; frames go to the subscribers. After an
-    /// error (NaN samples), the session is over: every later call returns it.
+    /// Pushes interleaved `f32` PCM; its frames go to the subscribers when
+    /// due. After an error (NaN samples), the session is over: every later
+    /// call returns it.
     pub fn push_f32(&mut self, pcm: &[f32]) -> Result<(), Failure> {
         if let Some(f) = &self.failed {
             return Err(f.clone());
@@ -566,30 +576,55 @@ impl LocalSession {
             engine,
             registration,
             failed,
+            t0,
+            held,
         } = self;
         let metrics = registration.sessions.metrics.clone();
-        let entry = &registration.entry;
         let started = Instant::now();
-        let result = engine.push_f32(pcm, &mut |m| publish(entry, m));
+        let t0 = *t0.get_or_insert(started);
+        let latency = Duration::from_millis(engine.latency_ms);
+        let result = engine.push_f32(pcm, &mut |m| {
+            held.push_back((
+                t0 + Duration::from_secs_f64(frame_centre_s(m.seq)) + latency,
+                m,
+            ))
+        });
         metrics.pipeline(
             pcm.len() as f64 / (engine.channels as f64 * engine.sample_rate_hz as f64),
             started.elapsed(),
         );
         if let Err(f) = &result {
-            let _ = entry.broadcast.send(f.to_json().into());
+            let _ = registration.entry.broadcast.send(f.to_json().into());
             *failed = Some(f.clone());
         }
+        self.publish_due();
         result
     }
 
-    /// Ends the session: the remaining frames and `end` go out; the session
-    /// leaves the registry.
+    /// Sends the messages whose time has come.
+    pub fn publish_due(&mut self) {
+        let now = Instant::now();
+        while self.held.front().is_some_and(|(due, _)| *due <= now) {
+            if let Some((_, m)) = self.held.pop_front() {
+                publish(&self.registration.entry, m);
+            }
+        }
+    }
+
+    /// Ends the session: the remaining frames and `end` go out at once (it
+    /// ends when the capture or the server stops, with nothing left to pace
+    /// against); the session leaves the registry.
     pub fn finish(mut self) -> Result<(), Failure> {
         if let Some(f) = self.failed.take() {
             return Err(f);
         }
-        let entry = &self.registration.entry;
-        self.engine.finish(&mut |m| publish(entry, m))
+        let held = &mut self.held;
+        self.engine
+            .finish(&mut |m| held.push_back((Instant::now(), m)))?;
+        for (_, m) in self.held.drain(..) {
+            publish(&self.registration.entry, m);
+        }
+        Ok(())
     }
 }
 
