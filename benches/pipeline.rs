@@ -26,6 +26,10 @@ use gestus::model::Model;
 use gestus::pipeline::{Pipeline, PipelineConfig, SharedModel};
 use gestus::prosody::{ProsodyExtractor, ProsodyFrame};
 
+#[path = "common/cpu.rs"]
+mod cpu;
+use cpu::thread_cpu_s;
+
 const SECONDS: f64 = 60.0;
 const LAG_FRAMES: usize = 40;
 const CHUNK_MS: usize = 10;
@@ -156,20 +160,6 @@ impl Data {
 
 /// Frames per timed block.
 const BLOCK_FRAMES: usize = 100;
-
-/// Time on the CPU of the calling thread, seconds
-/// (`CLOCK_THREAD_CPUTIME_ID`): it leaves out the time other jobs on a
-/// shared machine hold the core.
-fn thread_cpu_s() -> f64 {
-    let mut t = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `t` is a valid timespec for the call to write.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
-}
 
 /// CPU time ([`thread_cpu_s`]) of each block of a run, and the least time
 /// each block took over all runs: the sum of the per-block minima is the

@@ -8,6 +8,10 @@ use gestus::corpus::speech::{synthesise, Voice};
 use gestus::model::Model;
 use gestus::pipeline::{Pipeline, PipelineConfig, SharedModel};
 
+#[path = "../benches/common/cpu.rs"]
+mod cpu;
+use cpu::thread_cpu_s;
+
 fn main() {
     let model = Model::default_model().expect("default model");
     let shared = SharedModel::new(&model).expect("model");
@@ -62,16 +66,4 @@ fn rss_kib() -> i64 {
                 .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
         })
         .unwrap_or(0)
-}
-
-/// CPU time of the calling thread, seconds.
-fn thread_cpu_s() -> f64 {
-    let mut t = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `t` is a valid timespec for clock_gettime to fill.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
 }
