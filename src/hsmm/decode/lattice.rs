@@ -116,13 +116,23 @@ fn max_plus(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// The first `k` with `a[k] + b[k] == best` (0 if none): the same sums as
-/// [`max_plus`], so its maximum is found exactly.
+/// [`max_plus`], so its maximum is found exactly. Chunks of [`LANES`] are
+/// tested whole (a branch-free test the compiler vectorises) and only the
+/// chunk holding the hit is scanned element by element.
 #[inline]
 fn first_reaching(a: &[f64], b: &[f64], best: f64) -> usize {
-    a.iter()
-        .zip(b)
+    let n = a.len().min(b.len());
+    let split = n / LANES * LANES;
+    let chunk = a[..split]
+        .chunks_exact(LANES)
+        .zip(b[..split].chunks_exact(LANES))
+        .position(|(x, y)| (0..LANES).fold(false, |hit, l| hit | (x[l] + y[l] == best)));
+    let from = chunk.map_or(split, |c| c * LANES);
+    a[from..n]
+        .iter()
+        .zip(&b[from..n])
         .position(|(x, y)| x + y == best)
-        .unwrap_or(0)
+        .map_or(0, |k| from + k)
 }
 
 /// `max_k a[k] + b[k]` and the first `k` reaching it (−∞ and 0 when empty
