@@ -7,6 +7,7 @@
 use gestus::corpus::speech::{synthesise, Voice};
 use gestus::model::Model;
 use gestus::pipeline::{Pipeline, PipelineConfig, SharedModel};
+use gestus::server::bench::rss_kib;
 
 #[path = "../benches/common/cpu.rs"]
 mod cpu;
@@ -25,7 +26,7 @@ fn main() {
     };
     for arg in std::env::args().skip(1) {
         let n: usize = arg.parse().expect("a session count");
-        let rss0 = rss_kib();
+        let rss0 = rss_kib("self");
         let mut pipelines: Vec<Pipeline> = (0..n)
             .map(|_| Pipeline::with_shared(&model, &shared, &config).unwrap())
             .collect();
@@ -39,7 +40,7 @@ fn main() {
                 p.push_f32(&speech[at..at + chunk], &mut |_| {}).unwrap();
             }
         }
-        let rss1 = rss_kib();
+        let rss1 = rss_kib("self");
         let started = thread_cpu_s();
         for c in 50..chunks {
             for (i, p) in pipelines.iter_mut().enumerate() {
@@ -49,21 +50,9 @@ fn main() {
             }
         }
         let us = (thread_cpu_s() - started) * 1e6 / frames as f64;
-        let kib = (rss1 - rss0) as f64 / n as f64;
+        let kib = rss1.saturating_sub(rss0) as f64 / n as f64;
         println!(
             "{n:>5} sessions: {us:6.1} µs per frame ({frames} frames), {kib:.0} KiB per session"
         );
     }
-}
-
-/// Resident memory of this process, KiB.
-fn rss_kib() -> i64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find_map(|l| l.strip_prefix("VmRSS:"))
-                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        })
-        .unwrap_or(0)
 }

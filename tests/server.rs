@@ -153,20 +153,24 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize]
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn realtime_pacing_is_measured() {
-    let seconds = 4.0;
-    let samples = speech(seconds, 9);
+/// Streams `samples` as a `realtime` session in 20 ms chunks, one chunk
+/// every `chunk_interval`, then `stop`; the session's `latency_ms` in
+/// seconds and each frame's `seq` and arrival, seconds after the first
+/// chunk was sent.
+async fn paced_arrivals(
+    samples: &[f32],
+    chunk_interval: std::time::Duration,
+) -> (f64, Vec<(u64, f64)>) {
     let server = TestServer::start(params()).await;
     let mut ws = server.connect("/v1/stream").await;
     let session = start(&mut ws, start_s16(16_000, "realtime", 250)).await;
     let latency_s = session["latency_ms"].as_f64().unwrap() / 1000.0;
     let (mut sink, mut stream) = futures_util::StreamExt::split(ws);
     let t0 = tokio::time::Instant::now();
-    let bytes = s16le(&samples);
+    let bytes = s16le(samples);
     let sender = tokio::spawn(async move {
         use futures_util::SinkExt;
-        let mut tick = tokio::time::interval(std::time::Duration::from_millis(20));
+        let mut tick = tokio::time::interval(chunk_interval);
         for chunk in bytes.chunks(640) {
             tick.tick().await;
             sink.send(tokio_tungstenite::tungstenite::Message::Binary(
@@ -192,6 +196,15 @@ async fn realtime_pacing_is_measured() {
         }
     }
     drop(sender.await.unwrap());
+    server.shutdown().await;
+    (latency_s, arrivals)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn realtime_pacing_is_measured() {
+    let seconds = 4.0;
+    let (latency_s, arrivals) =
+        paced_arrivals(&speech(seconds, 9), std::time::Duration::from_millis(20)).await;
     assert_eq!(arrivals.len() as u64, frames_in(seconds));
     let mut intervals: Vec<f64> = arrivals.windows(2).map(|w| w[1].1 - w[0].1).collect();
     intervals.sort_by(f64::total_cmp);
@@ -211,9 +224,8 @@ async fn realtime_pacing_is_measured() {
         1e3 * percentile(&intervals, 0.99),
         1e3 * percentile(&lateness, 0.5),
         1e3 * percentile(&lateness, 0.99),
-        session["latency_ms"]
+        (latency_s * 1e3).round()
     );
-    server.shutdown().await;
 }
 
 /// Audio sent at 3× real time (a browser's fake capture, or a client
@@ -223,42 +235,11 @@ async fn realtime_pacing_is_measured() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn realtime_frames_never_leave_early_when_audio_arrives_early() {
     let seconds = 3.0;
-    let samples = speech(seconds, 10);
-    let server = TestServer::start(params()).await;
-    let mut ws = server.connect("/v1/stream").await;
-    let session = start(&mut ws, start_s16(16_000, "realtime", 250)).await;
-    let latency_s = session["latency_ms"].as_f64().unwrap() / 1000.0;
-    let (mut sink, mut stream) = futures_util::StreamExt::split(ws);
-    let t0 = tokio::time::Instant::now();
-    let bytes = s16le(&samples);
-    let sender = tokio::spawn(async move {
-        use futures_util::SinkExt;
-        let mut tick = tokio::time::interval(std::time::Duration::from_micros(20_000 / 3));
-        for chunk in bytes.chunks(640) {
-            tick.tick().await;
-            sink.send(tokio_tungstenite::tungstenite::Message::Binary(
-                chunk.to_vec().into(),
-            ))
-            .await
-            .unwrap();
-        }
-        sink.send(tokio_tungstenite::tungstenite::Message::Text(
-            json!({"type":"stop"}).to_string().into(),
-        ))
-        .await
-        .unwrap();
-        sink
-    });
-    let mut arrivals = Vec::new();
-    while let Some(Ok(m)) = futures_util::StreamExt::next(&mut stream).await {
-        if let tokio_tungstenite::tungstenite::Message::Text(t) = m {
-            let v = validated(&t);
-            if v["type"] == "frame" {
-                arrivals.push((v["seq"].as_u64().unwrap(), t0.elapsed().as_secs_f64()));
-            }
-        }
-    }
-    drop(sender.await.unwrap());
+    let (latency_s, arrivals) = paced_arrivals(
+        &speech(seconds, 10),
+        std::time::Duration::from_micros(20_000 / 3),
+    )
+    .await;
     assert_eq!(arrivals.len() as u64, frames_in(seconds));
     for &(k, at) in &arrivals {
         let due = gestus::clock::frame_centre_s(k) + latency_s;
@@ -267,7 +248,6 @@ async fn realtime_frames_never_leave_early_when_audio_arrives_early() {
             "frame {k} arrived at {at:.4} s, before its time {due:.4} s"
         );
     }
-    server.shutdown().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -78,8 +78,9 @@ fn cpu_ticks(pid: &str) -> u64 {
     field(11) + field(12)
 }
 
-/// Resident memory of a process, KiB, from `/proc/PID/status`.
-fn rss_kib(pid: &str) -> u64 {
+/// Resident memory of a process, KiB, from `/proc/PID/status` (`pid`
+/// `"self"` for this one).
+pub fn rss_kib(pid: &str) -> u64 {
     std::fs::read_to_string(format!("/proc/{pid}/status"))
         .ok()
         .and_then(|s| {

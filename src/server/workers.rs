@@ -180,13 +180,6 @@ impl Shared {
     }
 }
 
-/// What a turn takes from the front of the inputs, the lock released.
-enum Step {
-    Pcm(Bytes),
-    Affect(Option<ClientAffect>),
-    Stop,
-}
-
 impl Job {
     /// Runs up to [`TURN_S`] of audio, then requeues the job if input is
     /// left.
@@ -204,6 +197,8 @@ impl Job {
         let mut budget = engine.bytes_in(TURN_S);
         let mut ended = false;
         while budget > 0 && !ended {
+            // The front input (of PCM, the part this turn runs), taken so
+            // that the lock is not held while the engine runs.
             let step = {
                 let s = lock(&self.state);
                 let offset = s.front_offset;
@@ -211,14 +206,14 @@ impl Job {
                     None => break,
                     Some((Input::Pcm(b), _)) => {
                         let end = b.len().min(offset + budget);
-                        Step::Pcm(b.slice(offset..end))
+                        Input::Pcm(b.slice(offset..end))
                     }
-                    Some((Input::Affect(a), _)) => Step::Affect(*a),
-                    Some((Input::Stop, _)) => Step::Stop,
+                    Some((Input::Affect(a), _)) => Input::Affect(*a),
+                    Some((Input::Stop, _)) => Input::Stop,
                 }
             };
             let result = match step {
-                Step::Pcm(bytes) => {
+                Input::Pcm(bytes) => {
                     let started = Instant::now();
                     let r = engine.push_bytes(&bytes, &mut emit);
                     metrics.pipeline(engine.audio_s(bytes.len()), started.elapsed());
@@ -235,12 +230,12 @@ impl Job {
                     }
                     r
                 }
-                Step::Affect(a) => {
+                Input::Affect(a) => {
                     engine.set_affect(a);
                     Self::pop(&mut lock(&self.state), &output);
                     Ok(())
                 }
-                Step::Stop => {
+                Input::Stop => {
                     ended = true;
                     engine.finish(&mut emit)
                 }
