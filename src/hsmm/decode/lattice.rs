@@ -84,6 +84,27 @@ pub(super) struct Lattice {
     open_scores: Vec<f64>,
 }
 
+/// States ahead whose window of entry scores is fetched into the cache
+/// while the current state's is scanned: with hundreds of streams a
+/// stream's windows are cold, and 40 short rows are too short for the
+/// hardware prefetcher to get going on its own.
+const PREFETCH_AHEAD: usize = 2;
+
+/// Asks for every cache line of `row` to be loaded (a hint: no effect on
+/// results).
+#[inline(always)]
+fn prefetch(row: &[f64]) {
+    #[cfg(target_arch = "x86_64")]
+    for line in row.chunks(8) {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: SSE is part of x86_64, and a prefetch is a hint that never
+        // faults or changes memory.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(line.as_ptr().cast()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = row;
+}
+
 /// Independent accumulators of the max reductions: enough for the
 /// compiler to fill its vector registers and hide the latency of `max`.
 const LANES: usize = 8;
@@ -241,7 +262,14 @@ impl Lattice {
         }
         // Window of entry points s = t − D .. t − 1 (τ = D .. 1).
         let base = (t + 1) % d;
+        let window_of = |i: usize| i * 2 * d + base..i * 2 * d + base + d;
+        for i in 0..PREFETCH_AHEAD.min(m) {
+            prefetch(&self.entry_minus_sum[window_of(i)]);
+        }
         for (i, &e) in log_emissions.iter().enumerate() {
+            if i + PREFETCH_AHEAD < m {
+                prefetch(&self.entry_minus_sum[window_of(i + PREFETCH_AHEAD)]);
+            }
             let (sum, from) = if e == f64::NEG_INFINITY {
                 (self.emission_sum[i], t + 1)
             } else {
