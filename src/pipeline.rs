@@ -34,7 +34,8 @@ use crate::audio::{AudioError, AudioInput};
 use crate::hsmm::decode::{Committed, DecodeError, DecoderTables, FixedLagDecoder};
 use crate::hsmm::emission::{EmissionModel, Structure};
 use crate::model::{Model, ModelError};
-use crate::prosody::{ProsodyExtractor, ProsodyFrame};
+use crate::prosody::pitch::PitchPlan;
+use crate::prosody::{ProsodyExtractor, ProsodyFrame, ProsodyParams};
 
 /// Frames after the last voiced frame that still count as speech (0.5 s).
 const SPEECH_HANGOVER_FRAMES: usize = 20;
@@ -118,7 +119,7 @@ struct Stages {
 }
 
 /// What every pipeline of one model reads and none writes, built once:
-/// the gesture pool (whose unit-selection bounds it caches as streams meet
+/// the pitch analyser's window and FFT plans, the gesture pool (whose unit-selection bounds it caches as streams meet
 /// class pairs), the affect SVRs, the decoder's tables and each structure's
 /// emission densities (built when a stream first asks for the structure).
 /// A server hands one to all its sessions ([`Pipeline::with_shared`]), so a
@@ -127,6 +128,7 @@ struct Stages {
 /// many sessions take turns on a core (`examples/interleaved.rs` measures
 /// it).
 pub struct SharedModel {
+    prosody: Arc<PitchPlan>,
     pool: Arc<UnitPool>,
     affect: Arc<SharedAffect>,
     decoder: Arc<DecoderTables>,
@@ -136,6 +138,7 @@ pub struct SharedModel {
 impl SharedModel {
     pub fn new(model: &Model) -> Result<Arc<Self>, PipelineError> {
         Ok(Arc::new(SharedModel {
+            prosody: ProsodyExtractor::plan(&checked_prosody(model)?),
             pool: Arc::new(UnitPool::new(
                 &model.pool,
                 &model.skeleton,
@@ -168,6 +171,14 @@ impl SharedModel {
     }
 }
 
+fn checked_prosody(model: &Model) -> Result<ProsodyParams, PipelineError> {
+    model
+        .prosody
+        .clone()
+        .check()
+        .map_err(|e| PipelineError::Invalid(e.to_string()))
+}
+
 impl Pipeline {
     /// A stream of `model` with tables of its own.
     pub fn new(model: &Model, config: &PipelineConfig) -> Result<Self, PipelineError> {
@@ -183,14 +194,9 @@ impl Pipeline {
         config: &PipelineConfig,
     ) -> Result<Self, PipelineError> {
         let emission = shared.emission(model, config.structure)?;
-        let prosody = model
-            .prosody
-            .clone()
-            .check()
-            .map_err(|e| PipelineError::Invalid(e.to_string()))?;
         Ok(Pipeline {
             audio: AudioInput::new(config.sample_rate_hz, config.channels)?,
-            prosody: ProsodyExtractor::new(prosody),
+            prosody: ProsodyExtractor::with_plan(checked_prosody(model)?, shared.prosody.clone()),
             stages: Stages {
                 affect: AffectEstimator::with_shared(shared.affect.clone()),
                 affect_override: config.affect.map(|avd| ClientAffect { avd, weight: 1.0 }),

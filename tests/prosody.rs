@@ -237,3 +237,35 @@ proptest! {
         }
     }
 }
+
+/// Extractors sharing one plan, taking turns chunk by chunk as a server's
+/// sessions do, give each stream exactly the frames of an extractor of its
+/// own: the plan holds nothing a stream writes.
+#[test]
+fn streams_sharing_a_plan_match_streams_on_their_own() {
+    let params = ProsodyParams::default();
+    let plan = ProsodyExtractor::plan(&params);
+    let streams: Vec<Vec<f32>> = (0..3).map(|seed| mixed_audio(2.0, seed)).collect();
+    let alone: Vec<Vec<ProsodyFrame>> = streams
+        .iter()
+        .map(|x| in_chunks(x, &[usize::MAX], 16_000))
+        .collect();
+    let mut shared: Vec<_> = streams
+        .iter()
+        .map(|_| ProsodyExtractor::with_plan(params.clone(), plan.clone()))
+        .collect();
+    let mut out = vec![Vec::new(); streams.len()];
+    let chunk = 320;
+    let longest = streams.iter().map(Vec::len).max().unwrap_or(0);
+    for at in (0..longest).step_by(chunk) {
+        for (s, x) in streams.iter().enumerate() {
+            let piece = &x[at.min(x.len())..(at + chunk).min(x.len())];
+            shared[s].process(piece, &mut |f| out[s].push(*f));
+        }
+    }
+    for (s, e) in shared.iter_mut().enumerate() {
+        e.finish(&mut |f| out[s].push(*f));
+    }
+    assert!(alone.iter().all(|frames| frames.len() > 50));
+    assert_eq!(out, alone);
+}

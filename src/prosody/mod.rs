@@ -25,12 +25,14 @@ pub mod normalise;
 pub mod pitch;
 pub mod tracker;
 
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 
 use crate::audio::ANALYSIS_RATE_HZ;
 use crate::clock;
 use normalise::Normaliser;
-use pitch::{FrameAnalyser, FrameAnalysis};
+use pitch::{FrameAnalyser, FrameAnalysis, PitchPlan};
 use tracker::{Decision, PitchTracker};
 
 /// Samples in one 50 ms window at 16 kHz.
@@ -213,8 +215,20 @@ pub struct ProsodyExtractor {
 
 impl ProsodyExtractor {
     pub fn new(params: ProsodyParams) -> Self {
+        let plan = ProsodyExtractor::plan(&params);
+        ProsodyExtractor::with_plan(params, plan)
+    }
+
+    /// The read-only part of an extractor of `params`, which any number of
+    /// extractors of the same `params` can share ([`Self::with_plan`]).
+    pub fn plan(params: &ProsodyParams) -> Arc<PitchPlan> {
+        PitchPlan::new(params, WINDOW_SAMPLES, HOP_SAMPLES, ANALYSIS_RATE_HZ)
+    }
+
+    /// An extractor on `plan`, made by [`Self::plan`] from the same `params`.
+    pub fn with_plan(params: ProsodyParams, plan: Arc<PitchPlan>) -> Self {
         ProsodyExtractor {
-            analyser: FrameAnalyser::new(&params, WINDOW_SAMPLES, HOP_SAMPLES, ANALYSIS_RATE_HZ),
+            analyser: FrameAnalyser::new(&params, plan),
             tracker: PitchTracker::new(&params),
             normaliser: Normaliser::new(&params, clock::FPS as f32),
             window: vec![0.0; WINDOW_SAMPLES],

@@ -66,33 +66,30 @@ fn fft_len(n: usize) -> usize {
         .unwrap_or(n)
 }
 
-/// The per-frame analyser. Owns its FFT plans and buffers.
-pub struct FrameAnalyser {
+/// What every analyser of one configuration reads and none writes: the
+/// Hann window, its autocorrelation and the FFT plans (with their twiddle
+/// tables). Shared by a server's sessions through an `Arc`, so that with
+/// hundreds of streams taking turns on a core it stays in the caches.
+pub struct PitchPlan {
     window: Vec<f32>,
     window_sum: f32,
     /// The window's autocorrelation, normalised to 1 at lag 0.
     window_acf: Vec<f32>,
     fft: Arc<dyn RealToComplex<f32>>,
     ifft: Arc<dyn ComplexToReal<f32>>,
-    time: Vec<f32>,
-    spectrum: Vec<Complex<f32>>,
-    scratch: Vec<Complex<f32>>,
-    r: Vec<f32>,
     lag_min: usize,
     lag_max: usize,
     sample_rate_hz: f32,
-    params: ProsodyParams,
-    global_peak: f32,
-    peak_decay: f32,
+    hop_s: f32,
 }
 
-impl FrameAnalyser {
+impl PitchPlan {
     pub fn new(
         params: &ProsodyParams,
         window_samples: usize,
         hop_samples: usize,
         sample_rate_hz: u32,
-    ) -> Self {
+    ) -> Arc<Self> {
         let sr = sample_rate_hz as f32;
         let lag_min = ((sr / params.f0_max_hz).floor() as usize).max(2);
         let lag_max = (sr / params.f0_min_hz).ceil() as usize + 1;
@@ -116,26 +113,46 @@ impl FrameAnalyser {
         let w0 = window_acf[0];
         window_acf.iter_mut().for_each(|v| *v /= w0);
         let mut planner = RealFftPlanner::<f32>::new();
-        let fft = planner.plan_fft_forward(n);
-        let ifft = planner.plan_fft_inverse(n);
-        let scratch_len = fft.get_scratch_len().max(ifft.get_scratch_len());
-        let hop_s = hop_samples as f32 / sr;
-        FrameAnalyser {
+        Arc::new(PitchPlan {
             window,
             window_sum,
             window_acf,
-            time: fft.make_input_vec(),
-            spectrum: fft.make_output_vec(),
-            scratch: vec![Complex::default(); scratch_len],
-            fft,
-            ifft,
-            r: vec![0.0; lag_max + 2],
+            fft: planner.plan_fft_forward(n),
+            ifft: planner.plan_fft_inverse(n),
             lag_min,
             lag_max,
             sample_rate_hz: sr,
+            hop_s: hop_samples as f32 / sr,
+        })
+    }
+}
+
+/// The per-frame analyser: a [`PitchPlan`] and buffers of its own.
+pub struct FrameAnalyser {
+    plan: Arc<PitchPlan>,
+    time: Vec<f32>,
+    spectrum: Vec<Complex<f32>>,
+    scratch: Vec<Complex<f32>>,
+    r: Vec<f32>,
+    params: ProsodyParams,
+    global_peak: f32,
+    peak_decay: f32,
+}
+
+impl FrameAnalyser {
+    /// An analyser on `plan`, which must have been made from the same
+    /// `params`.
+    pub fn new(params: &ProsodyParams, plan: Arc<PitchPlan>) -> Self {
+        let scratch_len = plan.fft.get_scratch_len().max(plan.ifft.get_scratch_len());
+        FrameAnalyser {
+            time: plan.fft.make_input_vec(),
+            spectrum: plan.fft.make_output_vec(),
+            scratch: vec![Complex::default(); scratch_len],
+            r: vec![0.0; plan.lag_max + 2],
             params: params.clone(),
             global_peak: 0.0,
-            peak_decay: (-hop_s / 10.0).exp(),
+            peak_decay: (-plan.hop_s / 10.0).exp(),
+            plan,
         }
     }
 
@@ -146,21 +163,22 @@ impl FrameAnalyser {
 
     /// Analyses one window of `window_samples` samples into `out`.
     pub fn analyse(&mut self, x: &[f32], out: &mut FrameAnalysis) {
-        debug_assert_eq!(x.len(), self.window.len());
+        let plan = &*self.plan;
+        debug_assert_eq!(x.len(), plan.window.len());
         let mean = x.iter().sum::<f32>() / x.len() as f32;
         let mut power = 0.0f32;
-        for ((t, &s), &w) in self.time.iter_mut().zip(x).zip(&self.window) {
+        for ((t, &s), &w) in self.time.iter_mut().zip(x).zip(&plan.window) {
             let v = s - mean;
             power += w * v * v;
             *t = v * w;
         }
         self.time[x.len()..].fill(0.0);
-        let mean_square = power / self.window_sum;
+        let mean_square = power / plan.window_sum;
         out.intensity_db = 10.0 * (mean_square / 4.0e-10).max(1.0).log10();
 
         // Local peak: half the longest period around the window's centre.
         let half = x.len() / 2;
-        let reach = self.lag_max / 2 + 1;
+        let reach = plan.lag_max / 2 + 1;
         let lo = half.saturating_sub(reach);
         let hi = (half + reach).min(x.len());
         let local_peak = x[lo..hi]
@@ -188,7 +206,8 @@ impl FrameAnalyser {
 
         self.autocorrelate();
         let r = &self.r;
-        for lag in self.lag_min..=self.lag_max {
+        let plan = &*self.plan;
+        for lag in plan.lag_min..=plan.lag_max {
             let (a, b, c) = (r[lag - 1], r[lag], r[lag + 1]);
             if !(b > a && b >= c) {
                 continue;
@@ -199,7 +218,7 @@ impl FrameAnalyser {
             }
             let d2 = 2.0 * b - a - c;
             let shift = if d2 > 0.0 { 0.5 * (c - a) / d2 } else { 0.0 };
-            let f0_hz = self.sample_rate_hz / (lag as f32 + shift);
+            let f0_hz = plan.sample_rate_hz / (lag as f32 + shift);
             if f0_hz < self.params.f0_min_hz * 0.99 || f0_hz > self.params.f0_max_hz * 1.01 {
                 continue;
             }
@@ -220,7 +239,8 @@ impl FrameAnalyser {
     fn autocorrelate(&mut self) {
         // Only errors on wrong buffer lengths, which `new` sized; fall back to
         // "no periodicity" rather than panic.
-        if self
+        let plan = &*self.plan;
+        if plan
             .fft
             .process_with_scratch(&mut self.time, &mut self.spectrum, &mut self.scratch)
             .is_err()
@@ -231,7 +251,7 @@ impl FrameAnalyser {
         for c in self.spectrum.iter_mut() {
             *c = Complex::new(c.norm_sqr(), 0.0);
         }
-        if self
+        if plan
             .ifft
             .process_with_scratch(&mut self.spectrum, &mut self.time, &mut self.scratch)
             .is_err()
@@ -241,7 +261,7 @@ impl FrameAnalyser {
         }
         let r0 = self.time[0];
         for (lag, r) in self.r.iter_mut().enumerate() {
-            *r = self.time[lag] / (r0 * self.window_acf[lag]);
+            *r = self.time[lag] / (r0 * plan.window_acf[lag]);
         }
     }
 }
