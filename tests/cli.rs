@@ -246,3 +246,27 @@ fn without_the_mic_feature_mic_says_so() {
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("built without the `mic` feature"), "{err}");
 }
+
+/// `gestus bench load` runs real sessions against a real `gestus serve`
+/// child and accounts for every frame (no timing is asserted: the step's
+/// lateness depends on the machine).
+#[test]
+fn the_load_benchmark_delivers_every_frame_of_a_small_step() {
+    let (code, stdout, stderr) = gestus(&["bench", "load", "--sessions", "3", "--seconds", "2"]);
+    assert_eq!(code, 0, "stderr: {stderr}");
+    let row = stdout
+        .lines()
+        .find(|l| l.trim_start().starts_with("3 |"))
+        .unwrap_or_else(|| panic!("no row for 3 sessions: {stdout}"));
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    // 3 sessions × 2 s × 40 fps, at the client and at the subscriber.
+    assert_eq!(cells[1], "480/480", "{row}");
+    assert_eq!(cells[6], "0", "errors: {row}");
+}
+
+#[test]
+fn the_load_benchmark_refuses_a_zero_session_count() {
+    let (code, _, stderr) = gestus(&["bench", "load", "--sessions", "0"]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("--sessions"), "{stderr}");
+}

@@ -9,6 +9,9 @@
 //! The clients send 20 ms of 16 kHz s16le speech every 20 ms, starting at
 //! random phases over the first second, and find a frame's `seq` without
 //! parsing the JSON, so that the generator costs far less than the server.
+//! They all run on one thread: on two threads the generator took a sixth
+//! more CPU (43 % against 37 % of a core at 500 sessions), most of it
+//! parking and waking its own threads, CPU the server then lacked.
 //! The largest N whose p99 lateness is under [`LATENESS_TARGET_MS`] with
 //! every frame delivered is "sustained".
 
@@ -334,8 +337,7 @@ pub fn run_load(exe: &Path, sessions: &[usize], seconds: f64) -> Result<Vec<Load
             .flat_map(|&s| ((s.clamp(-1.0, 1.0) * 32767.0).round() as i16).to_le_bytes())
             .collect::<Vec<u8>>(),
     );
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
     println!(
