@@ -22,7 +22,9 @@
 //!
 //! The shell around it: [`server`] (axum + tokio) serves the WebSocket
 //! protocol v1 (`proto/stream-v1.md`): each stream's [`pipeline`] runs on
-//! its own thread; frames go to the client (paced to `latency_ms` after
+//! a pool of worker threads, one per core, in turns of at most 0.1 s of
+//! audio (off the async threads, so no stream holds up another), all
+//! sharing one [`pipeline::SharedModel`]; frames go to the client (paced to `latency_ms` after
 //! audio time in `realtime`) and to any number of subscribers; config in
 //! [`config`] (`[server]`), `gestus bench load` in [`server::bench`].
 //!
