@@ -1,5 +1,5 @@
 //! `gestus serve --mic [--device NAME]`: a live session named `mic` fed from
-//! a sound card ([`crate::audio::mic`], cargo feature `mic`). Its subscribers
+//! a sound card (`audio::mic`, cargo feature `mic`). Its subscribers
 //! connect to `/v1/sessions/mic/frames`; the server's default lag and
 //! structure apply. [`Server::start_mic`](super::Server::start_mic) starts
 //! it and the server's shutdown stops it, after the server is marked as

@@ -1,5 +1,5 @@
 //! The session workers: one pool of OS threads, one per core, that runs
-//! every `/v1/stream` session's [`Engine`] off the async runtime. Not a
+//! every `/v1/stream` session's `Engine` off the async runtime. Not a
 //! stage: it adds no delay of its own beyond waiting for a free worker.
 //!
 //! Why a pool and not a thread per session: with a thread each, every
@@ -9,7 +9,7 @@
 //! pipelines themselves at a few hundred sessions. A worker drains the
 //! ready queue without sleeping while there is work.
 //!
-//! A session is an actor: its inputs queue in its [`Job`], and the job is
+//! A session is an actor: its inputs queue in its `Job`, and the job is
 //! in the ready queue at most once. A turn runs at most [`TURN_S`] of audio
 //! and then sends the job to the back of the queue, so a session that sends
 //! a large chunk (e.g. `asap`, 8 s in one message) delays the others by at
