@@ -82,9 +82,23 @@ use super::gmm::{
 };
 use crate::cluster::GestureSegment;
 
-/// Variance floor of the affect dimensions of the joint mixtures, as a
+/// Base variance floor of the affect dimensions of the joint mixtures, as a
 /// fraction of their variance pooled over all classes (module doc).
 pub const AFFECT_VARIANCE_FLOOR_RATIO: f64 = 0.03;
+
+/// The variance floor of the affect dimensions in a class's joint mixture,
+/// as a fraction of their pooled variance (module doc): the squared
+/// standard error of a component's affect mean when each of the class's
+/// `gestures` gives one independent affect value and its `components`
+/// share them, K / n, but at least [`AFFECT_VARIANCE_FLOOR_RATIO`] and at
+/// most 1. No gestures (frames gathered without their segments) gives the
+/// base ratio.
+pub fn affect_variance_floor_ratio(gestures: usize, components: usize) -> f64 {
+    if gestures == 0 {
+        return AFFECT_VARIANCE_FLOOR_RATIO;
+    }
+    (components as f64 / gestures as f64).clamp(AFFECT_VARIANCE_FLOOR_RATIO, 1.0)
+}
 
 /// Dimensions of f^p.
 pub const PROSODY_DIMS: usize = 6;
@@ -346,6 +360,10 @@ pub struct ClassFrames {
     pub prosody: Vec<[f32; PROSODY_DIMS]>,
     /// f^a per frame (annotated or estimated: the trainer's choice).
     pub affect: Vec<[f32; AFFECT_DIMS]>,
+    /// Gestures the frames come from (segments that directly continue one
+    /// of the same class count once): the class's independent affect
+    /// samples, since affect hardly moves within a gesture. 0: unknown.
+    pub gestures: usize,
 }
 
 impl ClassFrames {
@@ -407,6 +425,7 @@ pub fn frames_by_class(
         }
     }
     let mut out = vec![ClassFrames::default(); classes];
+    let mut previous: Option<GestureSegment> = None;
     for segment in segments {
         let GestureSegment {
             session,
@@ -427,6 +446,13 @@ pub fn frames_by_class(
             ));
         }
         let target = &mut out[class];
+        let continues = previous.is_some_and(|p| {
+            p.session == session && p.class == class && p.end_frame == start_frame
+        });
+        if !continues {
+            target.gestures += 1;
+        }
+        previous = Some(*segment);
         for t in start_frame..end_frame {
             target
                 .prosody
@@ -637,15 +663,26 @@ impl EmissionModel {
                 pooled.nrows()
             )));
         }
-        let mut reference_variance = pooled.var_axis(Axis(0), 0.0).to_vec();
-        if structure.uses_joint() {
-            // The affect dimensions' floor is AFFECT_VARIANCE_FLOOR_RATIO of
-            // their pooled variance, whatever the configured ratio.
-            let boost = AFFECT_VARIANCE_FLOOR_RATIO / params.config().variance_floor_ratio;
-            for v in &mut reference_variance[..AFFECT_DIMS] {
-                *v *= boost.max(1.0);
+        let reference_variance = pooled.var_axis(Axis(0), 0.0).to_vec();
+        // The reference the floor is a fraction of: for the affect
+        // dimensions of the joint mixtures, per class, what makes their
+        // floor `affect_variance_floor_ratio` of the pooled variance,
+        // whatever the configured ratio.
+        let reference_for = |gestures: usize, components: usize| {
+            let mut v = reference_variance.clone();
+            if structure.uses_joint() {
+                let boost = affect_variance_floor_ratio(gestures, components)
+                    / params.config().variance_floor_ratio;
+                v[..AFFECT_DIMS]
+                    .iter_mut()
+                    .for_each(|x| *x *= boost.max(1.0));
             }
-        }
+            v
+        };
+        let class_reference: Vec<Vec<f64>> = frames_by_class
+            .iter()
+            .map(|f| reference_for(f.gestures, components))
+            .collect();
         let broad = if features.iter().any(|f| f.nrows() < d) {
             let one = GmmConfig {
                 components: 1,
@@ -653,8 +690,10 @@ impl EmissionModel {
             }
             .check()
             .map_err(|e| EmissionError::Invalid(e.to_string()))?;
+            let gestures = frames_by_class.iter().map(|f| f.gestures).sum();
+            let broad_reference = reference_for(gestures, 1);
             Some(
-                one.fit_with_reference_variance(pooled.view(), &reference_variance)
+                one.fit_with_reference_variance(pooled.view(), &broad_reference)
                     .map_err(|e| EmissionError::InvalidFrames(format!("pooled frames: {e}")))?,
             )
         } else {
@@ -663,7 +702,7 @@ impl EmissionModel {
         let fits: Vec<(Gmm, ClassFit)> = features
             .par_iter()
             .enumerate()
-            .map(|(class, data)| fit_class(class, data, &params, &reference_variance, &broad))
+            .map(|(class, data)| fit_class(class, data, &params, &class_reference[class], &broad))
             .collect::<Result<_, _>>()?;
         let (mixtures, classes): (Vec<Gmm>, Vec<ClassFit>) = fits.into_iter().unzip();
         let model = EmissionModel::from_parameters(EmissionParameters {
@@ -855,6 +894,28 @@ mod tests {
         );
         assert_eq!(frames[0].prosody[0], [40.0, 41.0, 42.0, 43.0, 44.0, 45.0]);
         assert_eq!(frames[1].affect[4], [-70.0, -71.0, -72.0]);
+        assert_eq!(
+            frames.iter().map(|f| f.gestures).collect::<Vec<_>>(),
+            [1, 2, 0]
+        );
+        // A segment that directly continues one of its class is the same
+        // gesture.
+        let continued = [
+            GestureSegment {
+                session: 0,
+                start_frame: 0,
+                end_frame: 4,
+                class: 1,
+            },
+            GestureSegment {
+                session: 0,
+                start_frame: 4,
+                end_frame: 7,
+                class: 1,
+            },
+        ];
+        let frames = frames_by_class(&continued, &[prosody.view()], &[affect.view()], 2).unwrap();
+        assert_eq!((frames[1].len(), frames[1].gestures), (7, 1));
         let past_end = [GestureSegment {
             session: 0,
             start_frame: 8,
@@ -864,6 +925,57 @@ mod tests {
         assert!(frames_by_class(&past_end, &[prosody.view()], &[affect.view()], 3).is_err());
         assert!(frames_by_class(&segments, &[prosody.view()], &[affect.view()], 1).is_err());
         assert!(frames_by_class(&segments, &[affect.view()], &[affect.view()], 3).is_err());
+    }
+
+    #[test]
+    fn the_affect_floor_is_the_standard_error_of_a_components_affect_mean() {
+        // K / n, clamped to [3 %, 1].
+        assert_eq!(affect_variance_floor_ratio(40, 4), 0.1);
+        assert_eq!(
+            affect_variance_floor_ratio(400, 4),
+            AFFECT_VARIANCE_FLOOR_RATIO
+        );
+        assert_eq!(affect_variance_floor_ratio(2, 4), 1.0);
+        assert_eq!(affect_variance_floor_ratio(1, 4), 1.0);
+        assert_eq!(
+            affect_variance_floor_ratio(0, 4),
+            AFFECT_VARIANCE_FLOOR_RATIO
+        );
+        // A class of 8 gestures and K = 4: no component's affect variance
+        // below half the pooled one, whatever the frames say.
+        let mut frames = planted_frames(2, 400, 9);
+        frames.iter_mut().for_each(|f| f.gestures = 8);
+        let pooled: Vec<f64> = (0..AFFECT_DIMS)
+            .map(|j| {
+                let x: Vec<f64> = frames
+                    .iter()
+                    .flat_map(|f| f.affect.iter().map(move |a| f64::from(a[j])))
+                    .collect();
+                let mean = x.iter().sum::<f64>() / x.len() as f64;
+                x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / x.len() as f64
+            })
+            .collect();
+        let fit = EmissionModel::fit(Structure::Joint, &frames, 4, 3).unwrap();
+        for mixture in &fit.model.parameters().classes {
+            for k in 0..mixture.components() {
+                for (j, v) in pooled.iter().enumerate() {
+                    let var = mixture.covariance_entry(k, j, j);
+                    assert!(var >= 0.5 * v * (1.0 - 1e-9), "{var} < ½ · {v}");
+                }
+            }
+        }
+        // With 400 gestures the floor is 3 %: some component is narrower
+        // than half the pooled affect variance.
+        frames.iter_mut().for_each(|f| f.gestures = 400);
+        let fit = EmissionModel::fit(Structure::Joint, &frames, 4, 3).unwrap();
+        let narrowest = fit
+            .model
+            .parameters()
+            .classes
+            .iter()
+            .flat_map(|m| (0..m.components()).map(move |k| m.covariance_entry(k, 0, 0)))
+            .fold(f64::INFINITY, f64::min);
+        assert!(narrowest < 0.5 * pooled[0], "{narrowest}");
     }
 
     #[test]

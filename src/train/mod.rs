@@ -353,12 +353,12 @@ pub fn train_prepared(
     let estimated_frames = if to_train.contains(&Structure::PROSODY_GIVEN_ESTIMATED_AFFECT) {
         let estimated = cross_fitted_affect(prepared, sessions, &affect_params, config.seed)?;
         let estimated_views: Vec<_> = estimated.iter().map(|a| a.view()).collect();
-        Some(frames_by_class(
-            &segments,
-            &prosody_views,
-            &estimated_views,
-            config.classes,
-        )?)
+        let mut frames =
+            frames_by_class(&segments, &prosody_views, &estimated_views, config.classes)?;
+        // The estimate moves with prosody frame by frame: a gesture is not
+        // one affect sample, so its floor is the base one (`hsmm::emission`).
+        frames.iter_mut().for_each(|f| f.gestures = 0);
+        Some(frames)
     } else {
         None
     };
