@@ -44,21 +44,56 @@
 //! ([`ClassFit::fallback`]) and logs a warning.
 //!
 //! **The affect floor.** In the joint mixtures (`ap` and every `p|…`) the
-//! affect dimensions are floored at [`AFFECT_VARIANCE_FLOOR_RATIO`] (3 %)
-//! of their pooled variance rather than the 0.1 % of the prosody ones.
-//! Affect moves over tens of seconds, so a class's frames from a few
-//! training speakers hold only a few distinct affect values: a component
-//! then sees almost constant affect, Σ_aa is tiny, and the regression
-//! Σ_pa Σ_aa⁻¹ of eq. (9) turns session accidents into steep slopes that a
-//! new speaker's affect extrapolates wildly. Measured with `gestus eval`
-//! on the default synthetic corpus at M = 8 (`p|a` against `p`, lower is
-//! better): floor 0.1 %: D_KL^d 3.92 vs 3.85, D_KL^gp(16) 0.17 vs 0.21;
-//! floor 3 %: 3.77 vs 3.85, 0.13 vs 0.21 — only with the floor does the
-//! conditional beat prosody alone on both metrics, as the paper's Tables
-//! 1–2 and the corpus's planted affect→prosody dependence say it should
-//! (`tests/eval.rs`). At M = 40, where each class has fewer frames, the
-//! floor changes little: `p|a` D_KL^d 3.47 → 3.51, D_KL^gp(16/32/64)
-//! 0.65/0.84/1.07 → 0.64/0.86/1.09 (`p`: 3.71, 0.90/1.14/1.51).
+//! affect dimensions of class i are floored at
+//! [`affect_variance_floor_ratio`] of their pooled variance: K / n_i for a
+//! class of n_i training gestures ([`ClassFrames::gestures`]) and K
+//! components, clamped to [3 %, 100 %], rather than the 0.1 % of the
+//! prosody dimensions. Affect moves over tens of seconds, so within a
+//! gesture it is nearly constant: a class's frames hold about one
+//! independent affect value per gesture, and a component about n_i / K of
+//! them. Below the squared standard error of the component's affect mean,
+//! K / n_i of the variance, its affect covariance Σ_aa is the accident of
+//! those few values, and eq. (7) and (9) turn it into occupancies and
+//! regression slopes Σ_pa Σ_aa⁻¹ that a new speaker's affect extrapolates
+//! wildly. (The SVR's estimate moves with prosody frame by frame, so the
+//! `p|ahat` mixture trained on it keeps the 3 % base floor: `train` gives
+//! its frames `gestures = 0`.)
+//!
+//! Why (issue 7): with a fixed 3 % floor — chosen at the corpus's planted
+//! M = 8, where a class has ~100 gestures (K / n ≈ 3–7 %) — `p|a` lost to
+//! `p` on D_KL^gp(16) at the default M = 40 (0.77 vs 0.71), where a class
+//! has 2–120 gestures (median 26 over the corpus, of which a training fold
+//! sees three quarters: K / n ≈ 20 %). Measured on the default
+//! synthetic corpus (leave-one-group-out, M = 40; `gestus eval … --sweep
+//! none` and the held-out frames' mean log b_i of their own class):
+//!
+//! | `p\|a` at M = 40 | held-out log b (nats/frame) | D_KL^d | D_KL^gp(16 / 32 / 64) |
+//! |---|---|---|---|
+//! | `p` (for reference) | 1.68 | 3.85 | 0.71 / 0.98 / 1.33 |
+//! | floor 0.1 % | −0.55 | | |
+//! | floor 3 % (before) | 0.94 | 3.78 | 0.77 / 0.90 / 1.18 |
+//! | 3 %, occupancies w_k (eq. 7 without affect) | 1.59 | 3.75 | 0.71 / 0.90 / 1.15 |
+//! | 3 %, no slopes (eq. 9 without affect) | 1.67 | 3.52 | 0.70 / 0.86 / 1.11 |
+//! | floor 10 % | 1.51 | 3.68 | 0.70 / 0.88 / 1.16 |
+//! | floor 30 % | 2.04 | 3.71 | 0.68 / 0.88 / 1.14 |
+//! | **K / n_i (now)** | **1.79** | 3.87 | **0.67 / 0.86 / 1.11** |
+//!
+//! At 3 % the conditional explains a new speaker's prosody worse than
+//! prosody alone, and taking affect out of either the occupancies or the
+//! slopes repairs it: the components had locked onto the training
+//! speakers' affect. The prosody marginal of the same joint (affect
+//! ignored) is worse still on D_KL^gp(16), 0.82, so the conditioning is
+//! what helps once it is not over-fitted. Other suspects measured and
+//! ruled out: fewer components (K = 2: 1.06 at Q = 16, K = 1: 1.48), a
+//! Normal–inverse-Wishart-style shrinkage of Σ_aa and Σ_pa towards the
+//! pooled affect covariance worth ν gestures (ν = 1–20: 0.71–0.77 at
+//! Q = 16, and worse for `ap`); the quantiser and the Lidstone count are
+//! the metric's and the same for every structure. At M = 8 the rule gives
+//! 3–7 % (D_KL^gp 0.13 / 0.17 / 0.20 vs `p` 0.19 / 0.23 / 0.28). D_KL^d
+//! of `p|a` and `p` tie at both M (within ±0.05, the sign flipping across
+//! resamples): both decode segments far shorter than the originals (see
+//! `decode`), which is most of that figure. `tests/eval.rs` guards the
+//! ordering at M = 8 and M = 40.
 //!
 //! # Per frame
 //! [`EmissionModel::log_likelihoods`] writes log b_i for all M classes:

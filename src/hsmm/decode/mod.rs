@@ -40,6 +40,35 @@
 //! covers the whole stream gives the offline path bit for bit. Ties are broken
 //! the same way in both: the longest duration, then the lowest state index.
 //!
+//! **Why decoded segments are short, and why the emissions keep weight 1.**
+//! Eq. (2) multiplies d_i(τ) by the τ per-frame emissions as if the frames
+//! were independent; prosody is strongly correlated from frame to frame, so
+//! a segment's summed log b outweighs log d_i(τ) and the decoder cuts
+//! segments wherever the frame-level scores prefer another class (the
+//! prosody structures' decoded gestures have a mode near 0.3 s, the
+//! corpus's 0.8–2 s). An emission weight w (ψ with w·Σ log b) counters
+//! that; measured on the default synthetic corpus (`gestus eval`, M = 40,
+//! with issue 7's affect floor on every joint mixture, `p|ahat`'s too;
+//! D_KL^d / D_KL^gp(16), mean decoded duration against the originals' 30.7
+//! frames):
+//!
+//! | w | `p` | `a` | `ap` | `p\|a` | `p\|ahat` | mean frames (`p`) |
+//! |---|---|---|---|---|---|---|
+//! | 1 | 3.85 / 0.71 | 4.29 / 1.61 | 3.66 / 0.73 | 3.87 / 0.67 | 3.70 / 0.59 | 21.0 |
+//! | 0.5 | 3.11 / 0.60 | 4.19 / 1.60 | 3.16 / 0.78 | 3.19 / 0.73 | 3.03 / 0.59 | 26.3 |
+//! | 0.25 | 2.74 / 0.56 | 4.05 / 1.61 | 2.85 / 0.84 | 2.88 / 0.75 | 2.65 / 0.60 | 34.8 |
+//! | 0.1 | 3.24 / 0.66 | 3.98 / 1.59 | 3.40 / 0.92 | 3.20 / 0.99 | 3.17 / 0.84 | 58.5 |
+//!
+//! One weight for every structure cuts D_KL^d by up to 1.1 nats but breaks
+//! the paper's ordering: the full-covariance structures (`ap`, `p|a`) lose
+//! their D_KL^gp advantage over `p` (w = 0.5: `p` 3.11 / 0.60 / 0.82 / 1.15,
+//! `p|a` 3.19 / 0.73 / 0.90 / 1.13 for D_KL^d / D_KL^gp(16 / 32 / 64); at
+//! M = 8 `p|a` keeps D_KL^gp but loses D_KL^d, 2.81 vs 2.74). So the
+//! decoders implement eq. (2) as the paper writes it, weight 1; a weight per
+//! structure set from its own log-likelihood autocorrelation is the open
+//! next step (it would be stored in the model bundle, old bundles reading
+//! as 1).
+//!
 //! Written by hand: no crate does explicit-duration HSMM decoding.
 
 mod fixed_lag;
