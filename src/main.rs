@@ -1,7 +1,7 @@
 //! The `gestus` command line: parses arguments and hands over to the library.
 
 use std::io::{BufWriter, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -18,7 +18,7 @@ use gestus::hsmm::emission::Structure;
 use gestus::mocap::bvh::Bvh;
 use gestus::model::Model;
 use gestus::pipeline::{Pipeline, PipelineConfig};
-use gestus::prosody::{ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
+use gestus::prosody::{ProsodyConfig, ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
 use gestus::train::{train, HatAffect, TrainConfig};
 
 #[derive(Parser)]
@@ -92,6 +92,10 @@ enum Command {
         /// Where to write the model bundle.
         #[arg(long)]
         out: PathBuf,
+        /// A configuration file (see config/default.toml); its [prosody] table
+        /// applies and is stored in the bundle, so serve and synth use it too.
+        #[arg(long)]
+        config: Option<PathBuf>,
         /// Gesture classes M.
         #[arg(long, default_value_t = TrainConfig::default().classes)]
         classes: usize,
@@ -114,6 +118,10 @@ enum Command {
         /// Folder for the tables (Markdown, CSV) and plots (SVG); created if missing.
         #[arg(long)]
         out: PathBuf,
+        /// A configuration file (see config/default.toml); its [prosody] table
+        /// applies, as in `gestus train --config`.
+        #[arg(long)]
+        config: Option<PathBuf>,
         /// Held-out groups to run, comma-separated (default: every group).
         #[arg(long, value_delimiter = ',')]
         folds: Option<Vec<String>>,
@@ -269,10 +277,7 @@ fn run(cli: Cli) -> Result<()> {
             f0_min_hz,
             f0_max_hz,
         } => {
-            let mut prosody = match config {
-                Some(path) => Config::load(&path)?.prosody,
-                None => Config::default().prosody,
-            };
+            let mut prosody = prosody_config(config.as_deref())?;
             prosody.f0_min_hz = f0_min_hz.unwrap_or(prosody.f0_min_hz);
             prosody.f0_max_hz = f0_max_hz.unwrap_or(prosody.f0_max_hz);
             prosody_csv(&input, ProsodyExtractor::new(prosody.check()?))
@@ -313,6 +318,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Train {
             corpus,
             out,
+            config: config_file,
             classes,
             mixtures,
             structures,
@@ -327,6 +333,7 @@ fn run(cli: Cli) -> Result<()> {
                 hat_affect,
                 seed,
                 progress: true,
+                prosody: prosody_config(config_file.as_deref())?,
                 ..TrainConfig::default()
             };
             let (model, report) = train(&corpus, &config)?;
@@ -350,6 +357,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Eval {
             corpus,
             out,
+            config: config_file,
             folds,
             structures,
             classes,
@@ -377,6 +385,7 @@ fn run(cli: Cli) -> Result<()> {
                     structures: structures.unwrap_or(defaults.train.structures.clone()),
                     seed,
                     hat_affect,
+                    prosody: prosody_config(config_file.as_deref())?,
                     ..defaults.train.clone()
                 },
                 folds,
@@ -691,6 +700,14 @@ fn corpus_import(layout: Layout, dir: &std::path::Path, out: Option<PathBuf>) ->
         out.display()
     );
     Ok(())
+}
+
+/// The `[prosody]` table of a configuration file, or the defaults.
+fn prosody_config(path: Option<&Path>) -> Result<ProsodyConfig> {
+    Ok(match path {
+        Some(path) => Config::load(path)?.prosody,
+        None => Config::default().prosody,
+    })
 }
 
 fn prosody_csv(input: &PathBuf, mut extractor: ProsodyExtractor) -> Result<()> {

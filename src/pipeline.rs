@@ -1,6 +1,7 @@
 //! The whole synthesis path of one stream, the one `synth` runs (and the
 //! server will run per session): PCM → [`AudioInput`] → [`ProsodyExtractor`]
-//! → [`AffectEstimator`] (or the client's affect) → the structure's
+//! → [`AffectEstimator`] (or the client's affect) → for a model trained on
+//! relative affect, [`AffectReference`] → the structure's
 //! [`EmissionModel`] → [`FixedLagDecoder`] → [`StreamingAnimator`] →
 //! [`Frame`], one frame per 25 ms of audio.
 //!
@@ -25,6 +26,7 @@
 
 use std::sync::Arc;
 
+use crate::affect::reference::AffectReference;
 use crate::affect::{AffectError, AffectEstimator};
 use crate::animation::{
     predicted_remaining_frames, AnimationError, AnimatorInput, Frame, StreamingAnimator, UnitPool,
@@ -106,6 +108,8 @@ pub struct Pipeline {
 struct Stages {
     affect: AffectEstimator,
     affect_override: Option<ClientAffect>,
+    /// The running mean a model trained on relative affect wants removed.
+    affect_reference: AffectReference,
     emission: EmissionModel,
     decoder: FixedLagDecoder,
     animator: StreamingAnimator,
@@ -150,8 +154,9 @@ impl Pipeline {
             .map_err(|e| PipelineError::Invalid(e.to_string()))?;
         Ok(Pipeline {
             audio: AudioInput::new(config.sample_rate_hz, config.channels)?,
-            prosody: ProsodyExtractor::new(prosody),
+            prosody: ProsodyExtractor::new(prosody.clone()),
             stages: Stages {
+                affect_reference: AffectReference::new(&prosody, crate::clock::FPS as f32),
                 affect: AffectEstimator::new(model.affect.clone())?,
                 affect_override: config.affect.map(|avd| ClientAffect { avd, weight: 1.0 }),
                 scores: vec![0.0; model.classes()],
@@ -263,8 +268,13 @@ impl Stages {
             estimate,
             speech: self.since_voiced <= SPEECH_HANGOVER_FRAMES,
         };
+        let given = if self.emission.relative_affect() {
+            self.affect_reference.relative(&affect)
+        } else {
+            affect
+        };
         self.emission
-            .log_likelihoods(&f.features, &affect, &mut self.scores);
+            .log_likelihoods(&f.features, &given, &mut self.scores);
         if let Some(c) = self.decoder.push(&self.scores)? {
             let remaining = predicted_remaining_frames(c, &self.decoder.provisional(), k);
             self.animate(c, remaining, emit)?;

@@ -57,6 +57,7 @@
 pub mod context;
 pub mod metrics;
 pub mod params;
+pub mod reference;
 pub mod svr;
 
 use ndarray::Array2;

@@ -63,8 +63,10 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::affect::metrics::{mse, pearson};
+use crate::affect::reference::relative_affect;
 use crate::animation::pool::DEFAULT_MAX_CANDIDATES_PER_CLASS;
 use crate::animation::{animate_offline, identity_pose, AnimationError, Pose, UnitPool};
+use crate::clock::FPS;
 use crate::cluster::kmeans::kmeans;
 use crate::cluster::{ClusterError, GestureSegment};
 use crate::corpus::{Corpus, CorpusError};
@@ -452,6 +454,11 @@ fn run_fold(
     let (test, training): (Vec<usize>, Vec<usize>) =
         (0..prepared.data.len()).partition(|&s| prepared.data[s].group == group);
     let (model, _) = train_prepared(corpus, prepared, &training, train)?;
+    let prosody_params = model
+        .prosody
+        .clone()
+        .check()
+        .map_err(|e| EvalError::Invalid(e.to_string()))?;
     let hsmm = model.hsmm()?;
     let pool = UnitPool::new(
         &model.pool,
@@ -485,11 +492,19 @@ fn run_fold(
                     Some(AffectSource::Estimated) => &estimated,
                     _ => &data.affect,
                 };
+                // Unit selection matches the pool's absolute affect.
+                let relative;
+                let given = if em.relative_affect() {
+                    relative = relative_affect(affect.view(), &prosody_params, FPS as f32);
+                    &relative
+                } else {
+                    affect
+                };
                 let m = em.classes();
                 let mut scores = Array2::zeros((frames, m));
                 for (t, mut row) in scores.rows_mut().into_iter().enumerate() {
                     let p: [f32; PROSODY_DIMS] = std::array::from_fn(|j| prosody[[t, j]]);
-                    let a: [f32; AFFECT_DIMS] = std::array::from_fn(|j| affect[[t, j]]);
+                    let a: [f32; AFFECT_DIMS] = std::array::from_fn(|j| given[[t, j]]);
                     let out = row
                         .as_slice_mut()
                         .expect("a fresh array's row is contiguous");

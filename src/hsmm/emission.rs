@@ -274,7 +274,7 @@ impl Structure {
     }
 
     /// Whether its densities are (derived from) the joint 9-D mixture.
-    fn uses_joint(self) -> bool {
+    pub fn uses_joint(self) -> bool {
         matches!(
             self,
             Structure::Joint | Structure::ProsodyGivenAffect { .. }
@@ -527,6 +527,12 @@ pub struct EmissionParameters {
     /// One mixture per gesture class: over f^p (`p`, 6-D diagonal), f^a
     /// (`a`, 3-D diagonal) or [f^a f^p] (`ap` and every `p|…`, 9-D full).
     pub classes: Vec<Mixture>,
+    /// Whether the mixtures learnt affect relative to its running mean
+    /// ([`crate::affect::reference`]), so the affect given to
+    /// [`EmissionModel::log_likelihoods`] must pass through that stage
+    /// first. Absent (older bundles): absolute affect.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub relative_affect: bool,
 }
 
 impl EmissionParameters {
@@ -553,6 +559,7 @@ enum Densities {
 pub struct EmissionModel {
     structure: Structure,
     densities: Densities,
+    relative_affect: bool,
 }
 
 impl TryFrom<EmissionParameters> for EmissionModel {
@@ -578,7 +585,16 @@ fn class_seed(seed: u64, class: usize) -> u64 {
 impl EmissionModel {
     /// Builds (and validates) the model stored in `parameters`.
     pub fn from_parameters(parameters: EmissionParameters) -> Result<Self, EmissionError> {
-        let EmissionParameters { structure, classes } = parameters;
+        let EmissionParameters {
+            structure,
+            classes,
+            relative_affect,
+        } = parameters;
+        if relative_affect && !structure.uses_joint() {
+            return Err(EmissionError::Invalid(format!(
+                "`{structure}` has no joint mixture to have learnt relative affect"
+            )));
+        }
         if classes.is_empty() {
             return Err(EmissionError::Invalid("no gesture classes".into()));
         }
@@ -618,6 +634,7 @@ impl EmissionModel {
         Ok(EmissionModel {
             structure,
             densities,
+            relative_affect,
         })
     }
 
@@ -630,11 +647,18 @@ impl EmissionModel {
         EmissionParameters {
             structure: self.structure,
             classes,
+            relative_affect: self.relative_affect,
         }
     }
 
     pub fn structure(&self) -> Structure {
         self.structure
+    }
+
+    /// Whether [`EmissionModel::log_likelihoods`] wants the affect relative
+    /// to its running mean ([`EmissionParameters::relative_affect`]).
+    pub fn relative_affect(&self) -> bool {
+        self.relative_affect
     }
 
     /// M, the number of gesture classes.
@@ -743,6 +767,7 @@ impl EmissionModel {
         let model = EmissionModel::from_parameters(EmissionParameters {
             structure,
             classes: mixtures.into_iter().map(Mixture::from).collect(),
+            relative_affect: false,
         })?;
         Ok(EmissionFit { model, classes })
     }
@@ -1186,6 +1211,7 @@ mod tests {
         let joint = EmissionModel::from_parameters(EmissionParameters {
             structure: Structure::Joint,
             classes: classes.clone(),
+            relative_affect: false,
         })
         .unwrap();
         let model = joint.derive("p|AD".parse().unwrap()).unwrap();

@@ -54,11 +54,12 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ndarray::{Array2, ArrayView2};
 use rayon::prelude::*;
 
+use crate::affect::reference::relative_affect;
 use crate::affect::{AffectConfig, AffectError, AffectModel, AffectParams};
 use crate::cluster::{ClusterConfig, ClusterError, ClusterFit, GestureSegment};
 use crate::corpus::{Corpus, CorpusError, SessionData};
 use crate::hsmm::emission::{
-    frames_by_class, AffectSource, EmissionError, EmissionModel, Structure,
+    frames_by_class, AffectSource, EmissionError, EmissionModel, EmissionParameters, Structure,
 };
 use crate::hsmm::{HsmmError, D_MAX_FRAMES};
 use crate::mocap::bvh::Skeleton;
@@ -310,6 +311,11 @@ pub fn train_prepared(
 ) -> Result<(Model, TrainReport), TrainError> {
     let start = Instant::now();
     let affect_params = config.affect.clone().check()?;
+    let prosody_params = config
+        .prosody
+        .clone()
+        .check()
+        .map_err(|e| TrainError::Invalid(e.to_string()))?;
     if config.structures.is_empty() {
         return Err(TrainError::Invalid("no structures to train".into()));
     }
@@ -349,6 +355,17 @@ pub fn train_prepared(
     let prosody_views: Vec<_> = prepared.prosody.iter().map(|p| p.view()).collect();
     let affect_views: Vec<_> = prepared.data.iter().map(|s| s.affect.view()).collect();
     let frames = frames_by_class(&segments, &prosody_views, &affect_views, config.classes)?;
+    // The joint mixtures see the annotated affect on f^p's reference
+    // (`affect::reference`); the SVR's estimate is already a function of f^p.
+    let relative = |affect: &[ArrayView2<'_, f32>]| -> Vec<Array2<f32>> {
+        affect
+            .iter()
+            .map(|a| relative_affect(*a, &prosody_params, crate::clock::FPS as f32))
+            .collect()
+    };
+    let relative_annotated = relative(&affect_views);
+    let relative_views: Vec<_> = relative_annotated.iter().map(|a| a.view()).collect();
+    let joint_frames = frames_by_class(&segments, &prosody_views, &relative_views, config.classes)?;
     let to_train = trained_structures(&config.structures, config.hat_affect);
     let estimated_frames = if to_train.contains(&Structure::PROSODY_GIVEN_ESTIMATED_AFFECT) {
         let estimated = cross_fitted_affect(prepared, sessions, &affect_params, config.seed)?;
@@ -372,12 +389,18 @@ pub fn train_prepared(
             to_train
                 .into_iter()
                 .map(|s| {
-                    let frames = match (&estimated_frames, s) {
-                        (Some(e), Structure::ProsodyGivenAffect { .. }) => e,
-                        _ => &frames,
+                    let (frames, relative_affect) = match (&estimated_frames, s) {
+                        (Some(e), Structure::ProsodyGivenAffect { .. }) => (e, false),
+                        _ if s.uses_joint() => (&joint_frames, true),
+                        _ => (&frames, false),
                     };
-                    let fit = EmissionModel::fit(s, frames, config.mixtures, config.seed)
-                        .map(|f| f.model.parameters());
+                    let fit =
+                        EmissionModel::fit(s, frames, config.mixtures, config.seed).map(|f| {
+                            EmissionParameters {
+                                relative_affect,
+                                ..f.model.parameters()
+                            }
+                        });
                     fitting.inc(1);
                     fit
                 })

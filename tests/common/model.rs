@@ -121,6 +121,7 @@ pub fn model(size: &Size, seed: u64) -> Model {
                 .map(|&structure| EmissionParameters {
                     structure,
                     classes: joint.classes.clone(),
+                    relative_affect: false,
                 }),
         );
     }

@@ -1,0 +1,159 @@
+//! Affect relative to the speaker's recent affect: the affect the joint
+//! and conditional emission structures (`ap`, `p|…`) see, on the same
+//! reference as the normalised prosody `f^p` they model it with.
+//!
+//! `f^p` is normalised by the speaker's running statistics
+//! ([`crate::prosody::normalise`]), so a slow or session-level shift of the
+//! voice — which is where the corpus's affect moves it — is gone from it. An
+//! absolute affect value has nothing in `f^p` to answer to at that scale: a
+//! joint mixture trained on a few speakers then learns the accidents of
+//! their sessions' affect levels, and the conditional (eq. 6–10) carries
+//! them over to a new speaker. Subtracting from f^a its own running mean,
+//! with the prosody normaliser's window and prior (prior mean 0, neutral),
+//! puts both on the speaker's recent past. Measured on the default
+//! synthetic corpus with the planted classes (`cargo run --release
+//! --example prosody_affect`, leave-one-group-out, K = 4, the held-out
+//! frames' mean log b of their own class, nats/frame; τ = 10 s):
+//!
+//! | given affect | R² of z_log_f0 on it, within class | `p` | joint's f^p marginal | `p\|a` | `p\|a`, affect played backwards |
+//! |---|---|---|---|---|---|
+//! | absolute (the paper) | 0.085 | 1.70 | 3.21 | 2.88 | 2.73 |
+//! | **relative (this stage)** | **0.160** | 1.70 | 3.21 | **3.22** | 3.00 |
+//!
+//! With absolute affect the conditional explains a new speaker's prosody
+//! worse than the same joint with affect ignored (2.88 against 3.21): it
+//! has learnt session accidents. Relative, it is better than both, and
+//! knows 0.22 nats/frame more than with the same values out of step.
+//!
+//! The annotated or estimated affect passes through this stage before
+//! `log b_i` of a model trained with it ([`crate::hsmm::emission`]'s
+//! `relative_affect`); `a` keeps the absolute affect, which is what says
+//! which gestures a mood favours. Delay: 0 frames. Causal, so streaming
+//! equals offline ([`relative_affect`] runs the same stage over a whole
+//! session).
+
+use ndarray::{Array2, ArrayView2};
+
+use crate::hsmm::emission::AFFECT_DIMS;
+use crate::prosody::ProsodyParams;
+
+/// The running mean of one stream's affect.
+#[derive(Clone, Debug)]
+pub struct AffectReference {
+    mean: [f32; AFFECT_DIMS],
+    n: f32,
+    prior_frames: f32,
+    max_frames: f32,
+}
+
+impl AffectReference {
+    /// The prosody normaliser's window (`normaliser_time_constant_s`) and
+    /// prior weight (`normaliser_prior_frames`), at `fps` frames a second.
+    pub fn new(params: &ProsodyParams, fps: f32) -> Self {
+        AffectReference {
+            mean: [0.0; AFFECT_DIMS],
+            n: 0.0,
+            prior_frames: params.normaliser_prior_frames as f32,
+            max_frames: (params.normaliser_time_constant_s * fps).max(1.0),
+        }
+    }
+
+    /// Forgets the stream.
+    pub fn reset(&mut self) {
+        self.mean = [0.0; AFFECT_DIMS];
+        self.n = 0.0;
+    }
+
+    /// Updates the running mean with `affect` and returns `affect` minus it.
+    pub fn relative(&mut self, affect: &[f32; AFFECT_DIMS]) -> [f32; AFFECT_DIMS] {
+        self.n += 1.0;
+        let w = 1.0 / (self.n + self.prior_frames).min(self.max_frames);
+        std::array::from_fn(|j| {
+            self.mean[j] += w * (affect[j] - self.mean[j]);
+            affect[j] - self.mean[j]
+        })
+    }
+}
+
+/// [`AffectReference`] over a whole `T × 3` session, from a fresh start.
+pub fn relative_affect(
+    affect: ArrayView2<'_, f32>,
+    params: &ProsodyParams,
+    fps: f32,
+) -> Array2<f32> {
+    let mut reference = AffectReference::new(params, fps);
+    let mut out = affect.to_owned();
+    for mut row in out.rows_mut() {
+        let a: [f32; AFFECT_DIMS] = std::array::from_fn(|j| row[j]);
+        let r = reference.relative(&a);
+        row.iter_mut().zip(r).for_each(|(x, v)| *x = v);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::prosody::ProsodyConfig;
+
+    fn params(time_constant_s: f32, prior_frames: usize) -> ProsodyParams {
+        ProsodyConfig {
+            normaliser_time_constant_s: time_constant_s,
+            normaliser_prior_frames: prior_frames,
+            ..ProsodyConfig::default()
+        }
+        .check()
+        .unwrap()
+    }
+
+    #[test]
+    fn the_first_frames_are_weighed_against_the_neutral_prior() {
+        // Prior 20 frames at 0: the first value v leaves v − v/21.
+        let mut r = AffectReference::new(&params(10.0, 20), 40.0);
+        let out = r.relative(&[0.42, -0.21, 0.0]);
+        let expect = [0.42 * 20.0 / 21.0, -0.21 * 20.0 / 21.0, 0.0];
+        for (o, e) in out.iter().zip(expect) {
+            assert!((o - e).abs() < 1e-6, "{out:?}");
+        }
+    }
+
+    #[test]
+    fn a_constant_affect_fades_and_a_step_decays_with_the_time_constant() {
+        let mut r = AffectReference::new(&params(1.0, 0), 40.0);
+        let mut last = [0.0; 3];
+        for _ in 0..400 {
+            last = r.relative(&[0.5, 0.5, 0.5]);
+        }
+        assert!(last.iter().all(|v| v.abs() < 1e-6), "{last:?}");
+        // After the step the mean moves by 1/40 of the gap per frame:
+        // the relative value is 0.3·(39/40)^k after k more frames.
+        let first = r.relative(&[0.8, 0.8, 0.8])[0];
+        assert!((first - 0.3 * 39.0 / 40.0).abs() < 1e-5, "{first}");
+        let mut v = first;
+        for _ in 0..40 {
+            v = r.relative(&[0.8, 0.8, 0.8])[0];
+        }
+        let expect = 0.3 * (39.0f32 / 40.0).powi(41);
+        assert!((v - expect).abs() < 1e-4, "{v} vs {expect}");
+    }
+
+    #[test]
+    fn a_whole_session_equals_the_stream_and_reset_starts_afresh() {
+        let p = params(10.0, 20);
+        let affect = Array2::from_shape_fn((300, 3), |(t, j)| ((t * (j + 1)) as f32 * 0.01).sin());
+        let offline = relative_affect(affect.view(), &p, 40.0);
+        let mut r = AffectReference::new(&p, 40.0);
+        for pass in 0..2 {
+            for (t, row) in affect.rows().into_iter().enumerate() {
+                let a = [row[0], row[1], row[2]];
+                let out = r.relative(&a);
+                assert_eq!(
+                    out.as_slice(),
+                    offline.row(t).as_slice().unwrap(),
+                    "pass {pass}"
+                );
+            }
+            r.reset();
+        }
+    }
+}
