@@ -325,6 +325,7 @@ fn run(cli: Cli) -> Result<()> {
             hat_affect,
             seed,
         } => {
+            let prosody = prosody_config(config_file.as_deref())?;
             let corpus = Corpus::open(&corpus)?;
             let config = TrainConfig {
                 classes,
@@ -333,7 +334,7 @@ fn run(cli: Cli) -> Result<()> {
                 hat_affect,
                 seed,
                 progress: true,
-                prosody: prosody_config(config_file.as_deref())?,
+                prosody,
                 ..TrainConfig::default()
             };
             let (model, report) = train(&corpus, &config)?;

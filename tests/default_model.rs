@@ -6,6 +6,7 @@ mod common;
 use common::gestus;
 
 use gestus::corpus::synth::{write_corpus, SynthConfig};
+use gestus::hsmm::emission::Structure;
 use gestus::model::Model;
 
 #[test]
@@ -15,6 +16,13 @@ fn the_shipped_default_model_loads() {
     assert!(m.structures().len() >= 5);
     let file = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.gmodel");
     assert_eq!(Model::load(file).unwrap(), m);
+    // Trained by the current trainer: the joint mixtures learnt annotated
+    // affect relative to its running mean, `p|ahat`'s the estimate as is.
+    for e in &m.emissions {
+        let relative =
+            e.structure == Structure::Joint || e.structure == Structure::PROSODY_GIVEN_AFFECT;
+        assert_eq!(e.relative_affect, relative, "{}", e.structure);
+    }
 }
 
 #[test]
@@ -32,11 +40,15 @@ fn train_writes_a_model_that_affect_uses() {
     .unwrap();
     write_corpus(&corpus, &params).unwrap();
     let model = dir.path().join("m.gmodel");
+    let config = dir.path().join("slow.toml");
+    std::fs::write(&config, "[prosody]\nnormaliser_time_constant_s = 30.0\n").unwrap();
     let (code, _, stderr) = gestus(&[
         "train",
         corpus.to_str().unwrap(),
         "--out",
         model.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
         "--classes",
         "4",
         "--mixtures",
@@ -46,6 +58,8 @@ fn train_writes_a_model_that_affect_uses() {
     assert!(stderr.contains("peak memory"), "{stderr}");
     let loaded = Model::load(&model).unwrap();
     assert_eq!(loaded.classes(), 4);
+    // The configuration's [prosody] table is what the model extracts with.
+    assert_eq!(loaded.prosody.normaliser_time_constant_s, 30.0);
 
     let wav = corpus.join("s01.wav");
     for args in [
@@ -77,8 +91,18 @@ fn model_commands_give_one_line_errors_on_bad_files() {
     let bad = dir.path().join("bad.gmodel");
     std::fs::write(&bad, b"not a model").unwrap();
     let wav = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
+    let typo = dir.path().join("typo.toml");
+    std::fs::write(&typo, "[prosody]\nnormaliser_time_constant = 30.0\n").unwrap();
     for args in [
         vec!["affect", wav, "--model", bad.to_str().unwrap()],
+        vec![
+            "train",
+            dir.path().to_str().unwrap(),
+            "--out",
+            bad.to_str().unwrap(),
+            "--config",
+            typo.to_str().unwrap(),
+        ],
         vec![
             "train",
             dir.path().to_str().unwrap(),
@@ -89,5 +113,8 @@ fn model_commands_give_one_line_errors_on_bad_files() {
         let (code, _, stderr) = gestus(&args);
         assert_eq!(code, 1, "{args:?}: {stderr}");
         assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        if args.contains(&"--config") {
+            assert!(stderr.contains("typo.toml"), "{stderr}");
+        }
     }
 }

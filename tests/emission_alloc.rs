@@ -22,7 +22,6 @@ fn frames(classes: usize, per_class: usize) -> Vec<ClassFrames> {
             affect: (0..per_class)
                 .map(|i| std::array::from_fn(|j| 0.5 * wobble(i, j + 6)))
                 .collect(),
-            gestures: 0,
         })
         .collect()
 }

@@ -19,15 +19,15 @@ fn corpus(dir: &std::path::Path, config: SynthConfig) -> Corpus {
 /// The synthetic corpus plants prosody that depends on affect, and gesture
 /// timing that prosody (a stressed syllable per stroke) carries and affect
 /// alone does not. So, as in the paper's Tables 1–2: `p|a` beats `p` on the
-/// gesture–prosody KLD at every Q, significantly, and `a` has the worst
-/// duration KLD. The default corpus (8 sessions × 2 min, 4 speakers) at
-/// `classes` gesture classes; the SVRs (which none of these structures
+/// duration KLD and on the gesture–prosody KLD at every Q, and `a` has the
+/// worst duration KLD. The default corpus (8 sessions × 2 min, 4 speakers)
+/// at `classes` gesture classes; the SVRs (which none of these structures
 /// uses) train on fewer frames to keep the test quick.
 ///
-/// On durations `p|a` and `p` tie: both decode segments much shorter than
-/// the originals (README, Evaluation), which is most of their D_KL^d, and
-/// the difference between them (±0.05 nats) flips sign from resample to
-/// resample; `p|a` must not be worse than that.
+/// What makes `p|a` win on durations is that its joint mixtures see the
+/// annotated affect relative to its running mean, on the same reference as
+/// the normalised prosody (`affect::reference`): with absolute affect it
+/// tied `p` (M = 40) or lost (M = 8).
 fn planted_truth_holds(classes: usize) {
     let dir = tempfile::tempdir().unwrap();
     let corpus = corpus(dir.path(), SynthConfig::default());
@@ -61,18 +61,20 @@ fn planted_truth_holds(classes: usize) {
     }
     assert_eq!(report.folds.len(), 4);
     assert_eq!(report.held_out_frames, 8 * 2 * 60 * 40);
-    assert!(pa.duration.mean < p.duration.mean + 0.05);
+    assert!(pa.duration.mean < p.duration.mean);
     assert!(a.duration.mean > p.duration.mean && a.duration.mean > pa.duration.mean);
     for (q, (level, kld)) in pa.gesture_prosody.iter().enumerate() {
         assert!(*kld < p.gesture_prosody[q].1, "Q = {level}");
     }
-    // The gesture–prosody gain is not a resampling accident: significant
-    // against `p` at the paper's 0.01 level for every Q.
-    for sig in pa
+    // Neither gain is a resampling accident: significant against `p` at
+    // the paper's 0.01 level, durations and every Q.
+    let against_p: Vec<_> = pa
         .significance
         .iter()
-        .filter(|s| s.baseline == Structure::Prosody && s.metric.starts_with("D_KL^gp"))
-    {
+        .filter(|s| s.baseline == Structure::Prosody)
+        .collect();
+    assert_eq!(against_p.len(), 1 + report.quantisation_levels.len());
+    for sig in against_p {
         assert!(
             sig.test.mean_difference < 0.0 && sig.test.p_value < 0.01,
             "{sig:?}"
@@ -87,9 +89,7 @@ fn the_conditional_structure_beats_prosody_and_affect_is_worst_on_duration() {
 }
 
 /// At the paper's and the default model's M = 40, where each class has a
-/// few dozen gestures: the affect floor of `hsmm::emission` (the squared
-/// standard error of a component's affect mean) is what keeps `p|a` ahead
-/// of `p` at Q = 16 here.
+/// few dozen gestures.
 #[test]
 fn the_planted_truth_holds_at_the_default_forty_classes() {
     planted_truth_holds(40);
@@ -179,6 +179,16 @@ fn the_command_writes_tables_and_plots_and_refuses_bad_input() {
         "no group `nobody`",
     );
     one_line(&["eval", c, "--out", o, "--sweep", "ten"], "--sweep");
+    let config = dir.path().join("fast.toml");
+    std::fs::write(&config, "[prosody]\nnormaliser_time_constant_s = 0.1\n").unwrap();
+    one_line(
+        &["eval", c, "--out", o, "--config", config.to_str().unwrap()],
+        "normaliser_time_constant_s",
+    );
+    one_line(
+        &["eval", c, "--out", o, "--config", missing.to_str().unwrap()],
+        "nowhere",
+    );
     let single = dir.path().join("single");
     corpus(
         &single,

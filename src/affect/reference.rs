@@ -1,6 +1,7 @@
-//! Affect relative to the speaker's recent affect: the affect the joint
-//! and conditional emission structures (`ap`, `p|…`) see, on the same
-//! reference as the normalised prosody `f^p` they model it with.
+//! Affect relative to the speaker's recent affect: the annotated affect the
+//! joint and conditional emission structures (`ap`, `p|a` and its subsets)
+//! see, on the same reference as the normalised prosody `f^p` they model it
+//! with. Written by hand: a running mean.
 //!
 //! `f^p` is normalised by the speaker's running statistics
 //! ([`crate::prosody::normalise`]), so a slow or session-level shift of the
@@ -17,18 +18,23 @@
 //!
 //! | given affect | R² of z_log_f0 on it, within class | `p` | joint's f^p marginal | `p\|a` | `p\|a`, affect played backwards |
 //! |---|---|---|---|---|---|
-//! | absolute (the paper) | 0.085 | 1.70 | 3.21 | 2.88 | 2.73 |
-//! | **relative (this stage)** | **0.160** | 1.70 | 3.21 | **3.22** | 3.00 |
+//! | absolute (the paper) | 0.085 | 1.70 | 3.15 | 2.86 | 2.70 |
+//! | **relative (this stage)** | **0.157** | 1.70 | 3.18 | **3.17** | 2.97 |
 //!
 //! With absolute affect the conditional explains a new speaker's prosody
-//! worse than the same joint with affect ignored (2.88 against 3.21): it
-//! has learnt session accidents. Relative, it is better than both, and
-//! knows 0.22 nats/frame more than with the same values out of step.
+//! worse than the same joint with affect ignored (2.86 against 3.15): it
+//! has learnt session accidents. Relative, it loses nothing against the
+//! marginal and knows 0.20 nats/frame more than with the same values out
+//! of step; in the decoder, where classes compete, that is what makes
+//! `p|a` beat `p` on both of the paper's metrics (`hsmm::emission`).
+//! (Longer windows, 30 s and cumulative, give R² 0.21 and 0.23 but not
+//! more log b; the window stays the normaliser's, whatever it is set to.)
 //!
-//! The annotated or estimated affect passes through this stage before
-//! `log b_i` of a model trained with it ([`crate::hsmm::emission`]'s
-//! `relative_affect`); `a` keeps the absolute affect, which is what says
-//! which gestures a mood favours. Delay: 0 frames. Causal, so streaming
+//! The annotated affect passes through this stage before `log b_i` of a
+//! model trained with it ([`crate::hsmm::emission`]'s `relative_affect`:
+//! `ap`, `p|a` and the annotated subsets); `a` keeps the absolute affect,
+//! which is what says which gestures a mood favours, and `p|ahat` the SVR's
+//! estimate, which is computed from f^p and so on its reference already. Delay: 0 frames. Causal, so streaming
 //! equals offline ([`relative_affect`] runs the same stage over a whole
 //! session).
 

@@ -44,56 +44,47 @@
 //! ([`ClassFit::fallback`]) and logs a warning.
 //!
 //! **The affect floor.** In the joint mixtures (`ap` and every `p|…`) the
-//! affect dimensions of class i are floored at
-//! [`affect_variance_floor_ratio`] of their pooled variance: K / n_i for a
-//! class of n_i training gestures ([`ClassFrames::gestures`]) and K
-//! components, clamped to [3 %, 100 %], rather than the 0.1 % of the
-//! prosody dimensions. Affect moves over tens of seconds, so within a
-//! gesture it is nearly constant: a class's frames hold about one
-//! independent affect value per gesture, and a component about n_i / K of
-//! them. Below the squared standard error of the component's affect mean,
-//! K / n_i of the variance, its affect covariance Σ_aa is the accident of
-//! those few values, and eq. (7) and (9) turn it into occupancies and
-//! regression slopes Σ_pa Σ_aa⁻¹ that a new speaker's affect extrapolates
-//! wildly. (The SVR's estimate moves with prosody frame by frame, so the
-//! `p|ahat` mixture trained on it keeps the 3 % base floor: `train` gives
-//! its frames `gestures = 0`.)
+//! affect dimensions are floored at [`AFFECT_VARIANCE_FLOOR_RATIO`] (3 %)
+//! of their pooled variance rather than the 0.1 % of the prosody ones.
+//! Affect moves over tens of seconds, so a class's frames from a few
+//! training speakers hold only a few distinct affect values: a component
+//! then sees almost constant affect, Σ_aa is tiny, and the regression
+//! Σ_pa Σ_aa⁻¹ of eq. (9) turns session accidents into steep slopes that a
+//! new speaker's affect extrapolates wildly.
 //!
-//! Why (issue 7): with a fixed 3 % floor — chosen at the corpus's planted
-//! M = 8, where a class has ~100 gestures (K / n ≈ 3–7 %) — `p|a` lost to
-//! `p` on D_KL^gp(16) at the default M = 40 (0.77 vs 0.71), where a class
-//! has 2–120 gestures (median 26 over the corpus, of which a training fold
-//! sees three quarters: K / n ≈ 20 %). Measured on the default
-//! synthetic corpus (leave-one-group-out, M = 40; `gestus eval … --sweep
-//! none` and the held-out frames' mean log b_i of their own class):
+//! **Relative affect** (issue 7). `ap` and `p|a` are trained on, and fed,
+//! the annotated affect minus its own running mean over the prosody
+//! normaliser's window ([`crate::affect::reference`];
+//! [`EmissionParameters::relative_affect`]), not the affect itself: f^p is
+//! normalised by the speaker's running statistics, so the affect level of
+//! a session has nothing in f^p to answer to, and with absolute affect the
+//! joint learnt the training sessions' levels — the held-out frames' log b
+//! of their own planted class (M = 8, nats/frame): `p` 1.70, the joint's
+//! f^p marginal 3.15, `p|a` 2.86 (worse than ignoring affect), `p|a` given
+//! relative affect 3.17 (the table in [`crate::affect::reference`]). `p|ahat` keeps its estimate as it is: the SVR
+//! computes it from f^p, so it is on f^p's reference already (made
+//! relative, its D_KL^d at M = 8 went from 3.51 to 3.78). `a` keeps the
+//! absolute affect, which is what says which gestures a mood favours.
+//! Measured on the default synthetic corpus (`gestus eval … --structures
+//! p,a,ap,p|a,p|ahat --sweep none --resamples 20`; lower is better; `p`
+//! 3.61 and 0.19 / 0.22 / 0.28 at M = 8, 3.84 and 0.69 / 0.97 / 1.30 at
+//! M = 40):
 //!
-//! | `p\|a` at M = 40 | held-out log b (nats/frame) | D_KL^d | D_KL^gp(16 / 32 / 64) |
-//! |---|---|---|---|
-//! | `p` (for reference) | 1.68 | 3.85 | 0.71 / 0.98 / 1.33 |
-//! | floor 0.1 % | −0.55 | | |
-//! | floor 3 % (before) | 0.94 | 3.78 | 0.77 / 0.90 / 1.18 |
-//! | 3 %, occupancies w_k (eq. 7 without affect) | 1.59 | 3.75 | 0.71 / 0.90 / 1.15 |
-//! | 3 %, no slopes (eq. 9 without affect) | 1.67 | 3.52 | 0.70 / 0.86 / 1.11 |
-//! | floor 10 % | 1.51 | 3.68 | 0.70 / 0.88 / 1.16 |
-//! | floor 30 % | 2.04 | 3.71 | 0.68 / 0.88 / 1.14 |
-//! | **K / n_i (now)** | **1.79** | 3.87 | **0.67 / 0.86 / 1.11** |
+//! | `p\|a` | D_KL^d, M = 8 | D_KL^gp(16 / 32 / 64), M = 8 | D_KL^d, M = 40 | D_KL^gp, M = 40 |
+//! |---|---|---|---|---|
+//! | absolute affect, per-class floor K / n_i (3–100 %) | 3.66 | 0.12 / 0.16 / 0.20 | 3.84 | 0.65 / 0.84 / 1.08 |
+//! | relative affect, per-class floor K / n_i | 3.39 | 0.10 / 0.15 / 0.20 | 3.81 | 0.61 / 0.74 / 0.98 |
+//! | **relative affect, 3 % floor (now)** | **3.45** | **0.11 / 0.15 / 0.19** | **3.73** | **0.58 / 0.74 / 0.95** |
 //!
-//! At 3 % the conditional explains a new speaker's prosody worse than
-//! prosody alone, and taking affect out of either the occupancies or the
-//! slopes repairs it: the components had locked onto the training
-//! speakers' affect. The prosody marginal of the same joint (affect
-//! ignored) is worse still on D_KL^gp(16), 0.82, so the conditioning is
-//! what helps once it is not over-fitted. Other suspects measured and
-//! ruled out: fewer components (K = 2: 1.06 at Q = 16, K = 1: 1.48), a
-//! Normal–inverse-Wishart-style shrinkage of Σ_aa and Σ_pa towards the
-//! pooled affect covariance worth ν gestures (ν = 1–20: 0.71–0.77 at
-//! Q = 16, and worse for `ap`); the quantiser and the Lidstone count are
-//! the metric's and the same for every structure. At M = 8 the rule gives
-//! 3–7 % (D_KL^gp 0.13 / 0.17 / 0.20 vs `p` 0.19 / 0.23 / 0.28). D_KL^d
-//! of `p|a` and `p` tie at both M (within ±0.05, the sign flipping across
-//! resamples): both decode segments far shorter than the originals (see
-//! `decode`), which is most of that figure. `tests/eval.rs` guards the
-//! ordering at M = 8 and M = 40.
+//! Only relative affect makes `p|a` beat `p` on durations at both M, and
+//! significantly (paired t-test over the resamples: −0.16 nats, p = 2·10⁻⁵
+//! at M = 8; −0.11, p = 3·10⁻⁴ at M = 40). The per-class floor K / n_i
+//! (the squared standard error of a component's affect mean, tried first
+//! for the same symptom) is not needed once its cause is gone, and without
+//! it the M = 40 duration gain is significant (with it: −0.03, p = 0.23).
+//! A longer prosody normaliser was the first suspect and is not the cause
+//! (measurements in [`crate::prosody::normalise`]). `tests/eval.rs`
+//! guards the ordering at M = 8 and M = 40.
 //!
 //! # Per frame
 //! [`EmissionModel::log_likelihoods`] writes log b_i for all M classes:
@@ -101,8 +92,8 @@
 //!
 //! # Files
 //! [`EmissionParameters`] is the plain serialisable form: the structure's
-//! CLI name and one [`Mixture`] per class (for `ap` and every `p|…`, the joint
-//! 9-D mixture over [f^a f^p]). [`EmissionParameters::validate`] checks a
+//! CLI name, one [`Mixture`] per class (for `ap` and every `p|…`, the joint
+//! 9-D mixture over [f^a f^p]) and whether it wants relative affect. [`EmissionParameters::validate`] checks a
 //! loaded one; [`EmissionModel`] (de)serialises through it.
 
 use std::fmt;
@@ -117,23 +108,9 @@ use super::gmm::{
 };
 use crate::cluster::GestureSegment;
 
-/// Base variance floor of the affect dimensions of the joint mixtures, as a
+/// Variance floor of the affect dimensions of the joint mixtures, as a
 /// fraction of their variance pooled over all classes (module doc).
 pub const AFFECT_VARIANCE_FLOOR_RATIO: f64 = 0.03;
-
-/// The variance floor of the affect dimensions in a class's joint mixture,
-/// as a fraction of their pooled variance (module doc): the squared
-/// standard error of a component's affect mean when each of the class's
-/// `gestures` gives one independent affect value and its `components`
-/// share them, K / n, but at least [`AFFECT_VARIANCE_FLOOR_RATIO`] and at
-/// most 1. No gestures (frames gathered without their segments) gives the
-/// base ratio.
-pub fn affect_variance_floor_ratio(gestures: usize, components: usize) -> f64 {
-    if gestures == 0 {
-        return AFFECT_VARIANCE_FLOOR_RATIO;
-    }
-    (components as f64 / gestures as f64).clamp(AFFECT_VARIANCE_FLOOR_RATIO, 1.0)
-}
 
 /// Dimensions of f^p.
 pub const PROSODY_DIMS: usize = 6;
@@ -395,10 +372,6 @@ pub struct ClassFrames {
     pub prosody: Vec<[f32; PROSODY_DIMS]>,
     /// f^a per frame (annotated or estimated: the trainer's choice).
     pub affect: Vec<[f32; AFFECT_DIMS]>,
-    /// Gestures the frames come from (segments that directly continue one
-    /// of the same class count once): the class's independent affect
-    /// samples, since affect hardly moves within a gesture. 0: unknown.
-    pub gestures: usize,
 }
 
 impl ClassFrames {
@@ -460,7 +433,6 @@ pub fn frames_by_class(
         }
     }
     let mut out = vec![ClassFrames::default(); classes];
-    let mut previous: Option<GestureSegment> = None;
     for segment in segments {
         let GestureSegment {
             session,
@@ -481,13 +453,6 @@ pub fn frames_by_class(
             ));
         }
         let target = &mut out[class];
-        let continues = previous.is_some_and(|p| {
-            p.session == session && p.class == class && p.end_frame == start_frame
-        });
-        if !continues {
-            target.gestures += 1;
-        }
-        previous = Some(*segment);
         for t in start_frame..end_frame {
             target
                 .prosody
@@ -722,26 +687,15 @@ impl EmissionModel {
                 pooled.nrows()
             )));
         }
-        let reference_variance = pooled.var_axis(Axis(0), 0.0).to_vec();
-        // The reference the floor is a fraction of: for the affect
-        // dimensions of the joint mixtures, per class, what makes their
-        // floor `affect_variance_floor_ratio` of the pooled variance,
-        // whatever the configured ratio.
-        let reference_for = |gestures: usize, components: usize| {
-            let mut v = reference_variance.clone();
-            if structure.uses_joint() {
-                let boost = affect_variance_floor_ratio(gestures, components)
-                    / params.config().variance_floor_ratio;
-                v[..AFFECT_DIMS]
-                    .iter_mut()
-                    .for_each(|x| *x *= boost.max(1.0));
+        let mut reference_variance = pooled.var_axis(Axis(0), 0.0).to_vec();
+        if structure.uses_joint() {
+            // The affect dimensions' floor is AFFECT_VARIANCE_FLOOR_RATIO of
+            // their pooled variance, whatever the configured ratio.
+            let boost = AFFECT_VARIANCE_FLOOR_RATIO / params.config().variance_floor_ratio;
+            for v in &mut reference_variance[..AFFECT_DIMS] {
+                *v *= boost.max(1.0);
             }
-            v
-        };
-        let class_reference: Vec<Vec<f64>> = frames_by_class
-            .iter()
-            .map(|f| reference_for(f.gestures, components))
-            .collect();
+        }
         let broad = if features.iter().any(|f| f.nrows() < d) {
             let one = GmmConfig {
                 components: 1,
@@ -749,10 +703,8 @@ impl EmissionModel {
             }
             .check()
             .map_err(|e| EmissionError::Invalid(e.to_string()))?;
-            let gestures = frames_by_class.iter().map(|f| f.gestures).sum();
-            let broad_reference = reference_for(gestures, 1);
             Some(
-                one.fit_with_reference_variance(pooled.view(), &broad_reference)
+                one.fit_with_reference_variance(pooled.view(), &reference_variance)
                     .map_err(|e| EmissionError::InvalidFrames(format!("pooled frames: {e}")))?,
             )
         } else {
@@ -761,7 +713,7 @@ impl EmissionModel {
         let fits: Vec<(Gmm, ClassFit)> = features
             .par_iter()
             .enumerate()
-            .map(|(class, data)| fit_class(class, data, &params, &class_reference[class], &broad))
+            .map(|(class, data)| fit_class(class, data, &params, &reference_variance, &broad))
             .collect::<Result<_, _>>()?;
         let (mixtures, classes): (Vec<Gmm>, Vec<ClassFit>) = fits.into_iter().unzip();
         let model = EmissionModel::from_parameters(EmissionParameters {
@@ -954,28 +906,6 @@ mod tests {
         );
         assert_eq!(frames[0].prosody[0], [40.0, 41.0, 42.0, 43.0, 44.0, 45.0]);
         assert_eq!(frames[1].affect[4], [-70.0, -71.0, -72.0]);
-        assert_eq!(
-            frames.iter().map(|f| f.gestures).collect::<Vec<_>>(),
-            [1, 2, 0]
-        );
-        // A segment that directly continues one of its class is the same
-        // gesture.
-        let continued = [
-            GestureSegment {
-                session: 0,
-                start_frame: 0,
-                end_frame: 4,
-                class: 1,
-            },
-            GestureSegment {
-                session: 0,
-                start_frame: 4,
-                end_frame: 7,
-                class: 1,
-            },
-        ];
-        let frames = frames_by_class(&continued, &[prosody.view()], &[affect.view()], 2).unwrap();
-        assert_eq!((frames[1].len(), frames[1].gestures), (7, 1));
         let past_end = [GestureSegment {
             session: 0,
             start_frame: 8,
@@ -985,57 +915,6 @@ mod tests {
         assert!(frames_by_class(&past_end, &[prosody.view()], &[affect.view()], 3).is_err());
         assert!(frames_by_class(&segments, &[prosody.view()], &[affect.view()], 1).is_err());
         assert!(frames_by_class(&segments, &[affect.view()], &[affect.view()], 3).is_err());
-    }
-
-    #[test]
-    fn the_affect_floor_is_the_standard_error_of_a_components_affect_mean() {
-        // K / n, clamped to [3 %, 1].
-        assert_eq!(affect_variance_floor_ratio(40, 4), 0.1);
-        assert_eq!(
-            affect_variance_floor_ratio(400, 4),
-            AFFECT_VARIANCE_FLOOR_RATIO
-        );
-        assert_eq!(affect_variance_floor_ratio(2, 4), 1.0);
-        assert_eq!(affect_variance_floor_ratio(1, 4), 1.0);
-        assert_eq!(
-            affect_variance_floor_ratio(0, 4),
-            AFFECT_VARIANCE_FLOOR_RATIO
-        );
-        // A class of 8 gestures and K = 4: no component's affect variance
-        // below half the pooled one, whatever the frames say.
-        let mut frames = planted_frames(2, 400, 9);
-        frames.iter_mut().for_each(|f| f.gestures = 8);
-        let pooled: Vec<f64> = (0..AFFECT_DIMS)
-            .map(|j| {
-                let x: Vec<f64> = frames
-                    .iter()
-                    .flat_map(|f| f.affect.iter().map(move |a| f64::from(a[j])))
-                    .collect();
-                let mean = x.iter().sum::<f64>() / x.len() as f64;
-                x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / x.len() as f64
-            })
-            .collect();
-        let fit = EmissionModel::fit(Structure::Joint, &frames, 4, 3).unwrap();
-        for mixture in &fit.model.parameters().classes {
-            for k in 0..mixture.components() {
-                for (j, v) in pooled.iter().enumerate() {
-                    let var = mixture.covariance_entry(k, j, j);
-                    assert!(var >= 0.5 * v * (1.0 - 1e-9), "{var} < ½ · {v}");
-                }
-            }
-        }
-        // With 400 gestures the floor is 3 %: some component is narrower
-        // than half the pooled affect variance.
-        frames.iter_mut().for_each(|f| f.gestures = 400);
-        let fit = EmissionModel::fit(Structure::Joint, &frames, 4, 3).unwrap();
-        let narrowest = fit
-            .model
-            .parameters()
-            .classes
-            .iter()
-            .flat_map(|m| (0..m.components()).map(move |k| m.covariance_entry(k, 0, 0)))
-            .fold(f64::INFINITY, f64::min);
-        assert!(narrowest < 0.5 * pooled[0], "{narrowest}");
     }
 
     #[test]
@@ -1234,5 +1113,36 @@ mod tests {
                     .log_density(&[f64::from(a[0]), f64::from(a[2])]);
             assert_close_log(out[i], expected);
         }
+    }
+
+    #[test]
+    fn relative_affect_survives_the_file_and_derivation_and_only_joints_take_it() {
+        let frames = planted_frames(2, 200, 5);
+        let mut joint = EmissionModel::fit(Structure::Joint, &frames, 2, 1)
+            .unwrap()
+            .model
+            .parameters();
+        let json = serde_json::to_string(&joint).unwrap();
+        assert!(!json.contains("relative_affect"), "written only when true");
+        joint.relative_affect = true;
+        let model = EmissionModel::from_parameters(joint.clone()).unwrap();
+        assert!(model.relative_affect());
+        let back: EmissionModel =
+            serde_json::from_str(&serde_json::to_string(&model).unwrap()).unwrap();
+        assert!(back.relative_affect());
+        assert!(model
+            .derive(Structure::PROSODY_GIVEN_AFFECT)
+            .unwrap()
+            .relative_affect());
+        let mut p = EmissionModel::fit(Structure::Prosody, &frames, 2, 1)
+            .unwrap()
+            .model
+            .parameters();
+        p.relative_affect = true;
+        let err = EmissionModel::from_parameters(p).unwrap_err().to_string();
+        assert!(
+            err.contains("`p`") && err.contains("relative affect"),
+            "{err}"
+        );
     }
 }

@@ -8,7 +8,8 @@
 //! 4. fit the emission models of the requested structures (`hsmm::emission`,
 //!    eq. 3–10) on the prosody and annotated affect of each class's frames —
 //!    `ap` once, since `p|a`, `p|ahat` and the affect subsets all derive from
-//!    its joint mixtures;
+//!    its joint mixtures, which see the affect relative to its running mean
+//!    (`affect::reference`, marked `relative_affect` in the model);
 //! 5. train the affect SVRs (`affect`, §5.1);
 //! 6. gather the gesture pool: every gesture's 40 fps arm rotations and mean
 //!    affect, for unit selection (§3.3, §4.4).
@@ -370,12 +371,12 @@ pub fn train_prepared(
     let estimated_frames = if to_train.contains(&Structure::PROSODY_GIVEN_ESTIMATED_AFFECT) {
         let estimated = cross_fitted_affect(prepared, sessions, &affect_params, config.seed)?;
         let estimated_views: Vec<_> = estimated.iter().map(|a| a.view()).collect();
-        let mut frames =
-            frames_by_class(&segments, &prosody_views, &estimated_views, config.classes)?;
-        // The estimate moves with prosody frame by frame: a gesture is not
-        // one affect sample, so its floor is the base one (`hsmm::emission`).
-        frames.iter_mut().for_each(|f| f.gestures = 0);
-        Some(frames)
+        Some(frames_by_class(
+            &segments,
+            &prosody_views,
+            &estimated_views,
+            config.classes,
+        )?)
     } else {
         None
     };

@@ -48,7 +48,8 @@
 //! prosody structures' decoded gestures have a mode near 0.3 s, the
 //! corpus's 0.8–2 s). An emission weight w (ψ with w·Σ log b) counters
 //! that; measured on the default synthetic corpus (`gestus eval`, M = 40,
-//! with issue 7's affect floor on every joint mixture, `p|ahat`'s too;
+//! with a per-class affect floor on every joint mixture, `p|ahat`'s too,
+//! and absolute affect — before `affect::reference`;
 //! D_KL^d / D_KL^gp(16), mean decoded duration against the originals' 30.7
 //! frames):
 //!
