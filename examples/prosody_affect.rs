@@ -18,11 +18,13 @@
 //! - **R²**: for each `f^p` component, the fraction of its within-class
 //!   variance a linear fit on [A V D] (one fit per class) explains, pooled
 //!   over all classes' frames;
-//! - **held-out log b**: leave-one-group-out, the emissions `p` and `p|a`
-//!   (K = 4) trained on the other groups' frames of each planted class, and
-//!   the mean log-density of the held-out frames under their own class, in
-//!   nats per frame, and the gain of `p|a` over `p` — what the conditional
-//!   knows about a new speaker's prosody beyond the class.
+//! - **held-out log b**: leave-one-group-out, the emissions trained on the
+//!   other groups' frames of each planted class (K = 4), and the mean
+//!   log-density of the held-out frames under their own class, in nats per
+//!   frame, for `p`, the f^p marginal of the joint mixture `p|a` derives
+//!   from (affect ignored), `p|a`, and `p|a` given the affect played
+//!   backwards (the same values, out of step) — what the conditional knows
+//!   about a new speaker's prosody beyond the class.
 
 use std::process::ExitCode;
 
