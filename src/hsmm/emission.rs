@@ -50,15 +50,41 @@
 //! training speakers hold only a few distinct affect values: a component
 //! then sees almost constant affect, Σ_aa is tiny, and the regression
 //! Σ_pa Σ_aa⁻¹ of eq. (9) turns session accidents into steep slopes that a
-//! new speaker's affect extrapolates wildly. Measured with `gestus eval`
-//! on the default synthetic corpus at M = 8 (`p|a` against `p`, lower is
-//! better): floor 0.1 %: D_KL^d 3.92 vs 3.85, D_KL^gp(16) 0.17 vs 0.21;
-//! floor 3 %: 3.77 vs 3.85, 0.13 vs 0.21 — only with the floor does the
-//! conditional beat prosody alone on both metrics, as the paper's Tables
-//! 1–2 and the corpus's planted affect→prosody dependence say it should
-//! (`tests/eval.rs`). At M = 40, where each class has fewer frames, the
-//! floor changes little: `p|a` D_KL^d 3.47 → 3.51, D_KL^gp(16/32/64)
-//! 0.65/0.84/1.07 → 0.64/0.86/1.09 (`p`: 3.71, 0.90/1.14/1.51).
+//! new speaker's affect extrapolates wildly.
+//!
+//! **Relative affect** (issue 7). `ap` and `p|a` are trained on, and fed,
+//! the annotated affect minus its own running mean over the prosody
+//! normaliser's window ([`crate::affect::reference`];
+//! [`EmissionParameters::relative_affect`]), not the affect itself: f^p is
+//! normalised by the speaker's running statistics, so the affect level of
+//! a session has nothing in f^p to answer to, and with absolute affect the
+//! joint learnt the training sessions' levels — the held-out frames' log b
+//! of their own planted class (M = 8, nats/frame): `p` 1.70, the joint's
+//! f^p marginal 3.15, `p|a` 2.86 (worse than ignoring affect), `p|a` given
+//! relative affect 3.17 (the table in [`crate::affect::reference`]). `p|ahat` keeps its estimate as it is: the SVR
+//! computes it from f^p, so it is on f^p's reference already (made
+//! relative, its D_KL^d at M = 8 went from 3.51 to 3.78). `a` keeps the
+//! absolute affect, which is what says which gestures a mood favours.
+//! Measured on the default synthetic corpus (`gestus eval … --structures
+//! p,a,ap,p|a,p|ahat --sweep none --resamples 20`; lower is better; `p`
+//! 3.61 and 0.19 / 0.22 / 0.28 at M = 8, 3.84 and 0.69 / 0.97 / 1.30 at
+//! M = 40):
+//!
+//! | `p\|a` | D_KL^d, M = 8 | D_KL^gp(16 / 32 / 64), M = 8 | D_KL^d, M = 40 | D_KL^gp, M = 40 |
+//! |---|---|---|---|---|
+//! | absolute affect, per-class floor K / n_i (3–100 %) | 3.66 | 0.12 / 0.16 / 0.20 | 3.84 | 0.65 / 0.84 / 1.08 |
+//! | relative affect, per-class floor K / n_i | 3.39 | 0.10 / 0.15 / 0.20 | 3.81 | 0.61 / 0.74 / 0.98 |
+//! | **relative affect, 3 % floor (now)** | **3.45** | **0.11 / 0.15 / 0.19** | **3.73** | **0.58 / 0.74 / 0.95** |
+//!
+//! Only relative affect makes `p|a` beat `p` on durations at both M, and
+//! significantly (paired t-test over the resamples: −0.16 nats, p = 2·10⁻⁵
+//! at M = 8; −0.11, p = 3·10⁻⁴ at M = 40). The per-class floor K / n_i
+//! (the squared standard error of a component's affect mean, tried first
+//! for the same symptom) is not needed once its cause is gone, and without
+//! it the M = 40 duration gain is significant (with it: −0.03, p = 0.23).
+//! A longer prosody normaliser was the first suspect and is not the cause
+//! (measurements in [`crate::prosody::normalise`]). `tests/eval.rs`
+//! guards the ordering at M = 8 and M = 40.
 //!
 //! # Per frame
 //! [`EmissionModel::log_likelihoods`] writes log b_i for all M classes:
@@ -66,8 +92,8 @@
 //!
 //! # Files
 //! [`EmissionParameters`] is the plain serialisable form: the structure's
-//! CLI name and one [`Mixture`] per class (for `ap` and every `p|…`, the joint
-//! 9-D mixture over [f^a f^p]). [`EmissionParameters::validate`] checks a
+//! CLI name, one [`Mixture`] per class (for `ap` and every `p|…`, the joint
+//! 9-D mixture over [f^a f^p]) and whether it wants relative affect. [`EmissionParameters::validate`] checks a
 //! loaded one; [`EmissionModel`] (de)serialises through it.
 
 use std::fmt;
@@ -225,7 +251,7 @@ impl Structure {
     }
 
     /// Whether its densities are (derived from) the joint 9-D mixture.
-    fn uses_joint(self) -> bool {
+    pub fn uses_joint(self) -> bool {
         matches!(
             self,
             Structure::Joint | Structure::ProsodyGivenAffect { .. }
@@ -466,6 +492,12 @@ pub struct EmissionParameters {
     /// One mixture per gesture class: over f^p (`p`, 6-D diagonal), f^a
     /// (`a`, 3-D diagonal) or [f^a f^p] (`ap` and every `p|…`, 9-D full).
     pub classes: Vec<Mixture>,
+    /// Whether the mixtures learnt affect relative to its running mean
+    /// ([`crate::affect::reference`]), so the affect given to
+    /// [`EmissionModel::log_likelihoods`] must pass through that stage
+    /// first. Absent (older bundles): absolute affect.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub relative_affect: bool,
 }
 
 impl EmissionParameters {
@@ -492,6 +524,7 @@ enum Densities {
 pub struct EmissionModel {
     structure: Structure,
     densities: Densities,
+    relative_affect: bool,
 }
 
 impl TryFrom<EmissionParameters> for EmissionModel {
@@ -517,7 +550,16 @@ fn class_seed(seed: u64, class: usize) -> u64 {
 impl EmissionModel {
     /// Builds (and validates) the model stored in `parameters`.
     pub fn from_parameters(parameters: EmissionParameters) -> Result<Self, EmissionError> {
-        let EmissionParameters { structure, classes } = parameters;
+        let EmissionParameters {
+            structure,
+            classes,
+            relative_affect,
+        } = parameters;
+        if relative_affect && !structure.uses_joint() {
+            return Err(EmissionError::Invalid(format!(
+                "`{structure}` has no joint mixture to have learnt relative affect"
+            )));
+        }
         if classes.is_empty() {
             return Err(EmissionError::Invalid("no gesture classes".into()));
         }
@@ -557,6 +599,7 @@ impl EmissionModel {
         Ok(EmissionModel {
             structure,
             densities,
+            relative_affect,
         })
     }
 
@@ -569,11 +612,18 @@ impl EmissionModel {
         EmissionParameters {
             structure: self.structure,
             classes,
+            relative_affect: self.relative_affect,
         }
     }
 
     pub fn structure(&self) -> Structure {
         self.structure
+    }
+
+    /// Whether [`EmissionModel::log_likelihoods`] wants the affect relative
+    /// to its running mean ([`EmissionParameters::relative_affect`]).
+    pub fn relative_affect(&self) -> bool {
+        self.relative_affect
     }
 
     /// M, the number of gesture classes.
@@ -669,6 +719,7 @@ impl EmissionModel {
         let model = EmissionModel::from_parameters(EmissionParameters {
             structure,
             classes: mixtures.into_iter().map(Mixture::from).collect(),
+            relative_affect: false,
         })?;
         Ok(EmissionFit { model, classes })
     }
@@ -1039,6 +1090,7 @@ mod tests {
         let joint = EmissionModel::from_parameters(EmissionParameters {
             structure: Structure::Joint,
             classes: classes.clone(),
+            relative_affect: false,
         })
         .unwrap();
         let model = joint.derive("p|AD".parse().unwrap()).unwrap();
@@ -1061,5 +1113,36 @@ mod tests {
                     .log_density(&[f64::from(a[0]), f64::from(a[2])]);
             assert_close_log(out[i], expected);
         }
+    }
+
+    #[test]
+    fn relative_affect_survives_the_file_and_derivation_and_only_joints_take_it() {
+        let frames = planted_frames(2, 200, 5);
+        let mut joint = EmissionModel::fit(Structure::Joint, &frames, 2, 1)
+            .unwrap()
+            .model
+            .parameters();
+        let json = serde_json::to_string(&joint).unwrap();
+        assert!(!json.contains("relative_affect"), "written only when true");
+        joint.relative_affect = true;
+        let model = EmissionModel::from_parameters(joint.clone()).unwrap();
+        assert!(model.relative_affect());
+        let back: EmissionModel =
+            serde_json::from_str(&serde_json::to_string(&model).unwrap()).unwrap();
+        assert!(back.relative_affect());
+        assert!(model
+            .derive(Structure::PROSODY_GIVEN_AFFECT)
+            .unwrap()
+            .relative_affect());
+        let mut p = EmissionModel::fit(Structure::Prosody, &frames, 2, 1)
+            .unwrap()
+            .model
+            .parameters();
+        p.relative_affect = true;
+        let err = EmissionModel::from_parameters(p).unwrap_err().to_string();
+        assert!(
+            err.contains("`p`") && err.contains("relative affect"),
+            "{err}"
+        );
     }
 }
