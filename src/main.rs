@@ -71,7 +71,7 @@ enum Command {
         #[arg(long)]
         offline: bool,
         /// Affect to use instead of the estimate, as A,V,D in [-1, 1].
-        #[arg(long, value_delimiter = ',', num_args = 3)]
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         affect: Option<Vec<f32>>,
         /// A model bundle (default: the built-in model).
         #[arg(long)]

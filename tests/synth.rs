@@ -194,3 +194,38 @@ fn synth_refuses_bad_input_with_one_line() {
         assert_ne!(out.status.code(), Some(101), "{args:?} panicked");
     }
 }
+
+/// The documented `--affect A,V,D` form, negative values included, and a
+/// clear error for a wrong count (regression: clap took `A,V,D` as one of
+/// three required arguments and refused it).
+#[test]
+fn synth_takes_affect_as_three_comma_separated_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let bvh = dir.path().join("arms.bvh");
+    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
+    let run = |affect: &str| {
+        Command::new(env!("CARGO_BIN_EXE_gestus"))
+            .args([
+                "synth",
+                sample,
+                "--out",
+                bvh.to_str().unwrap(),
+                "--affect",
+                affect,
+            ])
+            .output()
+            .unwrap()
+    };
+    let ok = run("-0.5,0,0.3");
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert!(std::fs::metadata(&bvh).unwrap().len() > 0);
+    let short = run("0.5,0");
+    assert_eq!(short.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&short.stderr);
+    assert!(stderr.contains("three values"), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+}
