@@ -73,7 +73,7 @@ fn to_44k1(x: &[f32]) -> Vec<f32> {
 }
 
 fn run_prosody(model: &Model, audio: &[f32]) -> Vec<ProsodyFrame> {
-    let mut e = ProsodyExtractor::new(model.prosody.clone().check().unwrap());
+    let mut e = ProsodyExtractor::new(model.prosody_params().unwrap());
     let mut out = Vec::new();
     for c in audio.chunks(16 * CHUNK_MS) {
         e.process(c, &mut |f| out.push(*f));
@@ -235,7 +235,7 @@ fn stages() -> Vec<Stage> {
         stage(
             "prosody",
             Box::new(|d, laps| {
-                let mut e = ProsodyExtractor::new(d.model.prosody.clone().check().unwrap());
+                let mut e = ProsodyExtractor::new(d.model.prosody_params().unwrap());
                 let mut frames = 0;
                 laps.start();
                 for (i, c) in d.audio_16k.chunks(16 * CHUNK_MS).enumerate() {

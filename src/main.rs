@@ -630,7 +630,7 @@ fn synth(
 }
 
 fn affect_csv(input: &PathBuf, model: &Model) -> Result<()> {
-    let mut extractor = ProsodyExtractor::new(model.prosody.clone().check()?);
+    let mut extractor = ProsodyExtractor::new(model.prosody_params()?);
     let mut estimator = AffectEstimator::new(model.affect.clone())?;
     let mut source = WavSource::open(input)?;
     let mut audio = source.audio_input()?;

@@ -37,7 +37,7 @@ use crate::hsmm::decode::{Committed, DecodeError, DecoderTables, FixedLagDecoder
 use crate::hsmm::emission::{EmissionModel, Structure};
 use crate::model::{Model, ModelError};
 use crate::prosody::pitch::PitchPlan;
-use crate::prosody::{ProsodyExtractor, ProsodyFrame, ProsodyParams};
+use crate::prosody::{ProsodyExtractor, ProsodyFrame};
 
 /// Frames after the last voiced frame that still count as speech (0.5 s).
 const SPEECH_HANGOVER_FRAMES: usize = 20;
@@ -122,15 +122,15 @@ struct Stages {
     error: Option<PipelineError>,
 }
 
-/// What every pipeline of one model reads and none writes, built once:
-/// the pitch analyser's window and FFT plans, the gesture pool (whose unit-selection bounds it caches as streams meet
-/// class pairs), the affect SVRs, the decoder's tables and each structure's
-/// emission densities (built when a stream first asks for the structure).
-/// A server hands one to all its sessions ([`Pipeline::with_shared`]), so a
-/// session holds only its own state (about 0.3 MiB, against 1.3 MiB with
-/// copies of its own) and the model's tables stay in the caches however
-/// many sessions take turns on a core (`examples/interleaved.rs` measures
-/// it).
+/// What every pipeline of one model reads and none writes, built once: the
+/// pitch analyser's window and FFT plans, the gesture pool (whose
+/// unit-selection bounds it caches as streams meet class pairs), the affect
+/// SVRs, the decoder's tables and each structure's emission densities (built
+/// when a stream first asks for the structure). A server hands one to all its
+/// sessions ([`Pipeline::with_shared`]), so a session holds only its own state
+/// (about 0.3 MiB, against 1.3 MiB with copies of its own) and the model's
+/// tables stay in the caches however many sessions take turns on a core
+/// (`examples/interleaved.rs` measures it).
 pub struct SharedModel {
     prosody: Arc<PitchPlan>,
     pool: Arc<UnitPool>,
@@ -142,7 +142,7 @@ pub struct SharedModel {
 impl SharedModel {
     pub fn new(model: &Model) -> Result<Arc<Self>, PipelineError> {
         Ok(Arc::new(SharedModel {
-            prosody: ProsodyExtractor::plan(&checked_prosody(model)?),
+            prosody: ProsodyExtractor::plan(&model.prosody_params()?),
             pool: Arc::new(UnitPool::new(
                 &model.pool,
                 &model.skeleton,
@@ -175,14 +175,6 @@ impl SharedModel {
     }
 }
 
-fn checked_prosody(model: &Model) -> Result<ProsodyParams, PipelineError> {
-    model
-        .prosody
-        .clone()
-        .check()
-        .map_err(|e| PipelineError::Invalid(e.to_string()))
-}
-
 impl Pipeline {
     /// A stream of `model` with tables of its own.
     pub fn new(model: &Model, config: &PipelineConfig) -> Result<Self, PipelineError> {
@@ -198,7 +190,7 @@ impl Pipeline {
         config: &PipelineConfig,
     ) -> Result<Self, PipelineError> {
         let emission = shared.emission(model, config.structure)?;
-        let prosody = checked_prosody(model)?;
+        let prosody = model.prosody_params()?;
         Ok(Pipeline {
             audio: AudioInput::new(config.sample_rate_hz, config.channels)?,
             prosody: ProsodyExtractor::with_plan(prosody.clone(), shared.prosody.clone()),

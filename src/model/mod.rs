@@ -45,7 +45,7 @@ use crate::hsmm::emission::{EmissionModel, EmissionParameters, Structure};
 use crate::hsmm::Hsmm;
 use crate::mocap::bvh::{Channel, EndSite, Joint, Skeleton};
 use crate::mocap::joints::{ArmBone, JointMap};
-use crate::prosody::ProsodyConfig;
+use crate::prosody::{ProsodyConfig, ProsodyParams};
 
 pub use file::ModelError;
 
@@ -172,10 +172,7 @@ impl Model {
                 ),
             ));
         }
-        self.prosody
-            .clone()
-            .check()
-            .map_err(|e| invalid("prosody", e))?;
+        self.prosody_params()?;
         self.affect.validate().map_err(|e| invalid("affect", e))?;
         let m = self.hsmm()?.states();
         if self.emissions.is_empty() {
@@ -246,6 +243,14 @@ impl Model {
             }
         }
         Ok(())
+    }
+
+    /// The checked prosody settings the model was trained with.
+    pub fn prosody_params(&self) -> Result<ProsodyParams, ModelError> {
+        self.prosody
+            .clone()
+            .check()
+            .map_err(|e| invalid("prosody", e))
     }
 
     /// Π, A and D in the log domain for the decoders.
