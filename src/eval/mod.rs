@@ -454,11 +454,7 @@ fn run_fold(
     let (test, training): (Vec<usize>, Vec<usize>) =
         (0..prepared.data.len()).partition(|&s| prepared.data[s].group == group);
     let (model, _) = train_prepared(corpus, prepared, &training, train)?;
-    let prosody_params = model
-        .prosody
-        .clone()
-        .check()
-        .map_err(|e| EvalError::Invalid(e.to_string()))?;
+    let prosody_params = model.prosody_params()?;
     let hsmm = model.hsmm()?;
     let pool = UnitPool::new(
         &model.pool,
@@ -481,6 +477,11 @@ fn run_fold(
         let data = &prepared.data[s];
         let frames = data.frames();
         let estimated = model.affect.predict(&data.prosody)?;
+        // What a structure trained on relative affect is given; unit
+        // selection matches the pool's absolute affect.
+        let relative = |a: &Array2<f32>| relative_affect(a.view(), &prosody_params, FPS as f32);
+        let (relative_estimated, relative_annotated) =
+            (relative(&estimated), relative(&data.affect));
         let intensity: Vec<f32> = data.prosody.iter().map(|f| f.intensity_db).collect();
         let speech = vec![true; frames];
         let prosody = &prepared.prosody[s];
@@ -488,15 +489,12 @@ fn run_fold(
             .par_iter()
             .map(|em| -> Result<_, EvalError> {
                 let structure = em.structure();
-                let affect = match structure.affect_source() {
-                    Some(AffectSource::Estimated) => &estimated,
-                    _ => &data.affect,
+                let (affect, relative) = match structure.affect_source() {
+                    Some(AffectSource::Estimated) => (&estimated, &relative_estimated),
+                    _ => (&data.affect, &relative_annotated),
                 };
-                // Unit selection matches the pool's absolute affect.
-                let relative;
                 let given = if em.relative_affect() {
-                    relative = relative_affect(affect.view(), &prosody_params, FPS as f32);
-                    &relative
+                    relative
                 } else {
                     affect
                 };
