@@ -34,7 +34,7 @@ use gestus::cluster::GestureSegment;
 use gestus::corpus::{Corpus, SessionData};
 use gestus::hsmm::emission::{frames_by_class, EmissionModel, Structure};
 use gestus::hsmm::gmm::Gmm;
-use gestus::prosody::normalise::Normaliser;
+use gestus::prosody::normalise::{with_deltas, Normaliser, UNVOICED_PITCH_DECAY};
 use gestus::prosody::{ProsodyConfig, ProsodyParams, FEATURE_NAMES};
 use nalgebra::{Matrix4, Vector4};
 use ndarray::{Array2, ArrayView2};
@@ -96,18 +96,10 @@ fn speaker_normalised(sessions: &[SessionData]) -> Vec<Array2<f32>> {
                     z[j] = if x[j].is_finite() {
                         ((x[j] - moments[j].0) / moments[j].1) as f32
                     } else {
-                        last[j] * 0.778_800_8
+                        last[j] * UNVOICED_PITCH_DECAY
                     };
                 }
-                let prev = if k == 0 { z } else { last };
-                let row = [
-                    z[0],
-                    z[1],
-                    z[2],
-                    z[0] - prev[0],
-                    z[1] - prev[1],
-                    z[2] - prev[2],
-                ];
+                let row = with_deltas(z, if k == 0 { z } else { last });
                 out.row_mut(k).assign(&ndarray::aview1(&row));
                 last = z;
             }

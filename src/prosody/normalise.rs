@@ -57,7 +57,7 @@ const PRIORS: [(f32, f32); 3] = [(60.0, 12.0), (4.94, 0.3), (0.5, 0.3)];
 /// constant stretch (a held tone, digital silence) cannot blow up the scale.
 const SD_FLOOR_FRACTION: f32 = 0.05;
 /// Decay of the held pitch feature on unvoiced frames: exp(−25 ms / 100 ms).
-const UNVOICED_PITCH_DECAY: f32 = 0.778_800_8;
+pub const UNVOICED_PITCH_DECAY: f32 = 0.778_800_8;
 
 #[derive(Clone, Copy, Debug)]
 struct Running {
@@ -137,15 +137,21 @@ impl Normaliser {
         let prev = if self.started { self.last } else { z };
         self.started = true;
         self.last = z;
-        [
-            z[0],
-            z[1],
-            z[2],
-            z[0] - prev[0],
-            z[1] - prev[1],
-            z[2] - prev[2],
-        ]
+        with_deltas(z, prev)
     }
+}
+
+/// `f^p` from the three normalised features `z` and the previous frame's
+/// (`z` itself on the first frame): `z`, then the backward differences.
+pub fn with_deltas(z: [f32; 3], previous: [f32; 3]) -> [f32; 6] {
+    [
+        z[0],
+        z[1],
+        z[2],
+        z[0] - previous[0],
+        z[1] - previous[1],
+        z[2] - previous[2],
+    ]
 }
 
 #[cfg(test)]
