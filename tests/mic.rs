@@ -417,6 +417,17 @@ async fn captured_is_synth(
     stderr
 }
 
+/// Asserts that the capture's log line says the device was opened at
+/// `rate_hz` in `format`.
+fn assert_opened_with(stderr: &str, rate_hz: u32, format: &str) {
+    let line = capturing_line(stderr);
+    assert!(
+        line.contains(&format!("sample_rate_hz={rate_hz}")),
+        "{line}"
+    );
+    assert!(line.contains(&format!("format={format}")), "{line}");
+}
+
 /// The capture's log line, what the device was opened with, without the
 /// terminal colours.
 fn capturing_line(stderr: &str) -> String {
@@ -436,9 +447,7 @@ fn capturing_line(stderr: &str) -> String {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_mic_session_streams_exactly_what_the_sound_card_captured() {
     let stderr = captured_is_synth(&AlsaHome::capturing(), &[], 16_000, f32le).await;
-    let line = capturing_line(&stderr);
-    assert!(line.contains("sample_rate_hz=16000"), "{line}");
-    assert!(line.contains("format=f32"), "{line}");
+    assert_opened_with(&stderr, 16_000, "f32");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -446,9 +455,7 @@ async fn a_48_khz_f32_device_is_resampled_as_synth_resamples() {
     let jackd = Jackd::start(48_000);
     let home = AlsaHome::through_jack(false);
     let stderr = captured_is_synth(&home, &jackd.env(), 48_000, f32le).await;
-    let line = capturing_line(&stderr);
-    assert!(line.contains("sample_rate_hz=48000"), "{line}");
-    assert!(line.contains("format=f32"), "{line}");
+    assert_opened_with(&stderr, 48_000, "f32");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -456,9 +463,7 @@ async fn a_44_1_khz_i16_device_is_converted_and_resampled_as_synth_does() {
     let jackd = Jackd::start(44_100);
     let home = AlsaHome::through_jack(true);
     let stderr = captured_is_synth(&home, &jackd.env(), 44_100, s16le).await;
-    let line = capturing_line(&stderr);
-    assert!(line.contains("sample_rate_hz=44100"), "{line}");
-    assert!(line.contains("format=i16"), "{line}");
+    assert_opened_with(&stderr, 44_100, "i16");
 }
 
 /// Runs `gestus serve ARGS` that must fail: its one-line error.

@@ -103,8 +103,9 @@ async fn case(params: ServerParams, bad: impl AsyncFnOnce(&TestServer, &Streamer
     server.shutdown().await;
 }
 
-/// The first `error` (skipping other messages): (code, message, close code).
-async fn error_then_close(ws: &mut Ws) -> (String, String, u16) {
+/// The message of the first `error` (skipping other messages), which must be
+/// a `timeout` followed by close 1008.
+async fn timeout_message(ws: &mut Ws) -> String {
     loop {
         match next(ws).await {
             Seen::Json(v) if v["type"] == "error" => {
@@ -112,8 +113,8 @@ async fn error_then_close(ws: &mut Ws) -> (String, String, u16) {
                     Seen::Close(c) => c,
                     other => panic!("expected a close after the error, got {other:?}"),
                 };
-                let text = |k: &str| v[k].as_str().unwrap().to_string();
-                return (text("code"), text("message"), close);
+                assert_eq!((v["code"].as_str(), close), (Some("timeout"), 1008));
+                return v["message"].as_str().unwrap().to_string();
             }
             Seen::Json(_) => {}
             other => panic!("expected an error, got {other:?}"),
@@ -143,8 +144,7 @@ async fn no_start_within_the_handshake_timeout() {
     };
     case(p, async |s, _| {
         let mut ws = s.connect("/v1/stream").await;
-        let (code, message, close) = error_then_close(&mut ws).await;
-        assert_eq!((code.as_str(), close), ("timeout", 1008));
+        let message = timeout_message(&mut ws).await;
         assert!(message.starts_with("no `start` within"), "{message}");
     })
     .await;
@@ -165,8 +165,7 @@ async fn no_message_within_the_idle_timeout() {
         )
         .await;
         // Reading all along (so pings are answered), sending nothing more.
-        let (code, message, close) = error_then_close(&mut ws).await;
-        assert_eq!((code.as_str(), close), ("timeout", 1008));
+        let message = timeout_message(&mut ws).await;
         assert!(message.starts_with("no message for"), "{message}");
     })
     .await;
@@ -187,8 +186,7 @@ async fn a_stream_client_that_answers_no_ping() {
             s.sessions.list().iter().all(|i| i.id != id)
         })
         .await;
-        let (code, message, close) = error_then_close(&mut ws).await;
-        assert_eq!((code.as_str(), close), ("timeout", 1008));
+        let message = timeout_message(&mut ws).await;
         assert_eq!(message, "no pong within two ping intervals");
     })
     .await;
@@ -210,8 +208,7 @@ async fn a_subscriber_that_answers_no_ping() {
             subscribers(s, &streamer.id) == 0
         })
         .await;
-        let (code, message, close) = error_then_close(&mut sub).await;
-        assert_eq!((code.as_str(), close), ("timeout", 1008));
+        let message = timeout_message(&mut sub).await;
         assert_eq!(message, "no pong within two ping intervals");
     })
     .await;
