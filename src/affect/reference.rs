@@ -30,13 +30,13 @@
 //! (Longer windows, 30 s and cumulative, give R² 0.21 and 0.23 but not
 //! more log b; the window stays the normaliser's, whatever it is set to.)
 //!
-//! The annotated affect passes through this stage before `log b_i` of a
-//! model trained with it ([`crate::hsmm::emission`]'s `relative_affect`:
-//! `ap`, `p|a` and the annotated subsets); `a` keeps the absolute affect,
-//! which is what says which gestures a mood favours, and `p|ahat` the SVR's
-//! estimate, which is computed from f^p and so on its reference already. Delay: 0 frames. Causal, so streaming
-//! equals offline ([`relative_affect`] runs the same stage over a whole
-//! session).
+//! The annotated affect passes through this stage before `log b_i` of a model
+//! trained with it ([`crate::hsmm::emission`]'s `relative_affect`: `ap`, `p|a`
+//! and the annotated subsets); `a` keeps the absolute affect, which is what
+//! says which gestures a mood favours, and `p|ahat` the SVR's estimate, which
+//! is computed from f^p and so on its reference already. Delay: 0 frames.
+//! Causal, so streaming equals offline ([`relative_affect`] runs the same stage
+//! over a whole session).
 
 use ndarray::{Array2, ArrayView2};
 

@@ -52,19 +52,19 @@
 //! Σ_pa Σ_aa⁻¹ of eq. (9) turns session accidents into steep slopes that a
 //! new speaker's affect extrapolates wildly.
 //!
-//! **Relative affect** (issue 7). `ap` and `p|a` are trained on, and fed,
-//! the annotated affect minus its own running mean over the prosody
-//! normaliser's window ([`crate::affect::reference`];
+//! **Relative affect** (issue 7). `ap` and `p|a` are trained on, and fed, the
+//! annotated affect minus its own running mean over the prosody normaliser's
+//! window ([`crate::affect::reference`];
 //! [`EmissionParameters::relative_affect`]), not the affect itself: f^p is
-//! normalised by the speaker's running statistics, so the affect level of
-//! a session has nothing in f^p to answer to, and with absolute affect the
-//! joint learnt the training sessions' levels — the held-out frames' log b
-//! of their own planted class (M = 8, nats/frame): `p` 1.70, the joint's
-//! f^p marginal 3.15, `p|a` 2.86 (worse than ignoring affect), `p|a` given
-//! relative affect 3.17 (the table in [`crate::affect::reference`]). `p|ahat` keeps its estimate as it is: the SVR
-//! computes it from f^p, so it is on f^p's reference already (made
-//! relative, its D_KL^d at M = 8 went from 3.51 to 3.78). `a` keeps the
-//! absolute affect, which is what says which gestures a mood favours.
+//! normalised by the speaker's running statistics, so the affect level of a
+//! session has nothing in f^p to answer to, and with absolute affect the joint
+//! learnt the training sessions' levels — the held-out frames' log b of their
+//! own planted class (M = 8, nats/frame): `p` 1.70, the joint's f^p marginal
+//! 3.15, `p|a` 2.86 (worse than ignoring affect), `p|a` given relative affect
+//! 3.17 (the table in [`crate::affect::reference`]). `p|ahat` keeps its
+//! estimate as it is: the SVR computes it from f^p, so it is on f^p's reference
+//! already (made relative, its D_KL^d at M = 8 went from 3.51 to 3.78). `a`
+//! keeps the absolute affect, which is what says which gestures a mood favours.
 //! Measured on the default synthetic corpus (`gestus eval … --structures
 //! p,a,ap,p|a,p|ahat --sweep none --resamples 20`; lower is better; `p`
 //! 3.61 and 0.19 / 0.22 / 0.28 at M = 8, 3.84 and 0.69 / 0.97 / 1.30 at
@@ -91,10 +91,11 @@
 //! O(M·K·d²), allocation-free (factors precomputed at fit or load time).
 //!
 //! # Files
-//! [`EmissionParameters`] is the plain serialisable form: the structure's
-//! CLI name, one [`Mixture`] per class (for `ap` and every `p|…`, the joint
-//! 9-D mixture over [f^a f^p]) and whether it wants relative affect. [`EmissionParameters::validate`] checks a
-//! loaded one; [`EmissionModel`] (de)serialises through it.
+//! [`EmissionParameters`] is the plain serialisable form: the structure's CLI
+//! name, one [`Mixture`] per class (for `ap` and every `p|…`, the joint 9-D
+//! mixture over [f^a f^p]) and whether it wants relative affect.
+//! [`EmissionParameters::validate`] checks a loaded one; [`EmissionModel`]
+//! (de)serialises through it.
 
 use std::fmt;
 use std::str::FromStr;
