@@ -157,6 +157,9 @@ impl AudioInput {
             });
         }
         self.samples_seen += interleaved.len() as u64;
+        if self.channels == 1 {
+            return self.push_mono_run(interleaved, |s| s, emit);
+        }
         for &s in interleaved {
             self.push_sample(s, emit)?;
         }
@@ -170,16 +173,43 @@ impl AudioInput {
         emit: &mut impl FnMut(&[f32]),
     ) -> Result<(), AudioError> {
         self.samples_seen += interleaved.len() as u64;
+        let to_f32 = |s: i16| f32::from(s) / 32768.0;
+        if self.channels == 1 {
+            return self.push_mono_run(interleaved, to_f32, emit);
+        }
         for &s in interleaved {
-            self.push_sample(f32::from(s) / 32768.0, emit)?;
+            self.push_sample(to_f32(s), emit)?;
+        }
+        Ok(())
+    }
+
+    /// Mono input a run at a time: what [`AudioInput::push_mono`] does per
+    /// sample, with one copy per resampler chunk instead of a call per
+    /// sample (the per-sample path was a few per cent of a server's CPU).
+    fn push_mono_run<T: Copy>(
+        &mut self,
+        samples: &[T],
+        to_f32: impl Fn(T) -> f32,
+        emit: &mut impl FnMut(&[f32]),
+    ) -> Result<(), AudioError> {
+        let mut rest = samples;
+        while !rest.is_empty() {
+            let n = (self.chunk.len() - self.chunk_fill).min(rest.len());
+            let (run, tail) = rest.split_at(n);
+            for (c, &s) in self.chunk[self.chunk_fill..].iter_mut().zip(run) {
+                *c = to_f32(s);
+            }
+            self.chunk_fill += n;
+            self.mono_in += n as u64;
+            rest = tail;
+            if self.chunk_fill == self.chunk.len() {
+                self.run_chunk(self.expected_output(), emit)?;
+            }
         }
         Ok(())
     }
 
     fn push_sample(&mut self, s: f32, emit: &mut impl FnMut(&[f32])) -> Result<(), AudioError> {
-        if self.channels == 1 {
-            return self.push_mono(s, emit);
-        }
         self.partial_frame.push(s);
         if self.partial_frame.len() == self.channels {
             let mono = self.partial_frame.iter().sum::<f32>() / self.channels as f32;
@@ -302,6 +332,37 @@ mod tests {
             })
             .fold(0.0f32, f32::max);
         assert!(err < 0.01, "max error {err}");
+    }
+
+    #[test]
+    fn mono_output_is_the_same_whatever_the_chunk_sizes() {
+        for rate in [16_000u32, 44_100] {
+            let x: Vec<f32> = (0..rate as usize / 2)
+                .map(|i| ((i * 7919) % 2003) as f32 / 2003.0 - 0.5)
+                .collect();
+            let whole = collect(rate, 1, &x, x.len());
+            assert_eq!(
+                whole.len(),
+                (x.len() as u64 * 16_000).div_ceil(rate as u64) as usize
+            );
+            for chunk in [1, 7, 160, 441, 1000] {
+                assert_eq!(
+                    collect(rate, 1, &x, chunk),
+                    whole,
+                    "rate {rate}, chunk {chunk}"
+                );
+            }
+            // The same samples as i16 through `process_i16`.
+            let ints: Vec<i16> = x.iter().map(|&v| (v * 32768.0) as i16).collect();
+            let as_f32: Vec<f32> = ints.iter().map(|&v| f32::from(v) / 32768.0).collect();
+            let mut a = AudioInput::new(rate, 1).unwrap();
+            let mut out = Vec::new();
+            for c in ints.chunks(333) {
+                a.process_i16(c, &mut |s| out.extend_from_slice(s)).unwrap();
+            }
+            a.finish(&mut |s| out.extend_from_slice(s)).unwrap();
+            assert_eq!(out, collect(rate, 1, &as_f32, 97), "rate {rate}, i16");
+        }
     }
 
     #[test]
