@@ -289,8 +289,9 @@ fn forbidden_origin(headers: &HeaderMap, allowed: &[String]) -> Option<String> {
 /// The WebSocket read buffer per connection. tungstenite zero-fills the
 /// buffer's free capacity before every read, so its default of 128 KiB cost
 /// a 128 KiB memset per PCM chunk and per poll (a fifth of the server's CPU
-/// under load); bigger messages simply take several reads.
-const READ_BUFFER_BYTES: usize = 8 * 1024;
+/// under load; at 8 KiB still 1.3 % of the machine at 500 sessions); bigger
+/// messages simply take several reads.
+const READ_BUFFER_BYTES: usize = 4 * 1024;
 
 impl App {
     /// Upgrades to a WebSocket served by `serve`. The connection counts as
