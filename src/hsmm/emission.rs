@@ -807,7 +807,13 @@ fn fit_class(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hsmm::gmm::tests::{assert_close_log, random_full_mixture, standard_normal};
+    use crate::affect::AffectEstimator;
+    use crate::corpus::speech::{synthesise, Voice};
+    use crate::hsmm::gmm::tests::{
+        assert_close_log, assert_same, random_full_mixture, standard_normal, ReferenceConditional,
+        ReferenceGmm,
+    };
+    use crate::prosody::{ProsodyExtractor, ProsodyFrame};
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -832,6 +838,61 @@ mod tests {
                 out
             })
             .collect()
+    }
+
+    /// One class's density, one component at a time.
+    enum Reference {
+        Mixture(ReferenceGmm),
+        Conditional(ReferenceConditional),
+    }
+
+    #[test]
+    fn default_model_log_likelihoods_equal_the_reference_bit_for_bit() {
+        let model = crate::model::Model::default_model().unwrap();
+        // Real inputs: synthetic speech through the model's own prosody
+        // extractor and affect SVRs, then the same frames pushed far out.
+        let speech = synthesise(12.0, &Voice::default(), &[], 7).samples;
+        let mut extractor = ProsodyExtractor::new(model.prosody_params().unwrap());
+        let mut estimator = AffectEstimator::new(model.affect.clone()).unwrap();
+        let mut frames = Vec::new();
+        let mut push = |f: &ProsodyFrame| frames.push((f.features, estimator.process(f).unwrap()));
+        extractor.process(&speech, &mut push);
+        extractor.finish(&mut push);
+        assert!(frames.len() > 400, "{} frames", frames.len());
+        let far: Vec<_> = frames
+            .iter()
+            .step_by(10)
+            .flat_map(|(p, a)| [1e3f32, 1e6].map(|s| (p.map(|v| v * s + s), a.map(|v| v * s - s))))
+            .collect();
+        frames.extend(far);
+        let target: Vec<usize> = PROSODY_IN_JOINT.collect();
+        assert_eq!(model.structures(), Structure::ALL);
+        for structure in model.structures() {
+            let emission = model.emission_model(structure).unwrap();
+            let classes = emission.parameters().classes;
+            let mut out = vec![0.0; classes.len()];
+            let references: Vec<Reference> = classes
+                .iter()
+                .map(|mixture| match structure {
+                    Structure::ProsodyGivenAffect { given, .. } => Reference::Conditional(
+                        ReferenceConditional::new(mixture, &given.indices(), &target),
+                    ),
+                    _ => Reference::Mixture(ReferenceGmm::new(mixture)),
+                })
+                .collect();
+            for (p, a) in &frames {
+                emission.log_likelihoods(p, a, &mut out);
+                let x: [f64; JOINT_DIMS] =
+                    std::array::from_fn(|j| f64::from(if j < 3 { a[j] } else { p[j - 3] }));
+                for (i, (value, reference)) in out.iter().zip(&references).enumerate() {
+                    let expected = match reference {
+                        Reference::Conditional(r) => r.log_density(&x),
+                        Reference::Mixture(r) => r.log_density(structure.features(&x)),
+                    };
+                    assert_same(*value, expected, &format!("`{structure}` class {i}"));
+                }
+            }
+        }
     }
 
     #[test]

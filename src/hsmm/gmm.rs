@@ -67,8 +67,19 @@
 //! and the 1–3 given affect dimensions of the conditional subsets): const
 //! generics would need one monomorphised type per size and an enum over them
 //! through the emission layer, while the serialised form is `Vec<f64>`
-//! anyway. The per-frame path uses only the precomputed flat factors and
-//! `[f64; MAX_DIMS]` stack arrays.
+//! anyway. The per-frame path uses only the precomputed factors and stack
+//! arrays.
+//!
+//! # Lane-wise evaluation, bit for bit
+//! [`Gmm`] and [`ConditionalGmm`] store their precomputed parameters in
+//! blocks of four components, each quantity one row of four values, so
+//! every step of a density runs over four components at once and the
+//! compiler vectorises it (SSE2 suffices; no target features). Each
+//! component's own arithmetic is the one-at-a-time formula's, operation for
+//! operation and in the same order (dot products start from −0.0 like
+//! `Iterator::sum`), and the log-sum-exp takes the terms in component order,
+//! so results are the same to the bit as that formula's — the tests keep it
+//! as the reference. `exp` and `ln` stay the platform's.
 
 use nalgebra::DMatrix;
 use ndarray::{Array2, ArrayView2, Axis};
@@ -482,29 +493,71 @@ impl LogSumExp {
     }
 }
 
-/// ‖L⁻¹ v‖² for the lower-triangular row-major `inverse_factor` (d × d).
-fn whitened_norm2(inverse_factor: &[f64], v: &[f64]) -> f64 {
-    let d = v.len();
-    let mut norm2 = 0.0;
+/// Components per block of the lane-wise layout (see [`Gmm`]).
+const LANES: usize = 4;
+/// One value per component of a block.
+type Lanes = [f64; LANES];
+
+/// Packs per-component rows (K rows of `row_len` values, component-major)
+/// into blocks of [`LANES`] components: block b is `row_len` [`Lanes`], entry
+/// i of component b·LANES + l at `[b · row_len + i][l]`. Lanes past K are
+/// zero (evaluated, finite, never read).
+fn pack_lanes(rows: &[f64], row_len: usize) -> Vec<Lanes> {
+    let k = rows.len() / row_len;
+    let mut out = vec![[0.0; LANES]; k.div_ceil(LANES) * row_len];
+    for (c, row) in rows.chunks_exact(row_len).enumerate() {
+        let block = &mut out[c / LANES * row_len..(c / LANES + 1) * row_len];
+        for (lanes, v) in block.iter_mut().zip(row) {
+            lanes[c % LANES] = *v;
+        }
+    }
+    out
+}
+
+/// The lower triangle of the row-major d × d `matrix`, row by row.
+fn lower_triangle(matrix: &[f64], d: usize, out: &mut Vec<f64>) {
     for r in 0..d {
-        let row = &inverse_factor[r * d..r * d + r + 1];
-        let z: f64 = row.iter().zip(&v[..=r]).map(|(a, b)| a * b).sum();
-        norm2 += z * z;
+        out.extend_from_slice(&matrix[r * d..=r * d + r]);
+    }
+}
+
+/// ‖L⁻¹ v‖² in every lane, for L⁻¹ given by [`lower_triangle`] (d(d+1)/2
+/// rows) and v by d rows. Each row's dot product starts from −0.0, as
+/// `Iterator::sum` of f64 does, so the result is the same bit for bit as one
+/// component at a time.
+fn whitened_norm2(lower: &[Lanes], v: &[Lanes]) -> Lanes {
+    let mut norm2 = [0.0; LANES];
+    let mut entries = lower.iter();
+    for r in 0..v.len() {
+        let mut z = [-0.0; LANES];
+        for (a, b) in entries.by_ref().take(r + 1).zip(&v[..=r]) {
+            for l in 0..LANES {
+                z[l] += a[l] * b[l];
+            }
+        }
+        for l in 0..LANES {
+            norm2[l] += z[l] * z[l];
+        }
     }
     norm2
 }
 
 /// A validated Gaussian mixture ready for evaluation. Serialises as its
 /// [`Mixture`]; deserialising validates and refactorises.
+///
+/// The precomputed form is lane-wise: blocks of [`LANES`] components, each
+/// quantity of a block a row of one value per component, so every step of
+/// the evaluation runs over the components of a block at once (the compiler
+/// vectorises it, SSE2 suffices) while each component's own arithmetic is
+/// that of the one-at-a-time formula, in the same order.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "Mixture", into = "Mixture")]
 pub struct Gmm {
     mixture: Mixture,
-    /// Per component: 1/σ_j (diagonal, d entries) or L⁻¹ with Σ = L Lᵀ
-    /// (full, d × d row-major, lower triangular).
-    inverse_factors: Vec<f64>,
-    /// Per component: ln w_k − ½(d ln 2π + ln |Σ_k|).
-    log_norms: Vec<f64>,
+    /// Per block: d rows of μ_k; the factor, d rows of 1/σ_j (diagonal) or
+    /// the d(d+1)/2 lower-triangle entries of L⁻¹ with Σ = L Lᵀ, row by row
+    /// (full); one row of ln w_k − ½(d ln 2π + ln |Σ_k|).
+    lanes: Vec<Lanes>,
 }
 
 impl TryFrom<Mixture> for Gmm {
@@ -526,11 +579,20 @@ impl Gmm {
     /// factors.
     pub fn new(mixture: Mixture) -> Result<Gmm, GmmError> {
         let (inverse_factors, log_norms) = mixture.factorise()?;
-        Ok(Gmm {
-            mixture,
-            inverse_factors,
-            log_norms,
-        })
+        let d = mixture.dims;
+        let per_component = inverse_factors.len() / log_norms.len();
+        let mut rows = Vec::new();
+        for (c, log_norm) in log_norms.iter().enumerate() {
+            rows.extend_from_slice(mixture.mean(c));
+            let factor = &inverse_factors[c * per_component..(c + 1) * per_component];
+            match mixture.covariance {
+                Covariance::Diagonal => rows.extend_from_slice(factor),
+                Covariance::Full => lower_triangle(factor, d, &mut rows),
+            }
+            rows.push(*log_norm);
+        }
+        let lanes = pack_lanes(&rows, rows.len() / log_norms.len());
+        Ok(Gmm { mixture, lanes })
     }
 
     /// The parameters.
@@ -548,35 +610,83 @@ impl Gmm {
         self.mixture.components()
     }
 
+    /// The blocks of [`Gmm::lanes`], each with its number of components.
+    fn blocks(&self) -> impl Iterator<Item = (&[Lanes], usize)> {
+        let k = self.components();
+        let row_len = self.lanes.len() / k.div_ceil(LANES);
+        self.lanes
+            .chunks_exact(row_len)
+            .enumerate()
+            .map(move |(b, block)| (block, (k - b * LANES).min(LANES)))
+    }
+
+    /// ln(w_k N(x; μ_k, Σ_k)) of one block's components, with x − μ_k left
+    /// in `centred` (d rows) for the conditional's regression.
+    fn block_log_densities(
+        &self,
+        block: &[Lanes],
+        x: &[f64],
+        centred: &mut [Lanes; MAX_DIMS],
+    ) -> Lanes {
+        let d = x.len();
+        let (means, rest) = block.split_at(d);
+        let (factor, log_norm) = rest.split_at(rest.len() - 1);
+        for ((c, m), xi) in centred.iter_mut().zip(means).zip(x) {
+            for l in 0..LANES {
+                c[l] = xi - m[l];
+            }
+        }
+        let norm2 = match self.mixture.covariance {
+            Covariance::Diagonal => {
+                let mut norm2 = [-0.0; LANES];
+                for (c, s) in centred[..d].iter().zip(factor) {
+                    for l in 0..LANES {
+                        norm2[l] += (c[l] * s[l]) * (c[l] * s[l]);
+                    }
+                }
+                norm2
+            }
+            Covariance::Full => whitened_norm2(factor, &centred[..d]),
+        };
+        std::array::from_fn(|l| log_norm[0][l] - 0.5 * norm2[l])
+    }
+
+    fn check_point(&self, x: &[f64]) {
+        let d = self.dims();
+        assert_eq!(x.len(), d, "point of {} dims for a {d}-D mixture", x.len());
+    }
+
+    /// ln(w_k N(x; μ_k, Σ_k)) for every component k into `out` (length K).
+    /// `x` has [`Gmm::dims`] entries. O(K·d²) (O(K·d) diagonal),
+    /// allocation-free.
+    pub fn component_log_densities(&self, x: &[f64], out: &mut [f64]) {
+        self.check_point(x);
+        assert_eq!(out.len(), self.components(), "one output per component");
+        let mut centred = [[0.0; LANES]; MAX_DIMS];
+        for ((block, n), out) in self.blocks().zip(out.chunks_mut(LANES)) {
+            let terms = self.block_log_densities(block, x, &mut centred);
+            out.copy_from_slice(&terms[..n]);
+        }
+    }
+
     /// ln(w_k N(x; μ_k, Σ_k)). `x` has [`Gmm::dims`] entries. O(d²) (O(d)
     /// diagonal), allocation-free.
     pub fn component_log_density(&self, k: usize, x: &[f64]) -> f64 {
-        let d = self.dims();
-        assert_eq!(x.len(), d, "point of {} dims for a {d}-D mixture", x.len());
-        let mut centred = [0.0; MAX_DIMS];
-        for ((c, xi), mi) in centred.iter_mut().zip(x).zip(self.mixture.mean(k)) {
-            *c = xi - mi;
-        }
-        let norm2 = match self.mixture.covariance {
-            Covariance::Diagonal => centred[..d]
-                .iter()
-                .zip(&self.inverse_factors[k * d..(k + 1) * d])
-                .map(|(c, s)| (c * s) * (c * s))
-                .sum(),
-            Covariance::Full => whitened_norm2(
-                &self.inverse_factors[k * d * d..(k + 1) * d * d],
-                &centred[..d],
-            ),
-        };
-        self.log_norms[k] - 0.5 * norm2
+        self.check_point(x);
+        let (block, _) = self.blocks().nth(k / LANES).expect("component index");
+        let mut centred = [[0.0; LANES]; MAX_DIMS];
+        self.block_log_densities(block, x, &mut centred)[k % LANES]
     }
 
     /// ln p(x), eq. (3)/(4), by log-sum-exp over the components: finite for
     /// any finite `x`. O(K·d²), allocation-free.
     pub fn log_density(&self, x: &[f64]) -> f64 {
+        self.check_point(x);
         let mut total = LogSumExp::EMPTY;
-        for k in 0..self.components() {
-            total.add(self.component_log_density(k, x));
+        let mut centred = [[0.0; LANES]; MAX_DIMS];
+        for (block, n) in self.blocks() {
+            let terms = self.block_log_densities(block, x, &mut centred);
+            terms[..n].iter().for_each(|&t| total.add(t));
         }
         total.value()
     }
@@ -735,11 +845,10 @@ fn e_step(
         .zip(frame_log_likelihood.iter_mut())
     {
         let x = x.as_slice().expect("standard layout");
+        let terms = r.as_slice_mut().expect("standard layout");
+        gmm.component_log_densities(x, terms);
         let mut lse = LogSumExp::EMPTY;
-        for (c, rc) in r.iter_mut().enumerate() {
-            *rc = gmm.component_log_density(c, x);
-            lse.add(*rc);
-        }
+        terms.iter().for_each(|&v| lse.add(v));
         *ll = lse.value();
         r.mapv_inplace(|v| (v - *ll).exp());
         total += *ll;
@@ -947,14 +1056,63 @@ pub struct ConditionalGmm {
     target: Vec<usize>,
     /// The marginal over `given`: numerator and denominator of eq. (7).
     given_marginal: Gmm,
-    /// K × t: μ_t,k.
-    target_means: Vec<f64>,
-    /// K × t × g row-major: Σ_tg,k Σ_gg,k⁻¹.
-    regressions: Vec<f64>,
-    /// K × t × t row-major: L⁻¹ with Y_k = L Lᵀ.
-    conditional_inverse_factors: Vec<f64>,
-    /// K: −½(t ln 2π + ln |Y_k|).
-    conditional_log_norms: Vec<f64>,
+    /// Lane-wise as in [`Gmm`], the blocks matching `given_marginal`'s: t
+    /// rows of μ_t,k; t × g rows of Σ_tg,k Σ_gg,k⁻¹ (row-major); the
+    /// t(t+1)/2 lower-triangle entries of L⁻¹ with Y_k = L Lᵀ; one row of
+    /// −½(t ln 2π + ln |Y_k|).
+    lanes: Vec<Lanes>,
+}
+
+/// One component's part of eq. (9)–(10), as computed at construction.
+pub(crate) struct ConditionalComponent {
+    /// μ_t,k.
+    pub(crate) target_mean: Vec<f64>,
+    /// Σ_tg,k Σ_gg,k⁻¹, t × g row-major.
+    pub(crate) regression: Vec<f64>,
+    /// L⁻¹ with Y_k = L Lᵀ, t × t row-major, lower triangular.
+    pub(crate) inverse_factor: Vec<f64>,
+    /// −½(t ln 2π + ln |Y_k|).
+    pub(crate) log_norm: f64,
+}
+
+/// Eq. (9)–(10) for every component of a validated `joint`, with `given`
+/// and `target` checked disjoint and in range.
+pub(crate) fn conditional_components(
+    joint: &Mixture,
+    given: &[usize],
+    target: &[usize],
+) -> Result<Vec<ConditionalComponent>, GmmError> {
+    let t = target.len();
+    (0..joint.components())
+        .map(|c| {
+            let given_cov = joint.covariance_block(c, given, given);
+            let given_target_cov = joint.covariance_block(c, given, target);
+            let target_cov = joint.covariance_block(c, target, target);
+            let not_pd =
+                || invalid_mixture(format!("component {c}: Σ_gg is not positive definite"));
+            // Σ_gg⁻¹ Σ_gt (g × t) = (Σ_tg Σ_gg⁻¹)ᵀ.
+            let solved = nalgebra::Cholesky::new(given_cov)
+                .ok_or_else(not_pd)?
+                .solve(&given_target_cov);
+            let regression = solved.transpose();
+            let mut conditional_cov = target_cov - &regression * &given_target_cov;
+            conditional_cov = (&conditional_cov + conditional_cov.transpose()) * 0.5;
+            let (inverse, log_det) = inverse_cholesky(conditional_cov).ok_or_else(|| {
+                invalid_mixture(format!(
+                    "component {c}: conditional covariance is not positive definite"
+                ))
+            })?;
+            let mut component = ConditionalComponent {
+                target_mean: target.iter().map(|&j| joint.mean(c)[j]).collect(),
+                regression: Vec::new(),
+                inverse_factor: Vec::new(),
+                log_norm: -0.5 * (t as f64 * LN_2PI + log_det),
+            };
+            push_row_major(&regression, &mut component.regression);
+            push_row_major(&inverse, &mut component.inverse_factor);
+            Ok(component)
+        })
+        .collect()
 }
 
 impl ConditionalGmm {
@@ -973,43 +1131,21 @@ impl ConditionalGmm {
             )));
         }
         let given_marginal = Gmm::new(joint.select(given)?)?;
-        let (g, t, k) = (given.len(), target.len(), joint.components());
-        let mut target_means = Vec::with_capacity(k * t);
-        let mut regressions = Vec::with_capacity(k * t * g);
-        let mut conditional_inverse_factors = Vec::with_capacity(k * t * t);
-        let mut conditional_log_norms = Vec::with_capacity(k);
-        for c in 0..k {
-            target_means.extend(target.iter().map(|&j| joint.mean(c)[j]));
-            let given_cov = joint.covariance_block(c, given, given);
-            let given_target_cov = joint.covariance_block(c, given, target);
-            let target_cov = joint.covariance_block(c, target, target);
-            let not_pd =
-                || invalid_mixture(format!("component {c}: Σ_gg is not positive definite"));
-            // Σ_gg⁻¹ Σ_gt (g × t) = (Σ_tg Σ_gg⁻¹)ᵀ.
-            let solved = nalgebra::Cholesky::new(given_cov)
-                .ok_or_else(not_pd)?
-                .solve(&given_target_cov);
-            let regression = solved.transpose();
-            let mut conditional_cov = target_cov - &regression * &given_target_cov;
-            conditional_cov = (&conditional_cov + conditional_cov.transpose()) * 0.5;
-            let (inverse, log_det) = inverse_cholesky(conditional_cov).ok_or_else(|| {
-                invalid_mixture(format!(
-                    "component {c}: conditional covariance is not positive definite"
-                ))
-            })?;
-            push_row_major(&regression, &mut regressions);
-            push_row_major(&inverse, &mut conditional_inverse_factors);
-            conditional_log_norms.push(-0.5 * (t as f64 * LN_2PI + log_det));
+        let t = target.len();
+        let mut rows = Vec::new();
+        for component in conditional_components(&joint, given, target)? {
+            rows.extend_from_slice(&component.target_mean);
+            rows.extend_from_slice(&component.regression);
+            lower_triangle(&component.inverse_factor, t, &mut rows);
+            rows.push(component.log_norm);
         }
+        let lanes = pack_lanes(&rows, rows.len() / joint.components());
         Ok(ConditionalGmm {
             joint,
             given: given.to_vec(),
             target: target.to_vec(),
             given_marginal,
-            target_means,
-            regressions,
-            conditional_inverse_factors,
-            conditional_log_norms,
+            lanes,
         })
     }
 
@@ -1038,33 +1174,49 @@ impl ConditionalGmm {
         for (v, &j) in x_given.iter_mut().zip(&self.given) {
             *v = x[j];
         }
-        let x_given = &x_given[..g];
+        let mut x_target = [0.0; MAX_DIMS];
+        for (v, &j) in x_target.iter_mut().zip(&self.target) {
+            *v = x[j];
+        }
+        let (x_given, x_target) = (&x_given[..g], &x_target[..t]);
+        let row_len = self.lanes.len() / self.joint.components().div_ceil(LANES);
         let mut numerator = LogSumExp::EMPTY;
         let mut denominator = LogSumExp::EMPTY;
-        for k in 0..self.joint.components() {
-            let occupancy = self.given_marginal.component_log_density(k, x_given);
-            denominator.add(occupancy);
-            let given_mean = self.given_marginal.mixture.mean(k);
-            let mut centred_given = [0.0; MAX_DIMS];
-            for ((c, xi), mi) in centred_given.iter_mut().zip(x_given).zip(given_mean) {
-                *c = xi - mi;
-            }
+        let mut centred_given = [[0.0; LANES]; MAX_DIMS];
+        let mut residual = [[0.0; LANES]; MAX_DIMS];
+        for ((given_block, n), block) in self
+            .given_marginal
+            .blocks()
+            .zip(self.lanes.chunks_exact(row_len))
+        {
+            let occupancy =
+                self.given_marginal
+                    .block_log_densities(given_block, x_given, &mut centred_given);
+            let (means, rest) = block.split_at(t);
+            let (regression, rest) = rest.split_at(t * g);
+            let (factor, log_norm) = rest.split_at(rest.len() - 1);
             // Residual x_t − X_k, with X_k from eq. (9).
-            let regression = &self.regressions[k * t * g..(k + 1) * t * g];
-            let mut residual = [0.0; MAX_DIMS];
-            for (r, res) in residual[..t].iter_mut().enumerate() {
-                let shift: f64 = regression[r * g..(r + 1) * g]
-                    .iter()
-                    .zip(&centred_given[..g])
-                    .map(|(a, b)| a * b)
-                    .sum();
-                *res = x[self.target[r]] - self.target_means[k * t + r] - shift;
+            for (((res, xi), m), row) in residual
+                .iter_mut()
+                .zip(x_target)
+                .zip(means)
+                .zip(regression.chunks_exact(g))
+            {
+                let mut shift = [-0.0; LANES];
+                for (a, c) in row.iter().zip(&centred_given[..g]) {
+                    for l in 0..LANES {
+                        shift[l] += a[l] * c[l];
+                    }
+                }
+                for l in 0..LANES {
+                    res[l] = xi - m[l] - shift[l];
+                }
             }
-            let norm2 = whitened_norm2(
-                &self.conditional_inverse_factors[k * t * t..(k + 1) * t * t],
-                &residual[..t],
-            );
-            numerator.add(occupancy + self.conditional_log_norms[k] - 0.5 * norm2);
+            let norm2 = whitened_norm2(factor, &residual[..t]);
+            for l in 0..n {
+                denominator.add(occupancy[l]);
+                numerator.add(occupancy[l] + log_norm[0][l] - 0.5 * norm2[l]);
+            }
         }
         numerator.value() - denominator.value()
     }
@@ -1209,6 +1361,191 @@ pub(crate) mod tests {
         // Same seed, same result, bit for bit.
         let (again, _) = p.fit(data.view()).unwrap();
         assert_eq!(again.mixture(), fitted);
+    }
+
+    /// ‖L⁻¹ v‖² for the lower-triangular row-major `inverse_factor` (d × d),
+    /// one row at a time.
+    fn reference_whitened_norm2(inverse_factor: &[f64], v: &[f64]) -> f64 {
+        let d = v.len();
+        let mut norm2 = 0.0;
+        for r in 0..d {
+            let row = &inverse_factor[r * d..r * d + r + 1];
+            let z: f64 = row.iter().zip(&v[..=r]).map(|(a, b)| a * b).sum();
+            norm2 += z * z;
+        }
+        norm2
+    }
+
+    /// Eq. (3)–(5) one component at a time from the flat factors of
+    /// [`Mixture::factorise`]: the formula the lane-wise [`Gmm`] must equal
+    /// bit for bit.
+    pub(crate) struct ReferenceGmm {
+        mixture: Mixture,
+        inverse_factors: Vec<f64>,
+        log_norms: Vec<f64>,
+    }
+
+    impl ReferenceGmm {
+        pub(crate) fn new(mixture: &Mixture) -> ReferenceGmm {
+            let (inverse_factors, log_norms) = mixture.factorise().unwrap();
+            ReferenceGmm {
+                mixture: mixture.clone(),
+                inverse_factors,
+                log_norms,
+            }
+        }
+
+        pub(crate) fn component_log_density(&self, k: usize, x: &[f64]) -> f64 {
+            let d = self.mixture.dims;
+            let centred: Vec<f64> = x
+                .iter()
+                .zip(self.mixture.mean(k))
+                .map(|(a, m)| a - m)
+                .collect();
+            let norm2 = match self.mixture.covariance {
+                Covariance::Diagonal => centred
+                    .iter()
+                    .zip(&self.inverse_factors[k * d..(k + 1) * d])
+                    .map(|(c, s)| (c * s) * (c * s))
+                    .sum(),
+                Covariance::Full => reference_whitened_norm2(
+                    &self.inverse_factors[k * d * d..(k + 1) * d * d],
+                    &centred,
+                ),
+            };
+            self.log_norms[k] - 0.5 * norm2
+        }
+
+        pub(crate) fn log_density(&self, x: &[f64]) -> f64 {
+            let mut total = LogSumExp::EMPTY;
+            for k in 0..self.mixture.components() {
+                total.add(self.component_log_density(k, x));
+            }
+            total.value()
+        }
+    }
+
+    /// Eq. (6)–(10) one component at a time from
+    /// [`conditional_components`]: the formula the lane-wise
+    /// [`ConditionalGmm`] must equal bit for bit.
+    pub(crate) struct ReferenceConditional {
+        given: Vec<usize>,
+        target: Vec<usize>,
+        marginal: ReferenceGmm,
+        components: Vec<ConditionalComponent>,
+    }
+
+    impl ReferenceConditional {
+        pub(crate) fn new(joint: &Mixture, given: &[usize], target: &[usize]) -> Self {
+            ReferenceConditional {
+                given: given.to_vec(),
+                target: target.to_vec(),
+                marginal: ReferenceGmm::new(&joint.select(given).unwrap()),
+                components: conditional_components(joint, given, target).unwrap(),
+            }
+        }
+
+        pub(crate) fn log_density(&self, x: &[f64]) -> f64 {
+            let x_given: Vec<f64> = self.given.iter().map(|&j| x[j]).collect();
+            let mut numerator = LogSumExp::EMPTY;
+            let mut denominator = LogSumExp::EMPTY;
+            for (k, component) in self.components.iter().enumerate() {
+                let occupancy = self.marginal.component_log_density(k, &x_given);
+                denominator.add(occupancy);
+                let centred_given: Vec<f64> = x_given
+                    .iter()
+                    .zip(self.marginal.mixture.mean(k))
+                    .map(|(a, m)| a - m)
+                    .collect();
+                let residual: Vec<f64> = (0..self.target.len())
+                    .map(|r| {
+                        let row = &component.regression[r * self.given.len()..];
+                        let shift: f64 = row.iter().zip(&centred_given).map(|(a, b)| a * b).sum();
+                        x[self.target[r]] - component.target_mean[r] - shift
+                    })
+                    .collect();
+                let norm2 = reference_whitened_norm2(&component.inverse_factor, &residual);
+                numerator.add(occupancy + component.log_norm - 0.5 * norm2);
+            }
+            numerator.value() - denominator.value()
+        }
+    }
+
+    /// Exact f64 equality, bit for bit (−0.0 ≠ 0.0).
+    pub(crate) fn assert_same(a: f64, b: f64, what: &str) {
+        assert!(a.to_bits() == b.to_bits(), "{what}: {a:e} vs {b:e}");
+    }
+
+    /// A random K-component diagonal mixture in d dimensions.
+    fn random_diagonal_mixture(d: usize, k: usize, rng: &mut ChaCha8Rng) -> Mixture {
+        let mut mixture = random_full_mixture(d, k, rng);
+        mixture.covariance = Covariance::Diagonal;
+        mixture.covariances = (0..k * d).map(|_| 0.05 + rng.random::<f64>()).collect();
+        mixture
+    }
+
+    #[test]
+    fn lane_wise_evaluation_equals_the_one_component_formula_bit_for_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let prosody: Vec<usize> = (3..9).collect();
+        let mut splits: Vec<(Vec<usize>, Vec<usize>)> =
+            [&[0, 1, 2][..], &[0], &[1], &[2], &[0, 1], &[0, 2], &[1, 2]]
+                .iter()
+                .map(|given| (given.to_vec(), prosody.clone()))
+                .collect();
+        // Out of order, with dimensions marginalised out; one target.
+        splits.push((vec![4, 0], vec![8, 2, 6]));
+        splits.push(((0..8).collect(), vec![8]));
+        // K across one, several and partly filled blocks of lanes.
+        for k in 1..=9 {
+            let joint = random_full_mixture(9, k, &mut rng);
+            let diagonal = random_diagonal_mixture(6, k, &mut rng);
+            let gmms = [
+                Gmm::new(joint.clone()).unwrap(),
+                Gmm::new(joint.select(&prosody).unwrap()).unwrap(),
+                Gmm::new(diagonal.clone()).unwrap(),
+            ];
+            let references = [
+                ReferenceGmm::new(&joint),
+                ReferenceGmm::new(&joint.select(&prosody).unwrap()),
+                ReferenceGmm::new(&diagonal),
+            ];
+            let conditionals: Vec<(ConditionalGmm, ReferenceConditional)> = splits
+                .iter()
+                .map(|(given, target)| {
+                    (
+                        ConditionalGmm::new(joint.clone(), given, target).unwrap(),
+                        ReferenceConditional::new(&joint, given, target),
+                    )
+                })
+                .collect();
+            let mut terms = vec![0.0; k];
+            for i in 0..60 {
+                let scale = [3.0, 1e3, 1e6, 1e12][i % 4];
+                let x: Vec<f64> = (0..9).map(|_| scale * standard_normal(&mut rng)).collect();
+                for (gmm, reference) in gmms.iter().zip(&references) {
+                    let x = &x[..gmm.dims()];
+                    let what = format!("K = {k}, {}-D {:?}", gmm.dims(), gmm.mixture().covariance);
+                    assert_same(gmm.log_density(x), reference.log_density(x), &what);
+                    gmm.component_log_densities(x, &mut terms);
+                    for (c, &term) in terms.iter().enumerate() {
+                        let expected = reference.component_log_density(c, x);
+                        assert_same(term, expected, &what);
+                        assert_same(gmm.component_log_density(c, x), expected, &what);
+                    }
+                }
+                for (conditional, reference) in &conditionals {
+                    let what = format!(
+                        "K = {k}, {:?} given {:?}",
+                        conditional.target(),
+                        conditional.given()
+                    );
+                    let value = conditional.log_density(&x);
+                    assert!(value.is_finite(), "{what}: {value}");
+                    assert_same(value, reference.log_density(&x), &what);
+                }
+            }
+        }
     }
 
     #[test]
