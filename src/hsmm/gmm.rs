@@ -621,7 +621,9 @@ impl Gmm {
     }
 
     /// ln(w_k N(x; μ_k, Σ_k)) of one block's components, with x − μ_k left
-    /// in `centred` (d rows) for the conditional's regression.
+    /// in `centred` (d rows) for the conditional's regression. Inlined so
+    /// that callers with a constant d get every loop unrolled.
+    #[inline(always)]
     fn block_log_densities(
         &self,
         block: &[Lanes],
@@ -682,6 +684,18 @@ impl Gmm {
     /// any finite `x`. O(K·d²), allocation-free.
     pub fn log_density(&self, x: &[f64]) -> f64 {
         self.check_point(x);
+        // The emission structures' dimensions as constants (see
+        // `block_log_densities`).
+        match x.len() {
+            3 => self.log_density_of(&x[..3]),
+            6 => self.log_density_of(&x[..6]),
+            9 => self.log_density_of(&x[..9]),
+            _ => self.log_density_of(x),
+        }
+    }
+
+    #[inline(always)]
+    fn log_density_of(&self, x: &[f64]) -> f64 {
         let mut total = LogSumExp::EMPTY;
         let mut centred = [[0.0; LANES]; MAX_DIMS];
         for (block, n) in self.blocks() {
@@ -1178,7 +1192,20 @@ impl ConditionalGmm {
         for (v, &j) in x_target.iter_mut().zip(&self.target) {
             *v = x[j];
         }
-        let (x_given, x_target) = (&x_given[..g], &x_target[..t]);
+        // The emission structures' dimensions as constants, so that every
+        // loop unrolls (see `Gmm::block_log_densities`).
+        match (g, t) {
+            (1, 6) => self.log_density_of(&x_given[..1], &x_target[..6]),
+            (2, 6) => self.log_density_of(&x_given[..2], &x_target[..6]),
+            (3, 6) => self.log_density_of(&x_given[..3], &x_target[..6]),
+            _ => self.log_density_of(&x_given[..g], &x_target[..t]),
+        }
+    }
+
+    /// ln p(x_t | x_g) from the gathered blocks.
+    #[inline(always)]
+    fn log_density_of(&self, x_given: &[f64], x_target: &[f64]) -> f64 {
+        let (g, t) = (x_given.len(), x_target.len());
         let row_len = self.lanes.len() / self.joint.components().div_ceil(LANES);
         let mut numerator = LogSumExp::EMPTY;
         let mut denominator = LogSumExp::EMPTY;
