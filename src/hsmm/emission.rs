@@ -88,7 +88,14 @@
 //!
 //! # Per frame
 //! [`EmissionModel::log_likelihoods`] writes log b_i for all M classes:
-//! O(M·K·d²), allocation-free (factors precomputed at fit or load time).
+//! O(M·K·d²), allocation-free (factors precomputed at fit or load time), each
+//! class's components four at a time in vector registers and bit for bit the
+//! one-component formula (see [`super::gmm`]). At M = 40, K = 4 (`cargo
+//! bench --bench emission`, µs per frame, shared machine, three runs each):
+//! `p` 1.6–1.8, `a` 1.4–1.6, `ap` 2.8–3.2, `p|ahat` 4.3–4.8, `p|AV`
+//! 4.1–4.4; one component at a time they were 2.5–3.5, 2.5–2.8, 6.3–10.0,
+//! 11.2–15.1 and 10.0–10.7. What is left of `p|ahat` is about half glibc's
+//! `exp` and `ln` (6 and 2 calls per class), which stay for the same bits.
 //!
 //! # Files
 //! [`EmissionParameters`] is the plain serialisable form: the structure's CLI
