@@ -389,6 +389,9 @@ pub(super) fn trace_back<'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ndarray::{Array1, Array2, ArrayView2};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     #[test]
     fn max_plus_reductions_match_a_plain_loop() {
@@ -428,5 +431,226 @@ mod tests {
             assert_eq!(fused, (best, k));
             assert_eq!(other, plain(&c));
         }
+    }
+
+    /// Eq. (2) as plain loops over states and durations, in the lattice's
+    /// formulation (`ψ_t(i) = C_t(i) + max_τ [g_{t−τ}(i) + log d_i(τ)]` with
+    /// `g_s = ε_s − C_s`) and renormalisation schedule, so with the same
+    /// sums: it keeps `g` of every entry point so far, `g[s + 1]`.
+    struct Reference<'a> {
+        hsmm: &'a Hsmm,
+        g: Vec<Vec<f64>>,
+        sum: Vec<f64>,
+        possible_from: Vec<usize>,
+        log_offset: f64,
+        psi: Vec<f64>,
+    }
+
+    /// What one frame gives: `duration_back`, `entry_from` and the open
+    /// best path.
+    type Frame = (Vec<u32>, Vec<u32>, Option<OpenBest>);
+
+    impl<'a> Reference<'a> {
+        fn new(hsmm: &'a Hsmm) -> Self {
+            let m = hsmm.states();
+            Reference {
+                hsmm,
+                g: vec![hsmm.log_initial().to_vec()],
+                sum: vec![0.0; m],
+                possible_from: vec![0; m],
+                log_offset: 0.0,
+                psi: vec![0.0; m],
+            }
+        }
+
+        /// `max_τ g_{t−τ}(i) + table[i, τ − 1]` over the durations allowed,
+        /// and the longest τ reaching it (the longest allowed if none is
+        /// finite).
+        fn best_duration(
+            &self,
+            table: ArrayView2<'_, f64>,
+            i: usize,
+            longest: usize,
+        ) -> (f64, usize) {
+            let t = self.g.len() - 1;
+            let mut best = (f64::NEG_INFINITY, longest);
+            for tau in (1..=longest).rev() {
+                let v = self.g[t + 1 - tau][i] + table[[i, tau - 1]];
+                if v > best.0 {
+                    best = (v, tau);
+                }
+            }
+            best
+        }
+
+        /// One frame; `None` when `open` and no path survives it (the
+        /// reference is then left as it was).
+        fn step(&mut self, e: &[f64], open: bool) -> Option<Frame> {
+            let (m, d) = (self.hsmm.states(), self.hsmm.max_duration_frames());
+            let t = self.g.len() - 1;
+            let mut sum = self.sum.clone();
+            let mut from = self.possible_from.clone();
+            let mut duration_back = vec![0u32; m];
+            let mut open_scores = vec![(f64::NEG_INFINITY, 0); m];
+            for i in 0..m {
+                if e[i] == f64::NEG_INFINITY {
+                    from[i] = t + 1;
+                } else {
+                    sum[i] += e[i];
+                }
+                let longest = (t + 1 - from[i]).min(d);
+                let (best, tau) = self.best_duration(self.hsmm.log_duration(), i, longest);
+                self.psi[i] = sum[i] + best;
+                duration_back[i] = tau as u32;
+                if open {
+                    let (best, tau) = self.best_duration(self.hsmm.log_survival(), i, longest);
+                    open_scores[i] = (sum[i] + best, tau);
+                }
+            }
+            let mut best_open = None;
+            if open {
+                let mut class = 0;
+                for i in 1..m {
+                    if open_scores[i].0 > open_scores[class].0 {
+                        class = i;
+                    }
+                }
+                let (score, elapsed_frames) = open_scores[class];
+                if score == f64::NEG_INFINITY {
+                    return None;
+                }
+                best_open = Some(OpenBest {
+                    class,
+                    elapsed_frames,
+                    log_score: self.log_offset + score,
+                });
+            }
+            let a = self.hsmm.log_transition();
+            let mut entry_from = vec![0u32; m];
+            let mut g = vec![0.0; m];
+            for i in 0..m {
+                let mut best = (f64::NEG_INFINITY, 0);
+                for j in 0..m {
+                    let v = self.psi[j] + a[[j, i]];
+                    if v > best.0 {
+                        best = (v, j);
+                    }
+                }
+                entry_from[i] = best.1 as u32;
+                g[i] = best.0 - sum[i];
+            }
+            self.g.push(g);
+            self.sum = sum;
+            self.possible_from = from;
+            if (t + 1) % d == 0 {
+                let level = self.psi.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let level = if level.is_finite() { level } else { 0.0 };
+                for row in &mut self.g {
+                    for (g, s) in row.iter_mut().zip(&self.sum) {
+                        *g += s - level;
+                    }
+                }
+                self.sum.fill(0.0);
+                self.log_offset += level;
+            }
+            Some((duration_back, entry_from, best_open))
+        }
+    }
+
+    /// A pmf of `n` random weights, a fraction `zero` of them zero (never
+    /// all), or uniform (so that durations tie).
+    fn pmf(rng: &mut ChaCha8Rng, n: usize, zero: f64, uniform: bool) -> Vec<f64> {
+        let keep = rng.random_range(0..n);
+        let w: Vec<f64> = (0..n)
+            .map(|k| match () {
+                _ if k != keep && rng.random::<f64>() < zero => 0.0,
+                _ if uniform => 1.0,
+                _ => 0.05 + rng.random::<f64>(),
+            })
+            .collect();
+        let total: f64 = w.iter().sum();
+        w.iter().map(|p| p / total).collect()
+    }
+
+    fn random_hsmm(rng: &mut ChaCha8Rng, m: usize, d: usize, uniform: bool) -> Hsmm {
+        let initial = Array1::from(pmf(rng, m, 0.3, false));
+        let mut transition = Array2::zeros((m, m));
+        if m > 1 {
+            for i in 0..m {
+                let row = pmf(rng, m - 1, 0.3, uniform);
+                for (k, p) in row.into_iter().enumerate() {
+                    transition[[i, if k < i { k } else { k + 1 }]] = p;
+                }
+            }
+        }
+        let mut duration = Array2::zeros((m, d));
+        for i in 0..m {
+            for (c, p) in pmf(rng, d, 0.3, uniform).into_iter().enumerate() {
+                duration[[i, c]] = p;
+            }
+        }
+        Hsmm::new(initial.view(), transition.view(), duration.view()).unwrap()
+    }
+
+    #[test]
+    fn lattice_matches_a_plain_reference_of_eq_2() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let mut refused = 0;
+        for (case, &(m, d)) in [
+            (1, 1),
+            (1, 4),
+            (2, 1),
+            (3, 2),
+            (5, 7),
+            (7, 3),
+            (9, 16),
+            (13, 5),
+            (40, 11),
+        ]
+        .iter()
+        .cycle()
+        .take(45)
+        .enumerate()
+        {
+            let uniform = case % 3 == 0;
+            let hsmm = random_hsmm(&mut rng, m, d, uniform);
+            let mut lattice = Lattice::new(Arc::new(LatticeTables::new(&hsmm)));
+            let mut reference = Reference::new(&hsmm);
+            let frames = [d.saturating_sub(1).max(1), 2 * d + 3, 6 * d + 1][case % 3];
+            let impossible = [0.0, 0.1, 0.4][case / 3 % 3];
+            let (mut duration_back, mut entry_from) = (vec![0; m], vec![0; m]);
+            for t in 0..frames {
+                let e: Vec<f64> = (0..m)
+                    .map(|_| match rng.random::<f64>() {
+                        p if p < impossible => f64::NEG_INFINITY,
+                        // Whole numbers, so that sums tie.
+                        _ if uniform => -(4.0 * rng.random::<f64>()).round(),
+                        _ => -5.0 * rng.random::<f64>(),
+                    })
+                    .collect();
+                let open = case % 2 == 0 || t % 3 == 0 || t + 1 == frames;
+                let got = lattice.step(&e, open, &mut duration_back, &mut entry_from);
+                match reference.step(&e, open) {
+                    Some((want_back, want_from, want_open)) => {
+                        assert_eq!(got, Ok(()), "case {case}, frame {t}");
+                        assert_eq!(duration_back, want_back, "case {case}, frame {t}");
+                        assert_eq!(entry_from, want_from, "case {case}, frame {t}");
+                        assert_eq!(lattice.psi, reference.psi, "case {case}, frame {t}");
+                        assert_eq!(lattice.open(), want_open, "case {case}, frame {t}");
+                    }
+                    None => {
+                        assert_eq!(
+                            got,
+                            Err(DecodeError::ImpossibleFrame {
+                                frame: lattice.frames()
+                            })
+                        );
+                        refused += 1;
+                    }
+                }
+            }
+            assert_eq!(lattice.frames(), reference.g.len() - 1);
+        }
+        assert!(refused > 0, "no refused frame was tested");
     }
 }
