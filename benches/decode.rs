@@ -1,13 +1,15 @@
 //! Decoder cost at the paper's size, M = 40 classes and D = 200 frames, on
 //! random log emissions: the fixed-lag decoder per pushed frame (L = 40, one
 //! second) and the offline Viterbi decoder per frame of a 60 s sequence.
-//! Prints criterion's report and then the per-frame figures. Run with
-//! `cargo bench --bench decode`.
+//! Prints criterion's report and then the per-frame figures, among them the
+//! fixed-lag decoder's when 500 streams take turns (as a server's sessions
+//! do: each stream's lattice is then cold), by CPU time of the thread. Run
+//! with `cargo bench --bench decode`.
 
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, Criterion, Throughput};
-use gestus::hsmm::decode::{viterbi, FixedLagDecoder};
+use gestus::hsmm::decode::{viterbi, DecoderTables, FixedLagDecoder};
 use gestus::hsmm::{Hsmm, D_MAX_FRAMES};
 use ndarray::Array2;
 use rand::{RngExt, SeedableRng};
@@ -16,6 +18,11 @@ use rand_chacha::ChaCha8Rng;
 const STATES: usize = 40;
 const LAG_FRAMES: usize = 40;
 const FRAMES: usize = 2400;
+const STREAMS: usize = 500;
+
+#[path = "common/cpu.rs"]
+mod cpu;
+use cpu::thread_cpu_s;
 
 /// A random HSMM with every transition and duration possible.
 fn model(rng: &mut ChaCha8Rng) -> Hsmm {
@@ -92,6 +99,27 @@ fn summary() {
         "decode fixed-lag (M = {STATES}, D = {D_MAX_FRAMES}, L = {LAG_FRAMES}): {:.2} µs per frame ({:.0}× real time at 40 fps), {committed} labels",
         per_frame * 1e6,
         0.025 / per_frame
+    );
+    let tables = DecoderTables::new(&hsmm);
+    let mut decoders: Vec<FixedLagDecoder> = (0..STREAMS)
+        .map(|_| FixedLagDecoder::with_tables(tables.clone(), LAG_FRAMES))
+        .collect();
+    let mut rounds = |n: usize| {
+        for r in 0..n {
+            for (i, dec) in decoders.iter_mut().enumerate() {
+                let row = e.row((r + i * 37) % FRAMES);
+                committed += usize::from(dec.push(row.to_slice().unwrap()).unwrap().is_some());
+            }
+        }
+    };
+    // Past the first renormalisation, the lattices all written.
+    rounds(2 * D_MAX_FRAMES);
+    let start = thread_cpu_s();
+    rounds(400);
+    let per_frame = (thread_cpu_s() - start) / (400 * STREAMS) as f64;
+    println!(
+        "decode fixed-lag, {STREAMS} streams taking turns: {:.2} µs per frame (CPU time)",
+        per_frame * 1e6
     );
     let start = Instant::now();
     let path = viterbi(&hsmm, e.view()).unwrap();

@@ -3,6 +3,14 @@
 //! entering scores and the running emission sums (see the parent module for
 //! the formulation). Backpointers are written into buffers the caller owns,
 //! so the offline decoder keeps all of them and the streaming one a window.
+//!
+//! The ring is entry-point-major, one row of M states per entry point, so
+//! the D × M window a frame reads is one contiguous block that the hardware
+//! prefetcher streams in (with hundreds of streams a stream's lattice is
+//! cold), and the max over durations runs across states, a few at a time in
+//! registers. A state's durations are cut at its latest −∞ emission by
+//! setting its older entries to −∞ rather than by shortening its window:
+//! −∞ entries never reach a maximum, so the result is the same.
 
 use std::sync::Arc;
 
@@ -26,10 +34,10 @@ pub(super) struct LatticeTables {
     states: usize,
     max_duration_frames: usize,
     log_initial: Vec<f64>,
-    /// log a_ji at `[i·M + j]`: row `i` holds every way into `i`.
-    log_into: Vec<f64>,
-    /// log d_i(τ) at `[i·D + D − τ]`, reversed to line up with the window of
-    /// entry scores (oldest entry point = longest duration first).
+    /// log a_ji at `[j·M + i]`.
+    log_transition: Vec<f64>,
+    /// log d_i(τ) at `[(D − τ)·M + i]`: row `k` lines up with row `k` of the
+    /// window of entry scores (oldest entry point = longest duration first).
     log_duration_rev: Vec<f64>,
     /// log S_i(τ), laid out like `log_duration_rev`.
     log_survival_rev: Vec<f64>,
@@ -40,18 +48,16 @@ impl LatticeTables {
         let m = hsmm.states();
         let d = hsmm.max_duration_frames();
         let reversed = |table: ndarray::ArrayView2<'_, f64>| -> Vec<f64> {
-            (0..m)
-                .flat_map(|i| (0..d).rev().map(move |c| table[[i, c]]))
+            (0..d)
+                .rev()
+                .flat_map(|c| (0..m).map(move |i| table[[i, c]]))
                 .collect()
         };
-        let a = hsmm.log_transition();
         LatticeTables {
             states: m,
             max_duration_frames: d,
             log_initial: hsmm.log_initial().to_vec(),
-            log_into: (0..m)
-                .flat_map(|i| (0..m).map(move |j| a[[j, i]]))
-                .collect(),
+            log_transition: hsmm.log_transition().iter().copied().collect(),
             log_duration_rev: reversed(hsmm.log_duration()),
             log_survival_rev: reversed(hsmm.log_survival()),
         }
@@ -64,9 +70,10 @@ pub(super) struct Lattice {
     max_duration_frames: usize,
     tables: Arc<LatticeTables>,
     /// `ε_s(i) − C_s(i)` for the last D entry points `s` (`s = −1` is the
-    /// start, entered with log π), M rows of 2D: entry point `s` is at
-    /// `p = (s + 1) mod D` and again at `p + D`, so the window of the last D
-    /// entry points is one contiguous slice.
+    /// start, entered with log π), 2D rows of M: entry point `s` is row
+    /// `p = (s + 1) mod D` and again row `p + D`, so the window of the last
+    /// D entry points is one contiguous block. Entry points before the
+    /// stream and, for each state, before its latest −∞ emission are −∞.
     entry_minus_sum: Vec<f64>,
     /// C_t(i): the finite log emissions of state `i` summed since the last
     /// renormalisation.
@@ -81,93 +88,163 @@ pub(super) struct Lattice {
     next_emission_sum: Vec<f64>,
     next_possible_from: Vec<usize>,
     psi: Vec<f64>,
-    open_scores: Vec<f64>,
+    /// `max_τ [ε_{t−τ}(i) − C_{t−τ}(i) + log S_i(τ)]` of the latest frame.
+    still_open: Vec<f64>,
+    /// ε_t(i) of the latest frame.
+    entry: Vec<f64>,
+    /// The first tile of [`TILE_ROWS`] window rows where each state's best
+    /// ending score is reached (−1 if none).
+    best_tile: Vec<f64>,
 }
 
-/// States ahead whose window of entry scores is fetched into the cache
-/// while the current state's is scanned: with hundreds of streams a
-/// stream's windows are cold, and 40 short rows are too short for the
-/// hardware prefetcher to get going on its own.
-const PREFETCH_AHEAD: usize = 2;
+/// States whose maxima are kept in registers at once (in 2-wide SSE2
+/// vectors): their best ending score, its duration and their best open
+/// score, or their best entering score and where from.
+const BLOCK: usize = 4;
 
-/// Asks for every cache line of `row` to be loaded (a hint: no effect on
+/// Window rows scanned for every block of states before the next rows: the
+/// window is read in order, so the hardware prefetcher streams it, while a
+/// block's running maxima stay in registers over a tile's rows.
+const TILE_ROWS: usize = 8;
+
+/// Tiles ahead whose rows are fetched into the cache while the current
+/// tile is scanned.
+const PREFETCH_TILES: usize = 2;
+
+/// Asks for every cache line of `rows` to be loaded (a hint: no effect on
 /// results).
 #[inline(always)]
-fn prefetch(row: &[f64]) {
+fn prefetch(rows: &[f64]) {
     #[cfg(target_arch = "x86_64")]
-    for line in row.chunks(8) {
+    for line in rows.chunks(8) {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
         // SAFETY: SSE is part of x86_64, and a prefetch is a hint that never
         // faults or changes memory.
         unsafe { _mm_prefetch::<_MM_HINT_T0>(line.as_ptr().cast()) };
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = row;
+    let _ = rows;
 }
 
-/// Independent accumulators of the max reductions: enough for the
-/// compiler to fill its vector registers and hide the latency of `max`.
-const LANES: usize = 8;
+/// Per lane, the running max of the values taken and the tag of the first
+/// one reaching it: each value is compared with `>`, so a later tie keeps
+/// the earlier tag. Max is exact in any order, as no NaN reaches here.
+struct MaxFirst<const B: usize> {
+    best: [f64; B],
+    at: [f64; B],
+}
 
-/// `max_k a[k] + b[k]` over independent lanes, which the compiler turns
-/// into packed adds and maxes (no NaN reaches here, so `max` is exact and
-/// the result does not depend on the order). −∞ when empty or all −∞.
-#[inline]
-fn max_plus(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let split = n / LANES * LANES;
-    let mut best = [f64::NEG_INFINITY; LANES];
-    for (x, y) in a[..split]
-        .chunks_exact(LANES)
-        .zip(b[..split].chunks_exact(LANES))
-    {
-        for l in 0..LANES {
-            let v = x[l] + y[l];
-            best[l] = if v > best[l] { v } else { best[l] };
+impl<const B: usize> MaxFirst<B> {
+    #[inline(always)]
+    fn take(&mut self, values: [f64; B], tag: f64) {
+        for ((best, at), &v) in self.best.iter_mut().zip(&mut self.at).zip(&values) {
+            let better = v > *best;
+            *at = if better { tag } else { *at };
+            *best = if better { v } else { *best };
         }
     }
-    let mut m = best
-        .iter()
-        .fold(f64::NEG_INFINITY, |m, &v| if v > m { v } else { m });
-    for k in split..n {
-        let v = a[k] + b[k];
-        m = if v > m { v } else { m };
+}
+
+/// Lanes `i0..i0 + B` of `v`.
+#[inline(always)]
+fn lanes<const B: usize>(v: &[f64], i0: usize) -> [f64; B] {
+    v[i0..i0 + B].try_into().expect("B lanes")
+}
+
+/// Over a tile of window rows, for states `i0..i0 + B`: the max of entry +
+/// log d and, with `OPEN`, of entry + log S (−∞ without).
+#[inline(always)]
+fn tile_max<const B: usize, const OPEN: bool>(
+    rows: &[f64],
+    durations: &[f64],
+    survival: &[f64],
+    m: usize,
+    i0: usize,
+) -> ([f64; B], [f64; B]) {
+    let mut ending = [f64::NEG_INFINITY; B];
+    let mut still = [f64::NEG_INFINITY; B];
+    for ((g, dur), surv) in rows
+        .chunks_exact(m)
+        .zip(durations.chunks_exact(m))
+        .zip(survival.chunks_exact(m))
+    {
+        let g: [f64; B] = lanes(g, i0);
+        let dur: [f64; B] = lanes(dur, i0);
+        for l in 0..B {
+            let v = g[l] + dur[l];
+            ending[l] = if v > ending[l] { v } else { ending[l] };
+        }
+        if OPEN {
+            let surv: [f64; B] = lanes(surv, i0);
+            for l in 0..B {
+                let v = g[l] + surv[l];
+                still[l] = if v > still[l] { v } else { still[l] };
+            }
+        }
     }
-    m
+    (ending, still)
 }
 
-/// The first `k` with `a[k] + b[k] == best` (0 if none): the same sums as
-/// [`max_plus`], so its maximum is found exactly. Chunks of [`LANES`] are
-/// tested whole (a branch-free test the compiler vectorises) and only the
-/// chunk holding the hit is scanned element by element.
-#[inline]
-fn first_reaching(a: &[f64], b: &[f64], best: f64) -> usize {
-    let n = a.len().min(b.len());
-    let split = n / LANES * LANES;
-    let chunk = a[..split]
-        .chunks_exact(LANES)
-        .zip(b[..split].chunks_exact(LANES))
-        .position(|(x, y)| (0..LANES).fold(false, |hit, l| hit | (x[l] + y[l] == best)));
-    let from = chunk.map_or(split, |c| c * LANES);
-    a[from..n]
-        .iter()
-        .zip(&b[from..n])
-        .position(|(x, y)| x + y == best)
-        .map_or(0, |k| from + k)
+/// Folds tile `k`'s maxima of states `i0..i0 + B` into the window's:
+/// `best` and the first tile reaching it, `best_tile`; `still`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn scan_block<const B: usize, const OPEN: bool>(
+    rows: &[f64],
+    durations: &[f64],
+    survival: &[f64],
+    m: usize,
+    i0: usize,
+    k: usize,
+    best: &mut [f64],
+    best_tile: &mut [f64],
+    still: &mut [f64],
+) {
+    let (ending, still_open) = tile_max::<B, OPEN>(rows, durations, survival, m, i0);
+    let mut window = MaxFirst::<B> {
+        best: lanes(best, i0),
+        at: lanes(best_tile, i0),
+    };
+    window.take(ending, k as f64);
+    best[i0..i0 + B].copy_from_slice(&window.best);
+    best_tile[i0..i0 + B].copy_from_slice(&window.at);
+    if OPEN {
+        let mut s: [f64; B] = lanes(still, i0);
+        for l in 0..B {
+            s[l] = if still_open[l] > s[l] {
+                still_open[l]
+            } else {
+                s[l]
+            };
+        }
+        still[i0..i0 + B].copy_from_slice(&s);
+    }
 }
 
-/// `max_k a[k] + b[k]` and the first `k` reaching it (−∞ and 0 when empty
-/// or all −∞): a vectorised max, then a scan for its first position.
-#[inline]
-fn max_plus_first(a: &[f64], b: &[f64]) -> (f64, usize) {
-    let best = max_plus(a, b);
-    (best, first_reaching(a, b, best))
-}
-
-/// [`max_plus_first`] of `(a, b)` and the max of `a + c`.
-#[inline]
-fn max_plus_first_and_max(a: &[f64], b: &[f64], c: &[f64]) -> ((f64, usize), f64) {
-    (max_plus_first(a, b), max_plus(a, c))
+/// For states `i0..i0 + B`: `ε(i) = max_j ψ(j) + log a_ji` (into
+/// `entry`) and the first `j` reaching it, 0 if none is finite (into
+/// `from`).
+#[inline(always)]
+fn enter_block<const B: usize>(
+    psi: &[f64],
+    log_transition: &[f64],
+    i0: usize,
+    entry: &mut [f64],
+    from: &mut [u32],
+) {
+    let m = psi.len();
+    let mut best = MaxFirst::<B> {
+        best: [f64::NEG_INFINITY; B],
+        at: [0.0; B],
+    };
+    for (j, (&p, a)) in psi.iter().zip(log_transition.chunks_exact(m)).enumerate() {
+        let a: [f64; B] = lanes(a, i0);
+        best.take(std::array::from_fn(|l| p + a[l]), j as f64);
+    }
+    entry[i0..i0 + B].copy_from_slice(&best.best);
+    for (f, &v) in from[i0..i0 + B].iter_mut().zip(&best.at) {
+        *f = v as u32;
+    }
 }
 
 impl Lattice {
@@ -177,7 +254,7 @@ impl Lattice {
             states: m,
             max_duration_frames: d,
             tables,
-            entry_minus_sum: vec![f64::NEG_INFINITY; m * 2 * d],
+            entry_minus_sum: vec![f64::NEG_INFINITY; 2 * d * m],
             emission_sum: vec![0.0; m],
             possible_from: vec![0; m],
             frames: 0,
@@ -186,7 +263,9 @@ impl Lattice {
             next_emission_sum: vec![0.0; m],
             next_possible_from: vec![0; m],
             psi: vec![0.0; m],
-            open_scores: vec![0.0; m],
+            still_open: vec![0.0; m],
+            entry: vec![0.0; m],
+            best_tile: vec![0.0; m],
         };
         lattice.reset();
         lattice
@@ -194,12 +273,11 @@ impl Lattice {
 
     /// Back to before the first frame.
     pub fn reset(&mut self) {
-        let d = self.max_duration_frames;
+        let (m, d) = (self.states, self.max_duration_frames);
         self.entry_minus_sum.fill(f64::NEG_INFINITY);
-        for (i, &log_pi) in self.tables.log_initial.iter().enumerate() {
-            // Entry point s = −1, at slot 0 and its copy D; C_{−1} = 0.
-            self.entry_minus_sum[i * 2 * d] = log_pi;
-            self.entry_minus_sum[i * 2 * d + d] = log_pi;
+        // Entry point s = −1, at row 0 and its copy D; C_{−1} = 0.
+        for row in [0, d] {
+            self.entry_minus_sum[row * m..(row + 1) * m].copy_from_slice(&self.tables.log_initial);
         }
         self.emission_sum.fill(0.0);
         self.possible_from.fill(0);
@@ -225,6 +303,62 @@ impl Lattice {
     /// `open = true`; `None` before that.
     pub fn open(&self) -> Option<OpenBest> {
         self.open
+    }
+
+    /// The window maxima of states `0..M` into `psi`, `duration_back` and
+    /// (with `OPEN`) `still_open`, [`BLOCK`] states at a time.
+    fn scan<const OPEN: bool>(
+        &mut self,
+        window: std::ops::Range<usize>,
+        duration_back: &mut [u32],
+    ) {
+        let (m, t, d) = (self.states, self.frames, self.max_duration_frames);
+        self.psi.fill(f64::NEG_INFINITY);
+        self.still_open.fill(f64::NEG_INFINITY);
+        // No tile yet: a state none of whose sums is finite keeps it.
+        self.best_tile.fill(-1.0);
+        let tile = TILE_ROWS * m;
+        let full = m / BLOCK * BLOCK;
+        let window = &self.entry_minus_sum[window];
+        let durations = &self.tables.log_duration_rev;
+        prefetch(&window[..window.len().min(PREFETCH_TILES * tile)]);
+        for (k, ((rows, durations), survival)) in window
+            .chunks(tile)
+            .zip(durations.chunks(tile))
+            .zip(self.tables.log_survival_rev.chunks(tile))
+            .enumerate()
+        {
+            if let Some(ahead) = window.chunks(tile).nth(k + PREFETCH_TILES) {
+                prefetch(ahead);
+            }
+            let (best, best_tile, still) =
+                (&mut self.psi, &mut self.best_tile, &mut self.still_open);
+            for i0 in (0..full).step_by(BLOCK) {
+                scan_block::<BLOCK, OPEN>(
+                    rows, durations, survival, m, i0, k, best, best_tile, still,
+                );
+            }
+            for i in full..m {
+                scan_block::<1, OPEN>(rows, durations, survival, m, i, k, best, best_tile, still);
+            }
+        }
+        // The longest duration reaching the best: the first row reaching it
+        // in the first tile that does (the window is still in the cache).
+        for (i, back) in duration_back.iter_mut().enumerate() {
+            let tile_k = self.best_tile[i];
+            *back = if tile_k < 0.0 {
+                (t + 1 - self.next_possible_from[i]).min(d) as u32
+            } else {
+                let first_row = tile_k as usize * TILE_ROWS;
+                let rows = first_row * m..((first_row + TILE_ROWS).min(d)) * m;
+                let r = window[rows.clone()]
+                    .chunks_exact(m)
+                    .zip(durations[rows].chunks_exact(m))
+                    .position(|(g, dur)| g[i] + dur[i] == self.psi[i])
+                    .expect("a tile's maximum is one of its sums");
+                (d - first_row - r) as u32
+            };
+        }
     }
 
     /// Takes frame `t = self.frames()`. Writes, for each state `i`, the
@@ -260,56 +394,61 @@ impl Lattice {
                 value,
             });
         }
-        // Window of entry points s = t − D .. t − 1 (τ = D .. 1).
-        let base = (t + 1) % d;
-        let window_of = |i: usize| i * 2 * d + base..i * 2 * d + base + d;
-        for i in 0..PREFETCH_AHEAD.min(m) {
-            prefetch(&self.entry_minus_sum[window_of(i)]);
-        }
         for (i, &e) in log_emissions.iter().enumerate() {
-            if i + PREFETCH_AHEAD < m {
-                prefetch(&self.entry_minus_sum[window_of(i + PREFETCH_AHEAD)]);
-            }
-            let (sum, from) = if e == f64::NEG_INFINITY {
+            (self.next_emission_sum[i], self.next_possible_from[i]) = if e == f64::NEG_INFINITY {
                 (self.emission_sum[i], t + 1)
             } else {
                 (self.emission_sum[i] + e, self.possible_from[i])
             };
-            self.next_emission_sum[i] = sum;
-            self.next_possible_from[i] = from;
-            // Durations up to `longest` start after the start of the stream
-            // and after the state's latest impossible frame.
-            let longest = (t + 1 - from).min(d);
-            let first = d - longest;
-            let window = &self.entry_minus_sum[i * 2 * d + base + first..i * 2 * d + base + d];
-            let durations = &self.tables.log_duration_rev[i * d + first..(i + 1) * d];
-            let (best, k) = if open {
-                let survival = &self.tables.log_survival_rev[i * d + first..(i + 1) * d];
-                let (ending, still_open) = max_plus_first_and_max(window, durations, survival);
-                self.open_scores[i] = sum + still_open;
-                ending
+        }
+        // Window of entry points s = t − D .. t − 1 (τ = D .. 1), rows
+        // `base..base + D`.
+        let base = (t + 1) % d;
+        let window = base * m..(base + d) * m;
+        if open {
+            self.scan::<true>(window.clone(), duration_back);
+        } else {
+            self.scan::<false>(window.clone(), duration_back);
+        }
+        for (i, &e) in log_emissions.iter().enumerate() {
+            if e == f64::NEG_INFINITY {
+                // No segment of `i` can end at `t`: its entries before `t`
+                // are still in the ring, set to −∞ when the frame is taken.
+                self.psi[i] = f64::NEG_INFINITY;
+                self.still_open[i] = f64::NEG_INFINITY;
+                duration_back[i] = 0;
             } else {
-                max_plus_first(window, durations)
-            };
-            self.psi[i] = sum + best;
-            duration_back[i] = (longest - k) as u32;
+                self.psi[i] += self.next_emission_sum[i];
+            }
         }
         let open_best = if open {
-            let (class, score) = self.open_scores.iter().enumerate().fold(
-                (0, f64::NEG_INFINITY),
-                |(bi, bv), (i, &v)| if v > bv { (i, v) } else { (bi, bv) },
-            );
+            let (class, score) = self
+                .still_open
+                .iter()
+                .zip(&self.next_emission_sum)
+                .enumerate()
+                .fold((0, f64::NEG_INFINITY), |(bi, bv), (i, (&s, &c))| {
+                    let v = c + s;
+                    if v > bv {
+                        (i, v)
+                    } else {
+                        (bi, bv)
+                    }
+                });
             if score == f64::NEG_INFINITY {
                 return Err(DecodeError::ImpossibleFrame { frame: t });
             }
-            let longest = (t + 1 - self.next_possible_from[class]).min(d);
-            let first = d - longest;
-            let window =
-                &self.entry_minus_sum[class * 2 * d + base + first..class * 2 * d + base + d];
-            let survival = &self.tables.log_survival_rev[class * d + first..(class + 1) * d];
+            // The first row reaching the class's open maximum: finite, so
+            // not one of the −∞ entries.
+            let still = self.still_open[class];
+            let k = self.entry_minus_sum[window]
+                .chunks_exact(m)
+                .zip(self.tables.log_survival_rev.chunks_exact(m))
+                .position(|(g, s)| g[class] + s[class] == still)
+                .expect("the open maximum is one of the window's sums");
             Some(OpenBest {
                 class,
-                elapsed_frames: longest - max_plus_first(window, survival).1,
+                elapsed_frames: d - k,
                 log_score: self.log_offset + score,
             })
         } else {
@@ -320,19 +459,34 @@ impl Lattice {
         std::mem::swap(&mut self.emission_sum, &mut self.next_emission_sum);
         std::mem::swap(&mut self.possible_from, &mut self.next_possible_from);
         self.open = open_best;
-        // ε_t(i) overwrites entry point t − D, which no later frame needs.
-        for (i, (into, from_slot)) in self
-            .tables
-            .log_into
-            .chunks_exact(m)
-            .zip(entry_from.iter_mut())
+        for (i, _) in log_emissions
+            .iter()
             .enumerate()
+            .filter(|(_, &e)| e == f64::NEG_INFINITY)
         {
-            let (entry, from) = max_plus_first(&self.psi, into);
-            *from_slot = from as u32;
-            let g = entry - self.emission_sum[i];
-            self.entry_minus_sum[i * 2 * d + base] = g;
-            self.entry_minus_sum[i * 2 * d + base + d] = g;
+            for row in self.entry_minus_sum.chunks_exact_mut(m) {
+                row[i] = f64::NEG_INFINITY;
+            }
+        }
+        // ε_t(i) overwrites entry point t − D, which no later frame needs.
+        let full = m / BLOCK * BLOCK;
+        let entry = &mut self.entry;
+        for i0 in (0..full).step_by(BLOCK) {
+            enter_block::<BLOCK>(
+                &self.psi,
+                &self.tables.log_transition,
+                i0,
+                entry,
+                entry_from,
+            );
+        }
+        for i in full..m {
+            enter_block::<1>(&self.psi, &self.tables.log_transition, i, entry, entry_from);
+        }
+        for (i, (&entry, &sum)) in entry.iter().zip(&self.emission_sum).enumerate() {
+            let g = entry - sum;
+            self.entry_minus_sum[base * m + i] = g;
+            self.entry_minus_sum[(base + d) * m + i] = g;
         }
         self.frames = t + 1;
         if self.frames % d == 0 {
@@ -344,16 +498,15 @@ impl Lattice {
     /// Moves the best ψ of the latest frame into the offset and restarts the
     /// emission sums at zero, leaving every path's score unchanged.
     fn renormalise(&mut self) {
-        let d = self.max_duration_frames;
+        let m = self.states;
         let level = self.psi.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let level = if level.is_finite() { level } else { 0.0 };
-        for (i, sum) in self.emission_sum.iter_mut().enumerate() {
-            let shift = *sum - level;
-            for g in &mut self.entry_minus_sum[i * 2 * d..(i + 1) * 2 * d] {
-                *g += shift;
+        for row in self.entry_minus_sum.chunks_exact_mut(m) {
+            for (g, &sum) in row.iter_mut().zip(&self.emission_sum) {
+                *g += sum - level;
             }
-            *sum = 0.0;
         }
+        self.emission_sum.fill(0.0);
         self.log_offset += level;
     }
 }
@@ -392,46 +545,6 @@ mod tests {
     use ndarray::{Array1, Array2, ArrayView2};
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
-
-    #[test]
-    fn max_plus_reductions_match_a_plain_loop() {
-        let mut x = 0.37f64;
-        let mut next = || {
-            x = (x * 3.9 * (1.0 - x)).clamp(1e-9, 1.0 - 1e-9);
-            x
-        };
-        for n in 0..40 {
-            let a: Vec<f64> = (0..n)
-                .map(|_| {
-                    if next() < 0.2 {
-                        f64::NEG_INFINITY
-                    } else {
-                        next()
-                    }
-                })
-                .collect();
-            // Repeated values, so that ties occur.
-            let b: Vec<f64> = (0..n).map(|_| -(next() * 4.0).round()).collect();
-            let c: Vec<f64> = (0..n).map(|_| -next()).collect();
-            let plain = |b: &[f64]| {
-                a.iter()
-                    .zip(b)
-                    .map(|(x, y)| x + y)
-                    .fold(f64::NEG_INFINITY, f64::max)
-            };
-            let (best, k) = max_plus_first(&a, &b);
-            assert_eq!(best, plain(&b), "n = {n}");
-            if best > f64::NEG_INFINITY {
-                assert_eq!(a[k] + b[k], best);
-                assert!((0..k).all(|j| a[j] + b[j] < best), "n = {n}: not the first");
-            } else {
-                assert_eq!(k, 0);
-            }
-            let (fused, other) = max_plus_first_and_max(&a, &b, &c);
-            assert_eq!(fused, (best, k));
-            assert_eq!(other, plain(&c));
-        }
-    }
 
     /// Eq. (2) as plain loops over states and durations, in the lattice's
     /// formulation (`ψ_t(i) = C_t(i) + max_τ [g_{t−τ}(i) + log d_i(τ)]` with
@@ -606,10 +719,11 @@ mod tests {
             (9, 16),
             (13, 5),
             (40, 11),
+            (40, 200),
         ]
         .iter()
         .cycle()
-        .take(45)
+        .take(50)
         .enumerate()
         {
             let uniform = case % 3 == 0;
