@@ -5,12 +5,15 @@
 //! so the offline decoder keeps all of them and the streaming one a window.
 //!
 //! The ring is entry-point-major, one row of M states per entry point, so
-//! the D × M window a frame reads is one contiguous block that the hardware
-//! prefetcher streams in (with hundreds of streams a stream's lattice is
-//! cold), and the max over durations runs across states, a few at a time in
-//! registers. A state's durations are cut at its latest −∞ emission by
-//! setting its older entries to −∞ rather than by shortening its window:
-//! −∞ entries never reach a maximum, so the result is the same.
+//! the D × M window a frame reads is one contiguous block, read in order a
+//! tile of rows at a time with the next tiles prefetched (with hundreds of
+//! streams a stream's lattice is cold), and the max over durations runs
+//! across states, a few at a time in registers; the first duration reaching
+//! a state's max is then looked for in the one tile that holds it. A state's
+//! durations are cut at its latest −∞ emission by setting its older entries
+//! to −∞ rather than by shortening its window: −∞ entries never reach a
+//! maximum, so the result is the same. The same sums as a plain loop, so
+//! the same results bit for bit (tested against one).
 
 use std::sync::Arc;
 
@@ -98,17 +101,19 @@ pub(super) struct Lattice {
 }
 
 /// States whose maxima are kept in registers at once (in 2-wide SSE2
-/// vectors): their best ending score, its duration and their best open
-/// score, or their best entering score and where from.
+/// vectors): their best ending and open scores over a tile, or their best
+/// entering score and where from. 8 was no faster.
 const BLOCK: usize = 4;
 
 /// Window rows scanned for every block of states before the next rows: the
-/// window is read in order, so the hardware prefetcher streams it, while a
-/// block's running maxima stay in registers over a tile's rows.
+/// window is read in order, while a block's maxima stay in registers over a
+/// tile's rows.
 const TILE_ROWS: usize = 8;
 
 /// Tiles ahead whose rows are fetched into the cache while the current
-/// tile is scanned.
+/// tile is scanned: at 500 interleaved sessions the pipeline took 37–38 µs
+/// per frame with it, 41–43 µs without (the hardware prefetcher alone),
+/// though a single warm stream is 1 µs slower with it.
 const PREFETCH_TILES: usize = 2;
 
 /// Asks for every cache line of `rows` to be loaded (a hint: no effect on
