@@ -39,7 +39,7 @@ pub mod streaming;
 pub use frame::{BonePose, Frame};
 pub use offline::{animate_offline, OfflineAnimation};
 pub use pool::UnitPool;
-pub use select::{select_units, LabelTarget};
+pub use select::{fill_transition_bounds, select_units, LabelTarget};
 pub use smooth::{BlendWindow, MAX_JOINT_SPEED_DEG_PER_S};
 pub use streaming::{predicted_remaining_frames, AnimatorInput, StreamingAnimator};
 

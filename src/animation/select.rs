@@ -143,6 +143,19 @@ fn transition_bounds(pool: &UnitPool, prev_class: usize, next_class: usize) -> B
     Bounds { min, max }
 }
 
+/// Computes every class pair's transition bounds now instead of at the
+/// first unit boundary that needs them: a server does this once at start,
+/// so its first sessions do not pay for it (at M = 40 and 64 candidates a
+/// class, 1 600 pairs of up to 4 096 geodesic distances, CPU that would
+/// otherwise land on the first sessions' frames).
+pub fn fill_transition_bounds(pool: &UnitPool) {
+    for prev in 0..pool.classes() {
+        for next in 0..pool.classes() {
+            transition_bounds(pool, prev, next);
+        }
+    }
+}
+
 /// Eq. (17) over the whole label sequence: the exact minimum of `Σ_l R`.
 /// An empty sequence selects nothing at cost 0.
 pub fn select_units(pool: &UnitPool, labels: &[LabelTarget]) -> Selection {

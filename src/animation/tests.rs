@@ -152,6 +152,31 @@ fn dp_equals_brute_force_on_tiny_pools() {
 }
 
 #[test]
+fn bounds_filled_up_front_select_what_lazy_bounds_select() {
+    let mut rng = Rng(11);
+    let segments: Vec<PoolSegment> = (0..12)
+        .map(|i| {
+            let frames = 2 + rng.below(20);
+            random_segment(&mut rng, i % 4, frames)
+        })
+        .collect();
+    let (lazy, filled) = (pool_of(&segments), pool_of(&segments));
+    super::fill_transition_bounds(&filled);
+    for _ in 0..20 {
+        let labels: Vec<LabelTarget> = (0..2 + rng.below(5))
+            .map(|_| LabelTarget {
+                class: rng.below(4),
+                duration_frames: 1 + rng.below(40),
+                affect: [(); 3].map(|_| rng.uniform() * 2.0 - 1.0),
+            })
+            .collect();
+        let (a, b) = (select_units(&lazy, &labels), select_units(&filled, &labels));
+        assert_eq!(a.units, b.units);
+        assert_eq!(a.total_cost.to_bits(), b.total_cost.to_bits());
+    }
+}
+
+#[test]
 fn streaming_step_is_the_dp_step_with_the_previous_unit_fixed() {
     let mut rng = Rng(7);
     let segments: Vec<PoolSegment> = (0..8)

@@ -349,9 +349,17 @@ impl Sessions {
         metrics: Arc<Metrics>,
     ) -> Result<Self, super::ServerError> {
         let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
+        let shared = SharedModel::new(&model)?;
+        // Every class pair's unit-selection bounds (131 ms of CPU at M = 40),
+        // off the start-up path and off the first sessions' frames; a
+        // session that needs one meanwhile waits for it.
+        let pool = shared.pool().clone();
+        std::thread::Builder::new()
+            .name("gestus-warm".into())
+            .spawn(move || crate::animation::fill_transition_bounds(&pool))?;
         Ok(Sessions {
             workers: Workers::new(threads, metrics.clone())?,
-            shared: SharedModel::new(&model)?,
+            shared,
             model,
             params,
             metrics,
