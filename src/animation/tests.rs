@@ -84,6 +84,25 @@ fn random_segment(rng: &mut Rng, class: usize, frames: usize) -> PoolSegment {
     moving_segment(class, frames, &start, axis, rng.uniform() * 0.1, affect)
 }
 
+/// `n` random segments of 2–21 frames, cycling through `classes` classes.
+fn random_segments(rng: &mut Rng, n: usize, classes: usize) -> Vec<PoolSegment> {
+    (0..n)
+        .map(|i| {
+            let frames = 2 + rng.below(20);
+            random_segment(rng, i % classes, frames)
+        })
+        .collect()
+}
+
+/// A random label of one of `classes` classes, 1–40 frames.
+fn random_label(rng: &mut Rng, classes: usize) -> LabelTarget {
+    LabelTarget {
+        class: rng.below(classes),
+        duration_frames: 1 + rng.below(40),
+        affect: [(); 3].map(|_| rng.uniform() * 2.0 - 1.0),
+    }
+}
+
 fn pool_of(segments: &[PoolSegment]) -> UnitPool {
     UnitPool::new(segments, &skeleton(), DEFAULT_MAX_CANDIDATES_PER_CLASS).unwrap()
 }
@@ -116,11 +135,7 @@ fn dp_equals_brute_force_on_tiny_pools() {
         }
         let pool = pool_of(&segments);
         let labels: Vec<LabelTarget> = (0..2 + rng.below(3))
-            .map(|_| LabelTarget {
-                class: rng.below(classes),
-                duration_frames: 1 + rng.below(40),
-                affect: [(); 3].map(|_| rng.uniform() * 2.0 - 1.0),
-            })
+            .map(|_| random_label(&mut rng, classes))
             .collect();
         let dp = select_units(&pool, &labels);
         // Every assignment, as a mixed-radix counter over candidate sets.
@@ -154,21 +169,12 @@ fn dp_equals_brute_force_on_tiny_pools() {
 #[test]
 fn bounds_filled_up_front_select_what_lazy_bounds_select() {
     let mut rng = Rng(11);
-    let segments: Vec<PoolSegment> = (0..12)
-        .map(|i| {
-            let frames = 2 + rng.below(20);
-            random_segment(&mut rng, i % 4, frames)
-        })
-        .collect();
+    let segments = random_segments(&mut rng, 12, 4);
     let (lazy, filled) = (pool_of(&segments), pool_of(&segments));
     super::fill_transition_bounds(&filled);
     for _ in 0..20 {
         let labels: Vec<LabelTarget> = (0..2 + rng.below(5))
-            .map(|_| LabelTarget {
-                class: rng.below(4),
-                duration_frames: 1 + rng.below(40),
-                affect: [(); 3].map(|_| rng.uniform() * 2.0 - 1.0),
-            })
+            .map(|_| random_label(&mut rng, 4))
             .collect();
         let (a, b) = (select_units(&lazy, &labels), select_units(&filled, &labels));
         assert_eq!(a.units, b.units);
@@ -179,12 +185,7 @@ fn bounds_filled_up_front_select_what_lazy_bounds_select() {
 #[test]
 fn streaming_step_is_the_dp_step_with_the_previous_unit_fixed() {
     let mut rng = Rng(7);
-    let segments: Vec<PoolSegment> = (0..8)
-        .map(|i| {
-            let frames = 2 + rng.below(20);
-            random_segment(&mut rng, i % 2, frames)
-        })
-        .collect();
+    let segments = random_segments(&mut rng, 8, 2);
     let pool = pool_of(&segments);
     let first = LabelTarget {
         class: 0,
