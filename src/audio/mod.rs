@@ -156,14 +156,7 @@ impl AudioInput {
                 value: interleaved[i],
             });
         }
-        self.samples_seen += interleaved.len() as u64;
-        if self.channels == 1 {
-            return self.push_mono_run(interleaved, |s| s, emit);
-        }
-        for &s in interleaved {
-            self.push_sample(s, emit)?;
-        }
-        Ok(())
+        self.push_interleaved(interleaved, |s| s, emit)
     }
 
     /// Feeds interleaved signed 16-bit samples.
@@ -172,8 +165,18 @@ impl AudioInput {
         interleaved: &[i16],
         emit: &mut impl FnMut(&[f32]),
     ) -> Result<(), AudioError> {
+        self.push_interleaved(interleaved, |s| f32::from(s) / 32768.0, emit)
+    }
+
+    /// Interleaved samples of any type, each made `f32` by `to_f32`: mono a
+    /// run at a time, more channels a frame at a time through their mean.
+    fn push_interleaved<T: Copy>(
+        &mut self,
+        interleaved: &[T],
+        to_f32: impl Fn(T) -> f32,
+        emit: &mut impl FnMut(&[f32]),
+    ) -> Result<(), AudioError> {
         self.samples_seen += interleaved.len() as u64;
-        let to_f32 = |s: i16| f32::from(s) / 32768.0;
         if self.channels == 1 {
             return self.push_mono_run(interleaved, to_f32, emit);
         }
@@ -183,9 +186,9 @@ impl AudioInput {
         Ok(())
     }
 
-    /// Mono input a run at a time: what [`AudioInput::push_mono`] does per
-    /// sample, with one copy per resampler chunk instead of a call per
-    /// sample (the per-sample path was a few per cent of a server's CPU).
+    /// Mono samples into the resampler chunk, one copy per chunk rather than
+    /// a call per sample (the per-sample path was a few per cent of a
+    /// server's CPU); each full chunk is run.
     fn push_mono_run<T: Copy>(
         &mut self,
         samples: &[T],
@@ -214,17 +217,7 @@ impl AudioInput {
         if self.partial_frame.len() == self.channels {
             let mono = self.partial_frame.iter().sum::<f32>() / self.channels as f32;
             self.partial_frame.clear();
-            self.push_mono(mono, emit)?;
-        }
-        Ok(())
-    }
-
-    fn push_mono(&mut self, s: f32, emit: &mut impl FnMut(&[f32])) -> Result<(), AudioError> {
-        self.chunk[self.chunk_fill] = s;
-        self.chunk_fill += 1;
-        self.mono_in += 1;
-        if self.chunk_fill == self.chunk.len() {
-            self.run_chunk(self.expected_output(), emit)?;
+            self.push_mono_run(&[mono], |s| s, emit)?;
         }
         Ok(())
     }
