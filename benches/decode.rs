@@ -3,14 +3,22 @@
 //! second) and the offline Viterbi decoder per frame of a 60 s sequence.
 //! Prints criterion's report and then the per-frame figures, among them the
 //! fixed-lag decoder's when 500 streams take turns (as a server's sessions
-//! do: each stream's lattice is then cold), by CPU time of the thread. Run
-//! with `cargo bench --bench decode`.
+//! do: each stream's lattice is then cold), by CPU time of the thread; and
+//! the same for the default model's decoder on `p` emissions of synthetic
+//! speech, whose peaked duration pmfs let the decoder skip most of its
+//! lattice (random pmfs let it skip little). Run with
+//! `cargo bench --bench decode`.
 
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, Criterion, Throughput};
+use gestus::clock::FPS;
+use gestus::corpus::speech::{synthesise, Voice};
 use gestus::hsmm::decode::{viterbi, DecoderTables, FixedLagDecoder};
 use gestus::hsmm::{Hsmm, D_MAX_FRAMES};
+use gestus::model::Model;
+use gestus::prosody::normalise::Normaliser;
+use gestus::prosody::ProsodyExtractor;
 use ndarray::Array2;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -81,6 +89,51 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
+/// The default model's HSMM and its `p` log emissions of 60 s of
+/// synthetic speech.
+fn default_model_setup() -> (Hsmm, Array2<f64>) {
+    let model = Model::default_model().unwrap();
+    let params = model.prosody_params().unwrap();
+    let emissions = model.emission_model("p".parse().unwrap()).unwrap();
+    let speech = synthesise(60.0, &Voice::default(), &[], 1).samples;
+    let mut extractor = ProsodyExtractor::new(params.clone());
+    let mut normaliser = Normaliser::new(&params, FPS as f32);
+    let m = emissions.classes();
+    let mut rows = Vec::new();
+    let mut push = |f: &gestus::prosody::ProsodyFrame| {
+        let z = normaliser.features(f.intensity_db, f.f0_hz, f.confidence);
+        let mut out = vec![0.0; m];
+        emissions.log_likelihoods(&z, &Default::default(), &mut out);
+        rows.extend(out);
+    };
+    extractor.process(&speech, &mut push);
+    extractor.finish(&mut push);
+    let e = Array2::from_shape_vec((rows.len() / m, m), rows).unwrap();
+    (model.hsmm().unwrap(), e)
+}
+
+/// CPU time per push of `STREAMS` fixed-lag decoders taking turns on `e`'s
+/// rows, each at its own offset.
+fn taking_turns(hsmm: &Hsmm, e: &Array2<f64>) -> f64 {
+    let tables = DecoderTables::new(hsmm);
+    let mut decoders: Vec<FixedLagDecoder> = (0..STREAMS)
+        .map(|_| FixedLagDecoder::with_tables(tables.clone(), LAG_FRAMES))
+        .collect();
+    let mut rounds = |n: usize| {
+        for r in 0..n {
+            for (i, dec) in decoders.iter_mut().enumerate() {
+                let row = e.row((r + i * 37) % e.nrows());
+                dec.push(row.to_slice().unwrap()).unwrap();
+            }
+        }
+    };
+    // Past the first renormalisation, the lattices all written.
+    rounds(2 * hsmm.max_duration_frames());
+    let start = thread_cpu_s();
+    rounds(400);
+    (thread_cpu_s() - start) / (400 * STREAMS) as f64
+}
+
 /// The per-frame figures, measured directly.
 fn summary() {
     let (hsmm, e) = setup();
@@ -100,26 +153,23 @@ fn summary() {
         per_frame * 1e6,
         0.025 / per_frame
     );
-    let tables = DecoderTables::new(&hsmm);
-    let mut decoders: Vec<FixedLagDecoder> = (0..STREAMS)
-        .map(|_| FixedLagDecoder::with_tables(tables.clone(), LAG_FRAMES))
-        .collect();
-    let mut rounds = |n: usize| {
-        for r in 0..n {
-            for (i, dec) in decoders.iter_mut().enumerate() {
-                let row = e.row((r + i * 37) % FRAMES);
-                committed += usize::from(dec.push(row.to_slice().unwrap()).unwrap().is_some());
-            }
-        }
-    };
-    // Past the first renormalisation, the lattices all written.
-    rounds(2 * D_MAX_FRAMES);
-    let start = thread_cpu_s();
-    rounds(400);
-    let per_frame = (thread_cpu_s() - start) / (400 * STREAMS) as f64;
     println!(
         "decode fixed-lag, {STREAMS} streams taking turns: {:.2} µs per frame (CPU time)",
-        per_frame * 1e6
+        taking_turns(&hsmm, &e) * 1e6
+    );
+    let (default_hsmm, default_e) = default_model_setup();
+    let mut dec = FixedLagDecoder::new(&default_hsmm, LAG_FRAMES);
+    let start = thread_cpu_s();
+    for row in default_e.rows() {
+        dec.push(row.to_slice().unwrap()).unwrap();
+    }
+    let one = (thread_cpu_s() - start) / default_e.nrows() as f64;
+    println!(
+        "decode fixed-lag, default model (M = {}, D = {}, L = {LAG_FRAMES}, `p` emissions of synthetic speech): one stream {:.2} µs per frame, {STREAMS} streams taking turns {:.2} µs (CPU time)",
+        default_hsmm.states(),
+        default_hsmm.max_duration_frames(),
+        one * 1e6,
+        taking_turns(&default_hsmm, &default_e) * 1e6
     );
     let start = Instant::now();
     let path = viterbi(&hsmm, e.view()).unwrap();
