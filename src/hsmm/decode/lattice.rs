@@ -1,24 +1,40 @@
 //! The recursion of eq. (2) that both decoders run, one frame at a time, in
-//! O(M² + M·D) per frame and O(M·D) memory: ring buffers of the last D
-//! entering scores and the running emission sums (see the parent module for
-//! the formulation). Backpointers are written into buffers the caller owns,
+//! O(M² + M·D) per frame and O(M·D) memory: a ring of the last D entering
+//! scores and the running emission sums (see the parent module for the
+//! formulation). Backpointers are written into buffers the caller owns,
 //! so the offline decoder keeps all of them and the streaming one a window.
 //!
-//! The ring is entry-point-major, one row of M states per entry point, so
-//! the D × M window a frame reads is one contiguous block, read in order a
-//! tile of rows at a time with the next tiles prefetched (with hundreds of
-//! streams a stream's lattice is cold), and the max over durations runs
-//! across states, a few at a time in registers; the first duration reaching
-//! a state's max is then looked for in the one tile that holds it. A state's
-//! durations are cut at its latest −∞ emission by setting its older entries
-//! to −∞ rather than by shortening its window: −∞ entries never reach a
-//! maximum, so the result is the same. The same sums as a plain loop, so
-//! the same results bit for bit (tested against one).
+//! **Reading only what can matter.** With hundreds of streams a stream's
+//! ring is cold, and reading all of it (D × M scores, 64 KB at the paper's
+//! size) every frame was most of the decoder's time. So the ring is kept
+//! in *slot tiles*: [`TILE_SLOTS`] consecutive entry points of one state in
+//! one cache line, with each tile's maximum per state kept beside it. A
+//! tile is read only if its maximum plus the largest log d (or log S) over
+//! the durations it covers reaches both a floor (a sum some entry point is
+//! known to give: the newest one and the latest best one) and the state's
+//! running maximum; otherwise no sum in it can be the maximum or tie it
+//! (rounding is monotonic, so no sum exceeds its bound). The one tile the
+//! window starts in (split between the oldest and the newest entry
+//! points) is always read. Trained duration pmfs are peaked, so most
+//! tiles are skipped: on the default model (`synth` on the shipped speech
+//! file) 4–5 % of the other tiles' lines are read. The lines that pass the
+//! floors are fetched in one burst before any is read.
+//!
+//! A state's durations are cut at its latest −∞ emission by setting its
+//! older entries to −∞ rather than by shortening its window: −∞ entries
+//! never reach a maximum, so the result is the same. The same sums as a
+//! plain loop, so the same results bit for bit (tested against one).
 
 use std::sync::Arc;
 
 use super::DecodeError;
 use crate::hsmm::Hsmm;
+
+/// Entry points per slot tile: one cache line of f64.
+const TILE_SLOTS: usize = 8;
+
+/// No entry point in [`Lattice::last_best_entry`].
+const NO_ENTRY: usize = usize::MAX;
 
 /// The best path over the frames seen so far, ending in a segment still open
 /// at the latest frame (scored with the survival function).
@@ -32,6 +48,9 @@ pub(super) struct OpenBest {
 
 /// The model's side of the recursion, laid out for it: read-only, so one
 /// copy serves every stream of a model ([`super::DecoderTables`]).
+///
+/// Window row `r` (0 ..D) is the entry point `D − r` frames back, so
+/// duration τ = D − r; the tables are indexed by window row.
 #[derive(Debug)]
 pub(super) struct LatticeTables {
     states: usize,
@@ -39,31 +58,76 @@ pub(super) struct LatticeTables {
     log_initial: Vec<f64>,
     /// log a_ji at `[j·M + i]`.
     log_transition: Vec<f64>,
-    /// log d_i(τ) at `[(D − τ)·M + i]`: row `k` lines up with row `k` of the
-    /// window of entry scores (oldest entry point = longest duration first).
-    log_duration_rev: Vec<f64>,
-    /// log S_i(τ), laid out like `log_duration_rev`.
-    log_survival_rev: Vec<f64>,
+    /// log d_i(D − r) at `[i·(D + TILE_SLOTS) + r]`, −∞ past row D − 1 (a
+    /// short last tile's unused slots read it).
+    log_duration: Vec<f64>,
+    /// log S_i(D − r), laid out like `log_duration`.
+    log_survival: Vec<f64>,
+    /// `[r·M + i]`: the max of `log_duration` over rows `r .. r +
+    /// TILE_SLOTS` of state `i` (fewer at the end).
+    log_duration_max: Vec<f64>,
+    /// The same for `log_survival`.
+    log_survival_max: Vec<f64>,
+    /// The larger of the two: one test finds every tile that may reach
+    /// either maximum.
+    log_either_max: Vec<f64>,
 }
 
 impl LatticeTables {
     pub fn new(hsmm: &Hsmm) -> Self {
         let m = hsmm.states();
         let d = hsmm.max_duration_frames();
-        let reversed = |table: ndarray::ArrayView2<'_, f64>| -> Vec<f64> {
-            (0..d)
-                .rev()
-                .flat_map(|c| (0..m).map(move |i| table[[i, c]]))
+        let by_state = |table: ndarray::ArrayView2<'_, f64>| -> Vec<f64> {
+            (0..m)
+                .flat_map(|i| {
+                    (0..d + TILE_SLOTS).map(move |r| {
+                        if r < d {
+                            table[[i, d - r - 1]]
+                        } else {
+                            f64::NEG_INFINITY
+                        }
+                    })
+                })
                 .collect()
         };
+        let tile_max = |by_state: &[f64]| -> Vec<f64> {
+            (0..d)
+                .flat_map(|r| {
+                    (0..m).map(move |i| {
+                        by_state[i * (d + TILE_SLOTS) + r
+                            ..i * (d + TILE_SLOTS) + (r + TILE_SLOTS).min(d)]
+                            .iter()
+                            .copied()
+                            .fold(f64::NEG_INFINITY, f64::max)
+                    })
+                })
+                .collect()
+        };
+        let log_duration = by_state(hsmm.log_duration());
+        let log_survival = by_state(hsmm.log_survival());
+        let (log_duration_max, log_survival_max) =
+            (tile_max(&log_duration), tile_max(&log_survival));
         LatticeTables {
             states: m,
             max_duration_frames: d,
             log_initial: hsmm.log_initial().to_vec(),
             log_transition: hsmm.log_transition().iter().copied().collect(),
-            log_duration_rev: reversed(hsmm.log_duration()),
-            log_survival_rev: reversed(hsmm.log_survival()),
+            log_either_max: log_duration_max
+                .iter()
+                .zip(&log_survival_max)
+                .map(|(&d, &s)| d.max(s))
+                .collect(),
+            log_duration_max,
+            log_survival_max,
+            log_duration,
+            log_survival,
         }
+    }
+
+    /// State `i`'s `log_duration` (or `log_survival`) from window row `r`.
+    #[inline(always)]
+    fn from_row(table: &[f64], d: usize, i: usize, r: usize) -> &[f64] {
+        &table[i * (d + TILE_SLOTS) + r..(i + 1) * (d + TILE_SLOTS)]
     }
 }
 
@@ -73,11 +137,13 @@ pub(super) struct Lattice {
     max_duration_frames: usize,
     tables: Arc<LatticeTables>,
     /// `ε_s(i) − C_s(i)` for the last D entry points `s` (`s = −1` is the
-    /// start, entered with log π), 2D rows of M: entry point `s` is row
-    /// `p = (s + 1) mod D` and again row `p + D`, so the window of the last
-    /// D entry points is one contiguous block. Entry points before the
-    /// stream and, for each state, before its latest −∞ emission are −∞.
-    entry_minus_sum: Vec<f64>,
+    /// start, entered with log π): entry point `s` is slot `p = (s + 1) mod
+    /// D`, at `[((p / TILE_SLOTS)·M + i)·TILE_SLOTS + p % TILE_SLOTS]`.
+    /// Entry points before the stream and, for each state, before its
+    /// latest −∞ emission are −∞, as are a short last tile's unused slots.
+    ring: Vec<f64>,
+    /// `[k·M + i]`: the max of slot tile `k` of state `i`.
+    tile_max: Vec<f64>,
     /// C_t(i): the finite log emissions of state `i` summed since the last
     /// renormalisation.
     emission_sum: Vec<f64>,
@@ -95,40 +161,127 @@ pub(super) struct Lattice {
     still_open: Vec<f64>,
     /// ε_t(i) of the latest frame.
     entry: Vec<f64>,
-    /// The first tile of [`TILE_ROWS`] window rows where each state's best
-    /// ending score is reached (−1 if none).
-    best_tile: Vec<f64>,
+    /// The newest entry point's `ε − C`, a copy kept contiguous (the ring
+    /// has it one cache line per state) for the floors.
+    newest: Vec<f64>,
+    /// The latest best entry point of each state: its `ε − C` (changed
+    /// with the ring) and which it is (`s + 1`, or [`NO_ENTRY`]).
+    last_best: Vec<f64>,
+    last_best_entry: Vec<usize>,
+    /// Sums some entry point gives, per state (ending, open).
+    floor_end: Vec<f64>,
+    floor_open: Vec<f64>,
+    /// The lower of the two.
+    floor_lower: Vec<f64>,
+    /// The first window row of the first piece where each state's best
+    /// ending (open) score is reached (−1 if none).
+    best_at: Vec<f64>,
+    open_at: Vec<f64>,
+    /// This frame's pieces of the window.
+    pieces: Vec<Piece>,
+    /// (piece, state) of every tile that reaches its state's floor, the
+    /// first of them (as many as could).
+    candidates: Vec<(u32, u32)>,
+    /// Tile lines read so far, to test that tiles are skipped.
+    #[cfg(test)]
+    lines_read: usize,
 }
 
-/// States whose maxima are kept in registers at once (in 2-wide SSE2
-/// vectors): their best ending and open scores over a tile, or their best
-/// entering score and where from. 8 was no faster.
-const BLOCK: usize = 4;
+/// A run of window rows inside one slot tile: the whole tile (`tile`), or
+/// one of the two ends of the tile the window starts in (read whole).
+#[derive(Clone, Copy, Debug)]
+struct Piece {
+    start_row: usize,
+    rows: usize,
+    tile: Option<usize>,
+}
 
-/// Window rows scanned for every block of states before the next rows: the
-/// window is read in order, while a block's maxima stay in registers over a
-/// tile's rows.
-const TILE_ROWS: usize = 8;
+/// Splits the window that starts at slot `base` into [`Piece`]s, in
+/// window order, into `pieces` (whose capacity holds them all).
+fn plan_pieces(pieces: &mut Vec<Piece>, base: usize, d: usize) {
+    pieces.clear();
+    let mut q = base;
+    while q < base + d {
+        let slot = if q >= d { q - d } else { q };
+        let tile = slot / TILE_SLOTS;
+        let first = tile * TILE_SLOTS;
+        let tile_slots = (first + TILE_SLOTS).min(d) - first;
+        let rows = (first + tile_slots - slot).min(base + d - q);
+        pieces.push(Piece {
+            start_row: q - base,
+            rows,
+            tile: (rows == tile_slots).then_some(tile),
+        });
+        q += rows;
+    }
+}
 
-/// Tiles ahead whose rows are fetched into the cache while the current
-/// tile is scanned: at 500 interleaved sessions the pipeline took 37–38 µs
-/// per frame with it, 41–43 µs without (the hardware prefetcher alone),
-/// though a single warm stream is 1 µs slower with it.
-const PREFETCH_TILES: usize = 2;
-
-/// Asks for every cache line of `rows` to be loaded (a hint: no effect on
+/// Asks for the cache line of `v` to be loaded (a hint: no effect on
 /// results).
 #[inline(always)]
-fn prefetch(rows: &[f64]) {
+fn prefetch(v: &f64) {
     #[cfg(target_arch = "x86_64")]
-    for line in rows.chunks(8) {
+    {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
         // SAFETY: SSE is part of x86_64, and a prefetch is a hint that never
         // faults or changes memory.
-        unsafe { _mm_prefetch::<_MM_HINT_T0>(line.as_ptr().cast()) };
+        unsafe { _mm_prefetch::<_MM_HINT_T0>((v as *const f64).cast()) };
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = rows;
+    let _ = v;
+}
+
+/// The max of a tile's sums `a[k] + b[k]`.
+#[inline(always)]
+fn max_of_sums(a: &[f64], b: &[f64]) -> f64 {
+    tree_max(std::array::from_fn(|k| a[k] + b[k]))
+}
+
+/// The max of a tile's values, as a tree (max is exact in any order, and
+/// no NaN reaches here).
+#[inline(always)]
+fn tree_max(v: [f64; TILE_SLOTS]) -> f64 {
+    let max = |x: f64, y: f64| if y > x { y } else { x };
+    let h: [f64; 4] = std::array::from_fn(|k| max(v[k], v[k + 4]));
+    max(max(h[0], h[2]), max(h[1], h[3]))
+}
+
+/// Whether a tile's bound can reach a maximum: finite, and no lower than
+/// the floor and the running maximum.
+#[inline(always)]
+fn reaches(bound: f64, floor: f64, running: f64) -> bool {
+    (bound > f64::NEG_INFINITY) & (bound >= floor) & (bound >= running)
+}
+
+/// Bit `l` set if the tile of state `i0 + l` may reach the state's floor
+/// (`maxima + table_max ≥ floor`), for `B` states at once.
+#[inline(always)]
+fn passing<const B: usize>(maxima: &[f64], table_max: &[f64], floor: &[f64], i0: usize) -> u32 {
+    let (g, t, f): ([f64; B], [f64; B], [f64; B]) =
+        (lanes(maxima, i0), lanes(table_max, i0), lanes(floor, i0));
+    let mut bits = 0;
+    for l in 0..B {
+        bits |= u32::from(g[l] + t[l] >= f[l]) << l;
+    }
+    bits
+}
+
+/// Appends `(piece, i0 + l)` for every bit `l` of `bits` at
+/// `candidates[found..]`; returns the new count.
+#[inline(always)]
+fn push_passing(
+    candidates: &mut [(u32, u32)],
+    mut found: usize,
+    piece: usize,
+    i0: usize,
+    mut bits: u32,
+) -> usize {
+    while bits != 0 {
+        candidates[found] = (piece as u32, (i0 + bits.trailing_zeros() as usize) as u32);
+        found += 1;
+        bits &= bits - 1;
+    }
+    found
 }
 
 /// Per lane, the running max of the values taken and the tag of the first
@@ -156,75 +309,9 @@ fn lanes<const B: usize>(v: &[f64], i0: usize) -> [f64; B] {
     v[i0..i0 + B].try_into().expect("B lanes")
 }
 
-/// Over a tile of window rows, for states `i0..i0 + B`: the max of entry +
-/// log d and, with `OPEN`, of entry + log S (−∞ without).
-#[inline(always)]
-fn tile_max<const B: usize, const OPEN: bool>(
-    rows: &[f64],
-    durations: &[f64],
-    survival: &[f64],
-    m: usize,
-    i0: usize,
-) -> ([f64; B], [f64; B]) {
-    let mut ending = [f64::NEG_INFINITY; B];
-    let mut still = [f64::NEG_INFINITY; B];
-    for ((g, dur), surv) in rows
-        .chunks_exact(m)
-        .zip(durations.chunks_exact(m))
-        .zip(survival.chunks_exact(m))
-    {
-        let g: [f64; B] = lanes(g, i0);
-        let dur: [f64; B] = lanes(dur, i0);
-        for l in 0..B {
-            let v = g[l] + dur[l];
-            ending[l] = if v > ending[l] { v } else { ending[l] };
-        }
-        if OPEN {
-            let surv: [f64; B] = lanes(surv, i0);
-            for l in 0..B {
-                let v = g[l] + surv[l];
-                still[l] = if v > still[l] { v } else { still[l] };
-            }
-        }
-    }
-    (ending, still)
-}
-
-/// Folds tile `k`'s maxima of states `i0..i0 + B` into the window's:
-/// `best` and the first tile reaching it, `best_tile`; `still`.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn scan_block<const B: usize, const OPEN: bool>(
-    rows: &[f64],
-    durations: &[f64],
-    survival: &[f64],
-    m: usize,
-    i0: usize,
-    k: usize,
-    best: &mut [f64],
-    best_tile: &mut [f64],
-    still: &mut [f64],
-) {
-    let (ending, still_open) = tile_max::<B, OPEN>(rows, durations, survival, m, i0);
-    let mut window = MaxFirst::<B> {
-        best: lanes(best, i0),
-        at: lanes(best_tile, i0),
-    };
-    window.take(ending, k as f64);
-    best[i0..i0 + B].copy_from_slice(&window.best);
-    best_tile[i0..i0 + B].copy_from_slice(&window.at);
-    if OPEN {
-        let mut s: [f64; B] = lanes(still, i0);
-        for l in 0..B {
-            s[l] = if still_open[l] > s[l] {
-                still_open[l]
-            } else {
-                s[l]
-            };
-        }
-        still[i0..i0 + B].copy_from_slice(&s);
-    }
-}
+/// States whose best entering score is kept in registers at once (in
+/// 2-wide SSE2 vectors).
+const BLOCK: usize = 4;
 
 /// For states `i0..i0 + B`: `ε(i) = max_j ψ(j) + log a_ji` (into
 /// `entry`) and the first `j` reaching it, 0 if none is finite (into
@@ -255,11 +342,13 @@ fn enter_block<const B: usize>(
 impl Lattice {
     pub fn new(tables: Arc<LatticeTables>) -> Self {
         let (m, d) = (tables.states, tables.max_duration_frames);
+        let tiles = d.div_ceil(TILE_SLOTS);
         let mut lattice = Lattice {
             states: m,
             max_duration_frames: d,
             tables,
-            entry_minus_sum: vec![f64::NEG_INFINITY; 2 * d * m],
+            ring: vec![f64::NEG_INFINITY; tiles * m * TILE_SLOTS],
+            tile_max: vec![f64::NEG_INFINITY; tiles * m],
             emission_sum: vec![0.0; m],
             possible_from: vec![0; m],
             frames: 0,
@@ -270,7 +359,18 @@ impl Lattice {
             psi: vec![0.0; m],
             still_open: vec![0.0; m],
             entry: vec![0.0; m],
-            best_tile: vec![0.0; m],
+            newest: vec![0.0; m],
+            last_best: vec![0.0; m],
+            last_best_entry: vec![NO_ENTRY; m],
+            floor_end: vec![0.0; m],
+            floor_open: vec![0.0; m],
+            floor_lower: vec![0.0; m],
+            best_at: vec![0.0; m],
+            open_at: vec![0.0; m],
+            pieces: Vec::with_capacity(tiles + 1),
+            candidates: vec![(0, 0); tiles * m],
+            #[cfg(test)]
+            lines_read: 0,
         };
         lattice.reset();
         lattice
@@ -278,17 +378,20 @@ impl Lattice {
 
     /// Back to before the first frame.
     pub fn reset(&mut self) {
-        let (m, d) = (self.states, self.max_duration_frames);
-        self.entry_minus_sum.fill(f64::NEG_INFINITY);
-        // Entry point s = −1, at row 0 and its copy D; C_{−1} = 0.
-        for row in [0, d] {
-            self.entry_minus_sum[row * m..(row + 1) * m].copy_from_slice(&self.tables.log_initial);
+        self.ring.fill(f64::NEG_INFINITY);
+        // Entry point s = −1, slot 0; C_{−1} = 0.
+        for i in 0..self.states {
+            let at = self.at(0, i);
+            self.ring[at] = self.tables.log_initial[i];
         }
+        self.newest.copy_from_slice(&self.tables.log_initial);
         self.emission_sum.fill(0.0);
         self.possible_from.fill(0);
+        self.last_best_entry.fill(NO_ENTRY);
         self.frames = 0;
         self.log_offset = 0.0;
         self.open = None;
+        self.refresh_tiles();
     }
 
     pub fn states(&self) -> usize {
@@ -310,58 +413,206 @@ impl Lattice {
         self.open
     }
 
-    /// The window maxima of states `0..M` into `psi`, `duration_back` and
-    /// (with `OPEN`) `still_open`, [`BLOCK`] states at a time.
-    fn scan<const OPEN: bool>(
-        &mut self,
-        window: std::ops::Range<usize>,
-        duration_back: &mut [u32],
-    ) {
-        let (m, t, d) = (self.states, self.frames, self.max_duration_frames);
-        self.psi.fill(f64::NEG_INFINITY);
-        self.still_open.fill(f64::NEG_INFINITY);
-        // No tile yet: a state none of whose sums is finite keeps it.
-        self.best_tile.fill(-1.0);
-        let tile = TILE_ROWS * m;
-        let full = m / BLOCK * BLOCK;
-        let window = &self.entry_minus_sum[window];
-        let durations = &self.tables.log_duration_rev;
-        prefetch(&window[..window.len().min(PREFETCH_TILES * tile)]);
-        for (k, ((rows, durations), survival)) in window
-            .chunks(tile)
-            .zip(durations.chunks(tile))
-            .zip(self.tables.log_survival_rev.chunks(tile))
-            .enumerate()
+    /// Index in the ring of slot `slot`, state `i`.
+    #[inline(always)]
+    fn at(&self, slot: usize, i: usize) -> usize {
+        Self::ring_index(self.states, slot, i)
+    }
+
+    #[inline(always)]
+    fn ring_index(m: usize, slot: usize, i: usize) -> usize {
+        ((slot / TILE_SLOTS) * m + i) * TILE_SLOTS + slot % TILE_SLOTS
+    }
+
+    /// State `i`'s entries from window row `r` (of the window starting at
+    /// slot `base`) to the end of that row's tile.
+    #[inline(always)]
+    fn line_from(ring: &[f64], m: usize, d: usize, base: usize, r: usize, i: usize) -> &[f64] {
+        let slot = if base + r >= d {
+            base + r - d
+        } else {
+            base + r
+        };
+        let line = (slot / TILE_SLOTS) * m + i;
+        &ring[line * TILE_SLOTS + slot % TILE_SLOTS..(line + 1) * TILE_SLOTS]
+    }
+
+    /// Recomputes tile `k`'s maxima from the ring.
+    fn refresh_tile(&mut self, k: usize) {
+        let m = self.states;
+        let lines = &self.ring[k * m * TILE_SLOTS..(k + 1) * m * TILE_SLOTS];
+        for (max, line) in self.tile_max[k * m..(k + 1) * m]
+            .iter_mut()
+            .zip(lines.chunks_exact(TILE_SLOTS))
         {
-            if let Some(ahead) = window.chunks(tile).nth(k + PREFETCH_TILES) {
-                prefetch(ahead);
+            *max = tree_max(line.try_into().expect("a tile's line"));
+        }
+    }
+
+    fn refresh_tiles(&mut self) {
+        for k in 0..self.max_duration_frames.div_ceil(TILE_SLOTS) {
+            self.refresh_tile(k);
+        }
+    }
+
+    /// The window maxima of states `0..M` into `psi`, `duration_back` and
+    /// (with `OPEN`) `still_open`, over the window that starts at slot
+    /// `base`, in window order (oldest entry point first, so that a tie
+    /// keeps the longest duration). Whole slot tiles are read only if they
+    /// can reach the maximum (module doc), so the result is what reading
+    /// every tile gives.
+    fn scan<const OPEN: bool>(&mut self, base: usize, duration_back: &mut [u32]) {
+        let (m, t, d) = (self.states, self.frames, self.max_duration_frames);
+        let Lattice {
+            tables,
+            ring,
+            tile_max,
+            psi,
+            still_open,
+            newest,
+            last_best,
+            last_best_entry,
+            floor_end,
+            floor_open,
+            floor_lower,
+            best_at,
+            open_at,
+            pieces,
+            candidates,
+            next_possible_from,
+            #[cfg(test)]
+            lines_read,
+            ..
+        } = self;
+        let (durations, survival) = (&tables.log_duration[..], &tables.log_survival[..]);
+        psi.fill(f64::NEG_INFINITY);
+        still_open.fill(f64::NEG_INFINITY);
+        // No piece yet: a state none of whose sums is finite keeps it.
+        best_at.fill(-1.0);
+        open_at.fill(-1.0);
+        // Floors: the newest entry point (τ = 1, row D − 1) and the latest
+        // best one, if still in the window.
+        for i in 0..m {
+            let dur = LatticeTables::from_row(durations, d, i, 0);
+            let surv = LatticeTables::from_row(survival, d, i, 0);
+            floor_end[i] = newest[i] + dur[d - 1];
+            floor_open[i] = newest[i] + surv[d - 1];
+            let tau = (t + 1).saturating_sub(last_best_entry[i]);
+            if (1..=d).contains(&tau) {
+                floor_end[i] = floor_end[i].max(last_best[i] + dur[d - tau]);
+                floor_open[i] = floor_open[i].max(last_best[i] + surv[d - tau]);
             }
-            let (best, best_tile, still) =
-                (&mut self.psi, &mut self.best_tile, &mut self.still_open);
+            floor_lower[i] = floor_end[i].min(floor_open[i]);
+        }
+        // The tiles that reach a floor, fetched in one burst.
+        plan_pieces(pieces, base, d);
+        let mut found = 0;
+        for (n, p) in pieces.iter().enumerate() {
+            let Some(k) = p.tile else {
+                for i in 0..m {
+                    prefetch(&Self::line_from(ring, m, d, base, p.start_row, i)[0]);
+                }
+                continue;
+            };
+            // A superset of the tiles that reach either floor: each is
+            // tested exactly when it is read.
+            let maxima = &tile_max[k * m..(k + 1) * m];
+            let rows = p.start_row * m..(p.start_row + 1) * m;
+            let (table_max, floor) = if OPEN {
+                (&tables.log_either_max[rows], &floor_lower[..])
+            } else {
+                (&tables.log_duration_max[rows], &floor_end[..])
+            };
+            let first = found;
+            let full = m / BLOCK * BLOCK;
             for i0 in (0..full).step_by(BLOCK) {
-                scan_block::<BLOCK, OPEN>(
-                    rows, durations, survival, m, i0, k, best, best_tile, still,
-                );
+                let passing = passing::<BLOCK>(maxima, table_max, floor, i0);
+                found = push_passing(candidates, found, n, i0, passing);
             }
             for i in full..m {
-                scan_block::<1, OPEN>(rows, durations, survival, m, i, k, best, best_tile, still);
+                let passing = passing::<1>(maxima, table_max, floor, i);
+                found = push_passing(candidates, found, n, i, passing);
+            }
+            for &(_, i) in &candidates[first..found] {
+                prefetch(&ring[(k * m + i as usize) * TILE_SLOTS]);
+            }
+        }
+        let candidates = &candidates[..found];
+
+        let mut next = 0;
+        for (n, p) in pieces.iter().enumerate() {
+            let at = p.start_row as f64;
+            let Some(k) = p.tile else {
+                // An end of the tile the window starts in: every row.
+                for i in 0..m {
+                    let line = &Self::line_from(ring, m, d, base, p.start_row, i)[..p.rows];
+                    let dur = LatticeTables::from_row(durations, d, i, p.start_row);
+                    let surv = LatticeTables::from_row(survival, d, i, p.start_row);
+                    for ((&g, &dur), &surv) in line.iter().zip(dur).zip(surv) {
+                        let v = g + dur;
+                        if v > psi[i] {
+                            (psi[i], best_at[i]) = (v, at);
+                        }
+                        if OPEN {
+                            let v = g + surv;
+                            if v > still_open[i] {
+                                (still_open[i], open_at[i]) = (v, at);
+                            }
+                        }
+                    }
+                }
+                continue;
+            };
+            let dmax = &tables.log_duration_max[p.start_row * m..(p.start_row + 1) * m];
+            let smax = &tables.log_survival_max[p.start_row * m..(p.start_row + 1) * m];
+            while let Some(&(c, i)) = candidates.get(next) {
+                if c as usize != n {
+                    break;
+                }
+                next += 1;
+                let i = i as usize;
+                let max = tile_max[k * m + i];
+                if !(reaches(max + dmax[i], floor_end[i], psi[i])
+                    || (OPEN && reaches(max + smax[i], floor_open[i], still_open[i])))
+                {
+                    continue;
+                }
+                #[cfg(test)]
+                {
+                    *lines_read += 1;
+                }
+                let line = &ring[(k * m + i) * TILE_SLOTS..(k * m + i + 1) * TILE_SLOTS];
+                let v = max_of_sums(line, LatticeTables::from_row(durations, d, i, p.start_row));
+                if v > psi[i] {
+                    (psi[i], best_at[i]) = (v, at);
+                }
+                if OPEN {
+                    let v = max_of_sums(line, LatticeTables::from_row(survival, d, i, p.start_row));
+                    if v > still_open[i] {
+                        (still_open[i], open_at[i]) = (v, at);
+                    }
+                }
             }
         }
         // The longest duration reaching the best: the first row reaching it
-        // in the first tile that does (the window is still in the cache).
+        // in the first piece that does (its line is still in the cache).
         for (i, back) in duration_back.iter_mut().enumerate() {
-            let tile_k = self.best_tile[i];
-            *back = if tile_k < 0.0 {
-                (t + 1 - self.next_possible_from[i]).min(d) as u32
+            let at = best_at[i];
+            *back = if at < 0.0 {
+                (t + 1 - next_possible_from[i]).min(d) as u32
             } else {
-                let first_row = tile_k as usize * TILE_ROWS;
-                let rows = first_row * m..((first_row + TILE_ROWS).min(d)) * m;
-                let r = window[rows.clone()]
-                    .chunks_exact(m)
-                    .zip(durations[rows].chunks_exact(m))
-                    .position(|(g, dur)| g[i] + dur[i] == self.psi[i])
-                    .expect("a tile's maximum is one of its sums");
-                (d - first_row - r) as u32
+                let first_row = at as usize;
+                let line = Self::line_from(ring, m, d, base, first_row, i);
+                let dur = LatticeTables::from_row(durations, d, i, first_row);
+                let j = line
+                    .iter()
+                    .zip(dur)
+                    .take(d - first_row)
+                    .position(|(&g, &dur)| g + dur == psi[i])
+                    .expect("a piece's maximum is one of its sums");
+                let r = first_row + j;
+                (last_best[i], last_best_entry[i]) = (line[j], t + 1 + r - d);
+                (d - r) as u32
             };
         }
     }
@@ -406,14 +657,13 @@ impl Lattice {
                 (self.emission_sum[i] + e, self.possible_from[i])
             };
         }
-        // Window of entry points s = t − D .. t − 1 (τ = D .. 1), rows
-        // `base..base + D`.
+        // Window of entry points s = t − D .. t − 1 (τ = D .. 1), slots
+        // `base, base + 1, …` mod D.
         let base = (t + 1) % d;
-        let window = base * m..(base + d) * m;
         if open {
-            self.scan::<true>(window.clone(), duration_back);
+            self.scan::<true>(base, duration_back);
         } else {
-            self.scan::<false>(window.clone(), duration_back);
+            self.scan::<false>(base, duration_back);
         }
         for (i, &e) in log_emissions.iter().enumerate() {
             if e == f64::NEG_INFINITY {
@@ -443,17 +693,21 @@ impl Lattice {
             if score == f64::NEG_INFINITY {
                 return Err(DecodeError::ImpossibleFrame { frame: t });
             }
-            // The first row reaching the class's open maximum: finite, so
-            // not one of the −∞ entries.
+            // The first row reaching the class's open maximum, in the first
+            // piece that does: finite, so not one of the −∞ entries.
             let still = self.still_open[class];
-            let k = self.entry_minus_sum[window]
-                .chunks_exact(m)
-                .zip(self.tables.log_survival_rev.chunks_exact(m))
-                .position(|(g, s)| g[class] + s[class] == still)
-                .expect("the open maximum is one of the window's sums");
+            let first_row = self.open_at[class] as usize;
+            let line = Self::line_from(&self.ring, m, d, base, first_row, class);
+            let survival = LatticeTables::from_row(&self.tables.log_survival, d, class, first_row);
+            let j = line
+                .iter()
+                .zip(survival)
+                .take(d - first_row)
+                .position(|(&g, &s)| g + s == still)
+                .expect("the open maximum is one of its piece's sums");
             Some(OpenBest {
                 class,
-                elapsed_frames: d - k,
+                elapsed_frames: d - first_row - j,
                 log_score: self.log_offset + score,
             })
         } else {
@@ -469,9 +723,13 @@ impl Lattice {
             .enumerate()
             .filter(|(_, &e)| e == f64::NEG_INFINITY)
         {
-            for row in self.entry_minus_sum.chunks_exact_mut(m) {
-                row[i] = f64::NEG_INFINITY;
+            for line in self.ring.chunks_exact_mut(TILE_SLOTS).skip(i).step_by(m) {
+                line.fill(f64::NEG_INFINITY);
             }
+            for max in self.tile_max.iter_mut().skip(i).step_by(m) {
+                *max = f64::NEG_INFINITY;
+            }
+            self.last_best_entry[i] = NO_ENTRY;
         }
         // ε_t(i) overwrites entry point t − D, which no later frame needs.
         let full = m / BLOCK * BLOCK;
@@ -488,11 +746,19 @@ impl Lattice {
         for i in full..m {
             enter_block::<1>(&self.psi, &self.tables.log_transition, i, entry, entry_from);
         }
-        for (i, (&entry, &sum)) in entry.iter().zip(&self.emission_sum).enumerate() {
-            let g = entry - sum;
-            self.entry_minus_sum[base * m + i] = g;
-            self.entry_minus_sum[(base + d) * m + i] = g;
+        for ((newest, &entry), &sum) in self
+            .newest
+            .iter_mut()
+            .zip(entry.iter())
+            .zip(&self.emission_sum)
+        {
+            *newest = entry - sum;
         }
+        for i in 0..m {
+            let at = self.at(base, i);
+            self.ring[at] = self.newest[i];
+        }
+        self.refresh_tile(base / TILE_SLOTS);
         self.frames = t + 1;
         if self.frames % d == 0 {
             self.renormalise();
@@ -506,13 +772,20 @@ impl Lattice {
         let m = self.states;
         let level = self.psi.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let level = if level.is_finite() { level } else { 0.0 };
-        for row in self.entry_minus_sum.chunks_exact_mut(m) {
-            for (g, &sum) in row.iter_mut().zip(&self.emission_sum) {
+        for (n, line) in self.ring.chunks_exact_mut(TILE_SLOTS).enumerate() {
+            let sum = self.emission_sum[n % m];
+            for g in line {
+                *g += sum - level;
+            }
+        }
+        for g in [&mut self.newest, &mut self.last_best] {
+            for (g, &sum) in g.iter_mut().zip(&self.emission_sum) {
                 *g += sum - level;
             }
         }
         self.emission_sum.fill(0.0);
         self.log_offset += level;
+        self.refresh_tiles();
     }
 }
 
@@ -710,6 +983,76 @@ mod tests {
         Hsmm::new(initial.view(), transition.view(), duration.view()).unwrap()
     }
 
+    /// The duration pmf of each state peaked as trained ones are (a
+    /// Gaussian kernel around a random duration, `train::hsmm`), with a
+    /// small floor so that every duration stays possible.
+    fn peaked_hsmm(rng: &mut ChaCha8Rng, m: usize, d: usize) -> Hsmm {
+        let random = random_hsmm(rng, m, d, false);
+        let mut duration = Array2::zeros((m, d));
+        for i in 0..m {
+            let centre = rng.random_range(1..=d) as f64;
+            let sigma = (0.1 * centre).max(1.5);
+            for (c, p) in duration.row_mut(i).iter_mut().enumerate() {
+                *p = 1e-4 + (-0.5 * ((c as f64 + 1.0 - centre) / sigma).powi(2)).exp();
+            }
+            let total = duration.row(i).sum();
+            duration.row_mut(i).mapv_inplace(|p| p / total);
+        }
+        let initial = random.log_initial().mapv(f64::exp);
+        let transition = random.log_transition().mapv(f64::exp);
+        Hsmm::new(initial.view(), transition.view(), duration.view()).unwrap()
+    }
+
+    /// Runs `frames` random frames through a lattice and the reference,
+    /// asserting that they agree; returns the frames refused and the
+    /// lattice's tile lines read.
+    fn agrees_with_reference(
+        rng: &mut ChaCha8Rng,
+        hsmm: &Hsmm,
+        case: usize,
+        frames: usize,
+        impossible: f64,
+        whole: bool,
+    ) -> (usize, usize) {
+        let m = hsmm.states();
+        let mut lattice = Lattice::new(Arc::new(LatticeTables::new(hsmm)));
+        let mut reference = Reference::new(hsmm);
+        let (mut duration_back, mut entry_from) = (vec![0; m], vec![0; m]);
+        let mut refused = 0;
+        for t in 0..frames {
+            let e: Vec<f64> = (0..m)
+                .map(|_| match rng.random::<f64>() {
+                    p if p < impossible => f64::NEG_INFINITY,
+                    // Whole numbers, so that sums tie.
+                    _ if whole => -(4.0 * rng.random::<f64>()).round(),
+                    _ => -5.0 * rng.random::<f64>(),
+                })
+                .collect();
+            let open = case % 2 == 0 || t % 3 == 0 || t + 1 == frames;
+            let got = lattice.step(&e, open, &mut duration_back, &mut entry_from);
+            match reference.step(&e, open) {
+                Some((want_back, want_from, want_open)) => {
+                    assert_eq!(got, Ok(()), "case {case}, frame {t}");
+                    assert_eq!(duration_back, want_back, "case {case}, frame {t}");
+                    assert_eq!(entry_from, want_from, "case {case}, frame {t}");
+                    assert_eq!(lattice.psi, reference.psi, "case {case}, frame {t}");
+                    assert_eq!(lattice.open(), want_open, "case {case}, frame {t}");
+                }
+                None => {
+                    assert_eq!(
+                        got,
+                        Err(DecodeError::ImpossibleFrame {
+                            frame: lattice.frames()
+                        })
+                    );
+                    refused += 1;
+                }
+            }
+        }
+        assert_eq!(lattice.frames(), reference.g.len() - 1);
+        (refused, lattice.lines_read)
+    }
+
     #[test]
     fn lattice_matches_a_plain_reference_of_eq_2() {
         let mut rng = ChaCha8Rng::seed_from_u64(2);
@@ -733,43 +1076,29 @@ mod tests {
         {
             let uniform = case % 3 == 0;
             let hsmm = random_hsmm(&mut rng, m, d, uniform);
-            let mut lattice = Lattice::new(Arc::new(LatticeTables::new(&hsmm)));
-            let mut reference = Reference::new(&hsmm);
             let frames = [d.saturating_sub(1).max(1), 2 * d + 3, 6 * d + 1][case % 3];
             let impossible = [0.0, 0.1, 0.4][case / 3 % 3];
-            let (mut duration_back, mut entry_from) = (vec![0; m], vec![0; m]);
-            for t in 0..frames {
-                let e: Vec<f64> = (0..m)
-                    .map(|_| match rng.random::<f64>() {
-                        p if p < impossible => f64::NEG_INFINITY,
-                        // Whole numbers, so that sums tie.
-                        _ if uniform => -(4.0 * rng.random::<f64>()).round(),
-                        _ => -5.0 * rng.random::<f64>(),
-                    })
-                    .collect();
-                let open = case % 2 == 0 || t % 3 == 0 || t + 1 == frames;
-                let got = lattice.step(&e, open, &mut duration_back, &mut entry_from);
-                match reference.step(&e, open) {
-                    Some((want_back, want_from, want_open)) => {
-                        assert_eq!(got, Ok(()), "case {case}, frame {t}");
-                        assert_eq!(duration_back, want_back, "case {case}, frame {t}");
-                        assert_eq!(entry_from, want_from, "case {case}, frame {t}");
-                        assert_eq!(lattice.psi, reference.psi, "case {case}, frame {t}");
-                        assert_eq!(lattice.open(), want_open, "case {case}, frame {t}");
-                    }
-                    None => {
-                        assert_eq!(
-                            got,
-                            Err(DecodeError::ImpossibleFrame {
-                                frame: lattice.frames()
-                            })
-                        );
-                        refused += 1;
-                    }
-                }
-            }
-            assert_eq!(lattice.frames(), reference.g.len() - 1);
+            refused += agrees_with_reference(&mut rng, &hsmm, case, frames, impossible, uniform).0;
         }
         assert!(refused > 0, "no refused frame was tested");
+    }
+
+    /// With peaked duration pmfs most tiles are skipped, and the results
+    /// are still the reference's to the bit.
+    #[test]
+    fn skipping_tiles_on_peaked_durations_changes_nothing() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for (case, &(m, d)) in [(40, 200), (13, 37), (6, 9), (40, 203)].iter().enumerate() {
+            let hsmm = peaked_hsmm(&mut rng, m, d);
+            let frames = 4 * d + 5;
+            let (_, lines_read) = agrees_with_reference(&mut rng, &hsmm, case, frames, 0.0, false);
+            let lines = frames * d.div_ceil(TILE_SLOTS) * m;
+            if d > 4 * TILE_SLOTS {
+                assert!(
+                    lines_read * 3 < lines,
+                    "case {case}: {lines_read} of {lines} tile lines read"
+                );
+            }
+        }
     }
 }
