@@ -246,6 +246,15 @@ fn tree_max(v: [f64; TILE_SLOTS]) -> f64 {
     max(max(h[0], h[2]), max(h[1], h[3]))
 }
 
+/// Folds `v`, tagged `tag`, into a running maximum and where it was first
+/// reached (`>`: a later tie keeps the earlier tag).
+#[inline(always)]
+fn fold_max(best: &mut f64, at: &mut f64, v: f64, tag: f64) {
+    if v > *best {
+        (*best, *at) = (v, tag);
+    }
+}
+
 /// Whether a tile's bound can reach a maximum: finite, and no lower than
 /// the floor and the running maximum.
 #[inline(always)]
@@ -380,11 +389,8 @@ impl Lattice {
     pub fn reset(&mut self) {
         self.ring.fill(f64::NEG_INFINITY);
         // Entry point s = −1, slot 0; C_{−1} = 0.
-        for i in 0..self.states {
-            let at = self.at(0, i);
-            self.ring[at] = self.tables.log_initial[i];
-        }
         self.newest.copy_from_slice(&self.tables.log_initial);
+        self.write_newest(0);
         self.emission_sum.fill(0.0);
         self.possible_from.fill(0);
         self.last_best_entry.fill(NO_ENTRY);
@@ -413,10 +419,11 @@ impl Lattice {
         self.open
     }
 
-    /// Index in the ring of slot `slot`, state `i`.
-    #[inline(always)]
-    fn at(&self, slot: usize, i: usize) -> usize {
-        Self::ring_index(self.states, slot, i)
+    /// Writes `newest` into `slot` of the ring.
+    fn write_newest(&mut self, slot: usize) {
+        for (i, &g) in self.newest.iter().enumerate() {
+            self.ring[Self::ring_index(self.states, slot, i)] = g;
+        }
     }
 
     #[inline(always)]
@@ -549,15 +556,9 @@ impl Lattice {
                     let dur = LatticeTables::from_row(durations, d, i, p.start_row);
                     let surv = LatticeTables::from_row(survival, d, i, p.start_row);
                     for ((&g, &dur), &surv) in line.iter().zip(dur).zip(surv) {
-                        let v = g + dur;
-                        if v > psi[i] {
-                            (psi[i], best_at[i]) = (v, at);
-                        }
+                        fold_max(&mut psi[i], &mut best_at[i], g + dur, at);
                         if OPEN {
-                            let v = g + surv;
-                            if v > still_open[i] {
-                                (still_open[i], open_at[i]) = (v, at);
-                            }
+                            fold_max(&mut still_open[i], &mut open_at[i], g + surv, at);
                         }
                     }
                 }
@@ -582,15 +583,16 @@ impl Lattice {
                     *lines_read += 1;
                 }
                 let line = &ring[(k * m + i) * TILE_SLOTS..(k * m + i + 1) * TILE_SLOTS];
-                let v = max_of_sums(line, LatticeTables::from_row(durations, d, i, p.start_row));
-                if v > psi[i] {
-                    (psi[i], best_at[i]) = (v, at);
-                }
+                let dur = LatticeTables::from_row(durations, d, i, p.start_row);
+                fold_max(&mut psi[i], &mut best_at[i], max_of_sums(line, dur), at);
                 if OPEN {
-                    let v = max_of_sums(line, LatticeTables::from_row(survival, d, i, p.start_row));
-                    if v > still_open[i] {
-                        (still_open[i], open_at[i]) = (v, at);
-                    }
+                    let surv = LatticeTables::from_row(survival, d, i, p.start_row);
+                    fold_max(
+                        &mut still_open[i],
+                        &mut open_at[i],
+                        max_of_sums(line, surv),
+                        at,
+                    );
                 }
             }
         }
@@ -754,10 +756,7 @@ impl Lattice {
         {
             *newest = entry - sum;
         }
-        for i in 0..m {
-            let at = self.at(base, i);
-            self.ring[at] = self.newest[i];
-        }
+        self.write_newest(base);
         self.refresh_tile(base / TILE_SLOTS);
         self.frames = t + 1;
         if self.frames % d == 0 {
