@@ -12,12 +12,10 @@
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, Criterion, Throughput};
-use gestus::clock::FPS;
 use gestus::corpus::speech::{synthesise, Voice};
 use gestus::hsmm::decode::{viterbi, DecoderTables, FixedLagDecoder};
 use gestus::hsmm::{Hsmm, D_MAX_FRAMES};
 use gestus::model::Model;
-use gestus::prosody::normalise::Normaliser;
 use gestus::prosody::ProsodyExtractor;
 use ndarray::Array2;
 use rand::{RngExt, SeedableRng};
@@ -93,18 +91,15 @@ fn bench(c: &mut Criterion) {
 /// synthetic speech.
 fn default_model_setup() -> (Hsmm, Array2<f64>) {
     let model = Model::default_model().unwrap();
-    let params = model.prosody_params().unwrap();
     let emissions = model.emission_model("p".parse().unwrap()).unwrap();
     let speech = synthesise(60.0, &Voice::default(), &[], 1).samples;
-    let mut extractor = ProsodyExtractor::new(params.clone());
-    let mut normaliser = Normaliser::new(&params, FPS as f32);
+    let mut extractor = ProsodyExtractor::new(model.prosody_params().unwrap());
     let m = emissions.classes();
     let mut rows = Vec::new();
     let mut push = |f: &gestus::prosody::ProsodyFrame| {
-        let z = normaliser.features(f.intensity_db, f.f0_hz, f.confidence);
-        let mut out = vec![0.0; m];
-        emissions.log_likelihoods(&z, &Default::default(), &mut out);
-        rows.extend(out);
+        let start = rows.len();
+        rows.resize(start + m, 0.0);
+        emissions.log_likelihoods(&f.features, &Default::default(), &mut rows[start..]);
     };
     extractor.process(&speech, &mut push);
     extractor.finish(&mut push);
