@@ -440,8 +440,8 @@ impl Lattice {
         } else {
             base + r
         };
-        let line = (slot / TILE_SLOTS) * m + i;
-        &ring[line * TILE_SLOTS + slot % TILE_SLOTS..(line + 1) * TILE_SLOTS]
+        let at = Self::ring_index(m, slot, i);
+        &ring[at..(at / TILE_SLOTS + 1) * TILE_SLOTS]
     }
 
     /// Recomputes tile `k`'s maxima from the ring.
