@@ -51,7 +51,6 @@ use axum::routing::get;
 use axum::serve::{ListenerExt, TapIo};
 use axum::{Json, Router};
 use tokio::net::{TcpListener, TcpStream};
-use tokio::sync::watch;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
@@ -82,7 +81,8 @@ pub struct Server {
 #[derive(Clone)]
 struct App {
     sessions: Arc<Sessions>,
-    shutdown: watch::Receiver<bool>,
+    /// Cancelled when shutdown starts: the sessions drain.
+    draining: CancellationToken,
     /// Every WebSocket connection, from its upgrade request to its end.
     connections: TaskTracker,
     /// Cancelled at the shutdown deadline: drops the connections still open.
@@ -116,10 +116,10 @@ impl Server {
         listener: TcpListener,
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> Result<(), ServerError> {
-        let (stop_tx, stop_rx) = watch::channel(false);
+        let draining = CancellationToken::new();
         let app = App {
             sessions: self.sessions.clone(),
-            shutdown: stop_rx,
+            draining: draining.clone(),
             connections: TaskTracker::new(),
             abandon: CancellationToken::new(),
         };
@@ -128,7 +128,7 @@ impl Server {
         let signal = async move {
             shutdown.await;
             tracing::info!("shutting down: draining sessions");
-            let _ = stop_tx.send(true);
+            draining.cancel();
         };
         // Returns once plain HTTP requests are done; upgraded WebSockets are
         // the connections', waited for below.
@@ -261,7 +261,7 @@ async fn guard(State(app): State<App>, request: Request, next: Next) -> Response
             ),
         );
     }
-    if *app.shutdown.borrow() {
+    if app.draining.is_cancelled() {
         return refuse(
             StatusCode::SERVICE_UNAVAILABLE,
             Failure::new(ErrorCode::ShuttingDown, "the server is shutting down"),
@@ -306,7 +306,9 @@ impl App {
         ws.read_buffer_size(READ_BUFFER_BYTES)
             .on_upgrade(move |socket| async move {
                 let _live = live;
-                let abandon = self.abandon.clone();
+                // A connection's own child: polling the shared token would
+                // lock its mutex on every wake of every connection.
+                let abandon = self.abandon.child_token();
                 tokio::select! {
                     () = serve(socket, self) => {}
                     () = abandon.cancelled() => {}
@@ -319,7 +321,7 @@ async fn stream_route(State(app): State<App>, ws: WebSocketUpgrade) -> Response 
     let limit = app.sessions.params().max_message_bytes;
     let ws = ws.max_message_size(limit).max_frame_size(limit);
     app.upgrade(ws, |socket, app| {
-        stream::serve(socket, app.sessions, app.shutdown)
+        stream::serve(socket, app.sessions, app.draining.child_token())
     })
 }
 
@@ -330,7 +332,7 @@ async fn subscribe_route(
 ) -> Response {
     // Subscribers send nothing but control frames.
     app.upgrade(ws.max_message_size(4096), |socket, app| {
-        subscribe::serve(socket, app.sessions, id, app.shutdown)
+        subscribe::serve(socket, app.sessions, id, app.draining.child_token())
     })
 }
 

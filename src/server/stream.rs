@@ -21,8 +21,9 @@ use std::time::Duration;
 use axum::body::Bytes;
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket};
 use futures_util::SinkExt;
-use tokio::sync::{mpsc, watch, OwnedSemaphorePermit, Semaphore};
+use tokio::sync::{mpsc, OwnedSemaphorePermit, Semaphore};
 use tokio::time::{sleep_until, timeout, Instant};
+use tokio_util::sync::CancellationToken;
 
 use super::protocol::{ClientMessage, ErrorCode, Failure, Pace, StreamSettings};
 use super::session::{Engine, Registration, Sessions};
@@ -86,7 +87,7 @@ pub(crate) fn is_too_big(e: &axum::Error) -> bool {
 pub(crate) async fn serve(
     mut socket: WebSocket,
     sessions: Arc<Sessions>,
-    shutdown: watch::Receiver<bool>,
+    draining: CancellationToken,
 ) {
     match open(&mut socket, &sessions).await {
         Ok((registration, engine, settings)) => {
@@ -96,7 +97,7 @@ pub(crate) async fn serve(
                 registration,
                 engine,
                 settings,
-                shutdown,
+                draining,
             )
             .await
             {
@@ -190,7 +191,7 @@ async fn run(
     registration: Registration,
     engine: Engine,
     settings: StreamSettings,
-    mut shutdown: watch::Receiver<bool>,
+    shutdown: CancellationToken,
 ) -> Result<(), Option<Failure>> {
     let params = sessions.params().clone();
     let metrics = sessions.metrics().clone();
@@ -211,7 +212,11 @@ async fn run(
     let mut frames_taken: u64 = 0;
     let mut engine_done = false;
     let mut stopped = false;
-    let mut draining = *shutdown.borrow();
+    let mut draining = shutdown.is_cancelled();
+    // One future for the whole connection: one made per event would join
+    // and leave the token's waiters every time.
+    let drain_signal = shutdown.cancelled();
+    tokio::pin!(drain_signal);
     let mut last_heard = Instant::now();
     let mut ping =
         tokio::time::interval_at(Instant::now() + params.ping_interval, params.ping_interval);
@@ -254,7 +259,7 @@ async fn run(
             && (stopped || starved || next_frame_due.is_none_or(|d| d <= now));
         tokio::select! {
             biased;
-            _ = shutdown.changed(), if !draining => {
+            () = &mut drain_signal, if !draining => {
                 draining = true;
                 pace = Pace::Asap;
                 for h in held.iter_mut() {
