@@ -319,9 +319,21 @@ impl AffectRequest {
     }
 }
 
-/// Serialises a server message (plain data: cannot fail).
+/// Serialises a server message (plain data: cannot fail), into a scratch
+/// buffer kept per thread and then copied out at its exact length: a frame
+/// (about 560 bytes) grown from serde_json's 128-byte start took four
+/// allocations.
 pub fn to_json(message: &impl Serialize) -> String {
-    serde_json::to_string(message).unwrap_or_default()
+    thread_local! {
+        static SCRATCH: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    SCRATCH.with_borrow_mut(|scratch| {
+        scratch.clear();
+        match serde_json::to_writer(&mut *scratch, message) {
+            Ok(()) => String::from_utf8_lossy(scratch).into_owned(),
+            Err(_) => String::new(),
+        }
+    })
 }
 
 #[derive(Serialize)]
