@@ -154,13 +154,11 @@ async fn open(
             ),
         ));
     }
-    // Building a pipeline takes a few milliseconds: not on a runtime worker.
-    let model = sessions.model().clone();
-    let shared = sessions.shared().clone();
-    let s = settings.clone();
-    let engine = tokio::task::spawn_blocking(move || Engine::new(&model, &shared, &s))
-        .await
-        .map_err(|e| Failure::new(ErrorCode::Internal, e.to_string()))??;
+    // Built here, on the runtime: with the model's tables shared a pipeline
+    // takes about 60 µs. On the blocking pool, hundreds of sessions opening
+    // at once made tokio start a thread each time none was idle (18 at 500
+    // sessions), and their exits ten seconds later stalled every stream.
+    let engine = Engine::new(sessions.model(), sessions.shared(), &settings)?;
     let id = sessions.new_id();
     let message = engine.session_message(&id, &settings, sessions.model());
     let registration = sessions.register(id, "stream", settings.clone(), message)?;
