@@ -1,7 +1,8 @@
 //! `gestus bench load`: N concurrent `realtime` sessions, each with one
 //! subscriber, over real loopback sockets against a `gestus serve` child
 //! process; for each N, frame lateness (arrival after `T0 + t_k +
-//! latency_ms`, at the streaming client and at the subscriber), the
+//! latency_ms`, T0 when the first chunk was sent, at the streaming client
+//! and at the subscriber), the
 //! server's CPU and resident memory per session (from
 //! `/proc/PID/stat` and `/proc/PID/status`) and the load generator's own
 //! CPU. Not a stage (no delay).
@@ -234,21 +235,30 @@ async fn session(
     let chunk_bytes = RATE_HZ * 2 * CHUNK_MS as usize / 1000;
     let chunks = (seconds * 1000.0 / CHUNK_MS as f64) as usize;
     let (mut sink, stream) = ws.split();
+    let mut at = offset_bytes - offset_bytes % chunk_bytes;
+    let mut next_chunk = || {
+        if at + chunk_bytes > audio.len() {
+            at = 0;
+        }
+        at += chunk_bytes;
+        Message::Binary(audio.slice(at - chunk_bytes..at))
+    };
+    if sink.send(next_chunk()).await.is_err() {
+        return fail(&tally);
+    }
+    // T0 is when the first chunk has left, as the server's clock starts
+    // when it arrives: a clock read before the send also counted this
+    // thread's own delay in sending it, as lateness of every frame.
     let t0 = Instant::now();
     let latency_s = latency_ms / 1000.0;
     let owner = tokio::spawn(receive(stream, t0, latency_s, tally.clone()));
     let subscriber = tokio::spawn(receive(sub, t0, latency_s, tally.clone()));
-    let mut tick = tokio::time::interval(Duration::from_millis(CHUNK_MS));
+    let period = Duration::from_millis(CHUNK_MS);
+    let mut tick = tokio::time::interval_at(t0 + period, period);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
-    let mut at = offset_bytes - offset_bytes % chunk_bytes;
-    for _ in 0..chunks {
+    for _ in 1..chunks {
         tick.tick().await;
-        if at + chunk_bytes > audio.len() {
-            at = 0;
-        }
-        let chunk = audio.slice(at..at + chunk_bytes);
-        at += chunk_bytes;
-        if sink.send(Message::Binary(chunk)).await.is_err() {
+        if sink.send(next_chunk()).await.is_err() {
             return fail(&tally);
         }
     }
