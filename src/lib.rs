@@ -43,6 +43,7 @@ pub mod cluster;
 pub mod config;
 pub mod corpus;
 pub mod eval;
+pub(crate) mod exp;
 pub mod hsmm;
 pub mod mocap;
 pub mod model;

@@ -27,11 +27,21 @@
 //! dimension-major so that the distance loop vectorises), then each model
 //! sums its own terms in its own order — bit for bit [`SvrModel::predict`].
 //!
+//! Every kernel value — prediction, [`SvrSet`] and the solver's kernel
+//! cache — is `exp` by [`crate::exp`], four at a time: about twice as fast
+//! as glibc's scalar `exp` on baseline x86-64, within 2 ulp of it (most
+//! values identical), exactly 0 for `γ‖x − s‖² > 708`. Each lane's value
+//! does not depend on its neighbours, so one (γ, x, s) has the same kernel
+//! value, to the bit, in training, in [`SvrModel::predict`] and in
+//! [`SvrSet::predict`]; models trained before it was used differ from
+//! ones trained after in the last bits of their coefficients.
+//!
 //! Delay: 0 frames (a per-frame function of its input).
 
 use serde::{Deserialize, Serialize};
 
 use super::AffectError;
+use crate::exp::{exp_in_place, exp_lanes, LANES};
 
 /// libsvm's τ: the curvature used when a pair's is not positive.
 const TAU: f64 = 1e-12;
@@ -75,12 +85,19 @@ impl SvrModel {
     /// [`SvrModel::validate`] and the caller's input checks do that).
     pub fn predict(&self, x: &[f64]) -> f64 {
         let mut sum = self.bias;
-        for (sv, &coef) in self
+        // Four kernel values per `exp_lanes`, summed in support-vector order.
+        for (svs, coefs) in self
             .support_vectors
-            .chunks_exact(self.dims)
-            .zip(&self.dual_coef)
+            .chunks(LANES * self.dims)
+            .zip(self.dual_coef.chunks(LANES))
         {
-            sum += coef * (-self.gamma * squared_distance(sv, x)).exp();
+            let mut arguments = [0.0; LANES];
+            for (a, sv) in arguments.iter_mut().zip(svs.chunks_exact(self.dims)) {
+                *a = -self.gamma * squared_distance(sv, x);
+            }
+            for (&coef, kernel) in coefs.iter().zip(exp_lanes(arguments)) {
+                sum += coef * kernel;
+            }
         }
         sum
     }
@@ -217,8 +234,9 @@ impl SvrSet {
             }
         }
         for (acc, &g) in k.iter_mut().zip(&self.neg_gamma) {
-            *acc = (g * *acc).exp();
+            *acc *= g;
         }
+        exp_in_place(k);
         for (o, (bias, terms)) in out.iter_mut().zip(&self.models) {
             let mut sum = *bias;
             for &(u, coef) in terms {
@@ -282,8 +300,9 @@ impl<'a> KernelCache<'a> {
         let xi = &self.x[i * self.dims..(i + 1) * self.dims];
         let row = &mut self.rows[s * self.n..(s + 1) * self.n];
         for (k, xk) in self.x.chunks_exact(self.dims).enumerate() {
-            row[k] = (-self.gamma * squared_distance(xi, xk)).exp();
+            row[k] = -self.gamma * squared_distance(xi, xk);
         }
+        exp_in_place(row);
         self.slot_point[s] = Some(i);
         self.point_slot[i] = Some(s);
         self.slot_used[s] = self.clock;

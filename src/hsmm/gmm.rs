@@ -77,9 +77,27 @@
 //! compiler vectorises it (SSE2 suffices; no target features). Each
 //! component's own arithmetic is the one-at-a-time formula's, operation for
 //! operation and in the same order (dot products start from −0.0 like
-//! `Iterator::sum`), and the log-sum-exp takes the terms in component order,
-//! so results are the same to the bit as that formula's — the tests keep it
-//! as the reference. `exp` and `ln` stay the platform's.
+//! `Iterator::sum`), so every component's log density is the same to the
+//! bit as that formula's — the tests keep it as the reference.
+//!
+//! # Log-sum-exp, one vector `exp` per block
+//! The log-sum-exp over the components takes them a block of four at a
+//! time: the block's largest valid term, then one [`crate::exp`] of the four
+//! (term − maximum), the lanes summed pairwise and added to the running sum
+//! — rescaled, by one scalar `exp`, only when a later block has a larger
+//! maximum. With K ≤ 4 (the default model) a class's density costs one
+//! vector `exp` instead of K − 1 scalar ones; the `p|ahat` emissions (40
+//! classes, numerator and denominator) take 80 per frame instead of about
+//! 240 of glibc's. That `exp` is within 2 ulp of glibc's (see its module),
+//! gives exactly 1 for the largest term, exactly 0 for −∞ and for terms
+//! more than 708 below the largest (which could not change a sum ≥ 1
+//! anyway); an all-−∞ block adds nothing, so a density every component
+//! rules out is −∞. The order of the additions differs from the
+//! one-term-at-a-time sum, so values move in the last bits from before;
+//! the reference densities in the tests use the same log-sum-exp, and the
+//! offline (`EmissionModel::log_likelihoods`) and streaming paths call the
+//! same functions, so they stay equal to the bit. EM's responsibilities use
+//! the same `exp`. `ln` stays the platform's.
 
 use nalgebra::DMatrix;
 use ndarray::{Array2, ArrayView2, Axis};
@@ -88,6 +106,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::cluster::kmeans::kmeans;
+use crate::exp::{exp, exp_in_place, exp_lanes};
 
 /// The largest dimension a mixture may have ([f^a f^p] is 9-D).
 pub const MAX_DIMS: usize = 9;
@@ -457,8 +476,9 @@ impl Mixture {
     }
 }
 
-/// Log-sum-exp accumulated one term at a time, so that no buffer of K terms
-/// is needed: the running maximum and the sum of exp(term − maximum).
+/// Log-sum-exp accumulated one block of [`LANES`] terms at a time, so that
+/// no buffer of K terms is needed: the running maximum and the sum of
+/// exp(term − maximum). A block costs one vector `exp` (see the module doc).
 #[derive(Clone, Copy)]
 struct LogSumExp {
     max: f64,
@@ -471,21 +491,35 @@ impl LogSumExp {
         sum: 0.0,
     };
 
-    fn add(&mut self, term: f64) {
-        if term == f64::NEG_INFINITY {
+    /// Adds the first `n` of `terms`; −∞ terms add nothing.
+    #[inline(always)]
+    fn add_block(&mut self, terms: &Lanes, n: usize) {
+        let mut block_max = f64::NEG_INFINITY;
+        for &t in &terms[..n] {
+            if t > block_max {
+                block_max = t;
+            }
+        }
+        // A block with a NaN and no finite term goes on, so that the NaN
+        // reaches the value.
+        if block_max == f64::NEG_INFINITY && terms[..n].iter().all(|&t| t == f64::NEG_INFINITY) {
             return;
         }
-        if self.max == f64::NEG_INFINITY {
-            // The first term: what the branch below computes (0 · e^−∞ + 1),
-            // without calling exp.
-            self.sum = 1.0;
-            self.max = term;
-        } else if term > self.max {
-            self.sum = self.sum * (self.max - term).exp() + 1.0;
-            self.max = term;
-        } else {
-            self.sum += (term - self.max).exp();
+        let max = self.max.max(block_max);
+        // exp(0) = 1 exactly for the largest term, −∞ and the lanes past n
+        // give exactly 0.
+        let e = exp_lanes(std::array::from_fn(|l| {
+            if l < n {
+                terms[l] - max
+            } else {
+                f64::NEG_INFINITY
+            }
+        }));
+        if max > self.max && self.max != f64::NEG_INFINITY {
+            self.sum *= exp(self.max - max);
         }
+        self.sum += (e[0] + e[1]) + (e[2] + e[3]);
+        self.max = max;
     }
 
     fn value(self) -> f64 {
@@ -493,8 +527,21 @@ impl LogSumExp {
     }
 }
 
-/// Components per block of the lane-wise layout (see [`Gmm`]).
-const LANES: usize = 4;
+/// ln Σ exp(terms), [`LANES`] terms at a time in order: the same value, to
+/// the bit, as the lane-wise densities' [`LogSumExp`] over the same terms.
+fn log_sum_exp(terms: &[f64]) -> f64 {
+    let mut total = LogSumExp::EMPTY;
+    for chunk in terms.chunks(LANES) {
+        let mut block = [f64::NEG_INFINITY; LANES];
+        block[..chunk.len()].copy_from_slice(chunk);
+        total.add_block(&block, chunk.len());
+    }
+    total.value()
+}
+
+/// Components per block of the lane-wise layout (see [`Gmm`]): one vector
+/// `exp` per block.
+const LANES: usize = crate::exp::LANES;
 /// One value per component of a block.
 type Lanes = [f64; LANES];
 
@@ -700,7 +747,7 @@ impl Gmm {
         let mut centred = [[0.0; LANES]; MAX_DIMS];
         for (block, n) in self.blocks() {
             let terms = self.block_log_densities(block, x, &mut centred);
-            terms[..n].iter().for_each(|&t| total.add(t));
+            total.add_block(&terms, n);
         }
         total.value()
     }
@@ -861,10 +908,9 @@ fn e_step(
         let x = x.as_slice().expect("standard layout");
         let terms = r.as_slice_mut().expect("standard layout");
         gmm.component_log_densities(x, terms);
-        let mut lse = LogSumExp::EMPTY;
-        terms.iter().for_each(|&v| lse.add(v));
-        *ll = lse.value();
-        r.mapv_inplace(|v| (v - *ll).exp());
+        *ll = log_sum_exp(terms);
+        terms.iter_mut().for_each(|v| *v -= *ll);
+        exp_in_place(terms);
         total += *ll;
     }
     total / data.nrows() as f64
@@ -1240,10 +1286,10 @@ impl ConditionalGmm {
                 }
             }
             let norm2 = whitened_norm2(factor, &residual[..t]);
-            for l in 0..n {
-                denominator.add(occupancy[l]);
-                numerator.add(occupancy[l] + log_norm[0][l] - 0.5 * norm2[l]);
-            }
+            let joint: Lanes =
+                std::array::from_fn(|l| occupancy[l] + log_norm[0][l] - 0.5 * norm2[l]);
+            denominator.add_block(&occupancy, n);
+            numerator.add_block(&joint, n);
         }
         numerator.value() - denominator.value()
     }
@@ -1444,11 +1490,10 @@ pub(crate) mod tests {
         }
 
         pub(crate) fn log_density(&self, x: &[f64]) -> f64 {
-            let mut total = LogSumExp::EMPTY;
-            for k in 0..self.mixture.components() {
-                total.add(self.component_log_density(k, x));
-            }
-            total.value()
+            let terms: Vec<f64> = (0..self.mixture.components())
+                .map(|k| self.component_log_density(k, x))
+                .collect();
+            log_sum_exp(&terms)
         }
     }
 
@@ -1474,11 +1519,11 @@ pub(crate) mod tests {
 
         pub(crate) fn log_density(&self, x: &[f64]) -> f64 {
             let x_given: Vec<f64> = self.given.iter().map(|&j| x[j]).collect();
-            let mut numerator = LogSumExp::EMPTY;
-            let mut denominator = LogSumExp::EMPTY;
+            let mut numerator = Vec::new();
+            let mut denominator = Vec::new();
             for (k, component) in self.components.iter().enumerate() {
                 let occupancy = self.marginal.component_log_density(k, &x_given);
-                denominator.add(occupancy);
+                denominator.push(occupancy);
                 let centred_given: Vec<f64> = x_given
                     .iter()
                     .zip(self.marginal.mixture.mean(k))
@@ -1492,9 +1537,9 @@ pub(crate) mod tests {
                     })
                     .collect();
                 let norm2 = reference_whitened_norm2(&component.inverse_factor, &residual);
-                numerator.add(occupancy + component.log_norm - 0.5 * norm2);
+                numerator.push(occupancy + component.log_norm - 0.5 * norm2);
             }
-            numerator.value() - denominator.value()
+            log_sum_exp(&numerator) - log_sum_exp(&denominator)
         }
     }
 
