@@ -1653,6 +1653,59 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn log_sum_exp_in_blocks_agrees_with_the_platform_exp_and_handles_the_edges() {
+        // Against the sum with glibc's exp, relative to the overall maximum,
+        // for K across one and several blocks, with the maximum in a later
+        // block (the rescale) and with −∞ terms among them.
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for k in 1..=13 {
+            for trial in 0..200 {
+                let spread = [1.0, 30.0, 800.0][trial % 3];
+                let mut terms: Vec<f64> = (0..k)
+                    .map(|_| spread * standard_normal(&mut rng) - 50.0)
+                    .collect();
+                if trial % 5 == 0 && k > 1 {
+                    terms[trial % k] = f64::NEG_INFINITY;
+                }
+                let max = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let expected = max + terms.iter().map(|t| (t - max).exp()).sum::<f64>().ln();
+                let value = log_sum_exp(&terms);
+                assert!(
+                    (value - expected).abs() <= 1e-14 * expected.abs().max(1.0),
+                    "K = {k}: {value} vs {expected} for {terms:?}"
+                );
+            }
+        }
+        // One term: itself, exactly (its exp is exactly 1).
+        assert_same(log_sum_exp(&[-3.25]), -3.25, "one term");
+        // Equal terms: max + ln K.
+        assert_same(
+            log_sum_exp(&[-2.0; 4]),
+            -2.0 + 4f64.ln(),
+            "four equal terms",
+        );
+        let inf = f64::NEG_INFINITY;
+        assert_eq!(log_sum_exp(&[]), inf);
+        assert_eq!(log_sum_exp(&[inf; 6]), inf);
+        // An all-−∞ block adds nothing, before or after a finite one.
+        assert_same(
+            log_sum_exp(&[inf, inf, inf, inf, -1.0]),
+            -1.0,
+            "−∞ block first",
+        );
+        assert_same(
+            log_sum_exp(&[-1.0, inf, inf, inf, inf, inf]),
+            -1.0,
+            "−∞ block last",
+        );
+        // Terms far below the maximum add exactly nothing.
+        assert_same(log_sum_exp(&[0.5, -1e4, -800.0]), 0.5, "far terms");
+        assert!(log_sum_exp(&[-1.0, f64::NAN]).is_nan());
+        assert!(log_sum_exp(&[inf, f64::NAN]).is_nan());
+        assert!(log_sum_exp(&[-1.0, -2.0, -3.0, -4.0, f64::NAN]).is_nan());
+    }
+
+    #[test]
     fn log_density_is_finite_far_from_every_component() {
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let full = Gmm::new(random_full_mixture(9, 4, &mut rng)).unwrap();
