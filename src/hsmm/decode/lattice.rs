@@ -8,7 +8,8 @@
 //! ring is cold, and reading all of it (D × M scores, 64 KB at the paper's
 //! size) every frame was most of the decoder's time. So the ring is kept
 //! in *slot tiles*: [`TILE_SLOTS`] consecutive entry points of one state in
-//! one cache line, with each tile's maximum per state kept beside it. A
+//! one cache line, with each tile's maximum per state kept beside it (as an
+//! f32 rounded up: an upper bound, in half the cache lines). A
 //! tile is read only if its maximum plus the largest log d (or log S) over
 //! the durations it covers reaches both a floor (a sum some entry point is
 //! known to give: the newest one and the latest best one) and the state's
@@ -142,8 +143,10 @@ pub(super) struct Lattice {
     /// Entry points before the stream and, for each state, before its
     /// latest −∞ emission are −∞, as are a short last tile's unused slots.
     ring: Vec<f64>,
-    /// `[k·M + i]`: the max of slot tile `k` of state `i`.
-    tile_max: Vec<f64>,
+    /// `[k·M + i]`: the max of slot tile `k` of state `i`, rounded up to
+    /// f32 ([`upper_f32`]): every frame reads all of it, so half the lines
+    /// of f64; a bound no lower than the max skips only tiles the max would.
+    tile_max: Vec<f32>,
     /// C_t(i): the finite log emissions of state `i` summed since the last
     /// renormalisation.
     emission_sum: Vec<f64>,
@@ -265,14 +268,33 @@ fn reaches(bound: f64, floor: f64, running: f64) -> bool {
 /// Bit `l` set if the tile of state `i0 + l` may reach the state's floor
 /// (`maxima + table_max ≥ floor`), for `B` states at once.
 #[inline(always)]
-fn passing<const B: usize>(maxima: &[f64], table_max: &[f64], floor: &[f64], i0: usize) -> u32 {
-    let (g, t, f): ([f64; B], [f64; B], [f64; B]) =
+fn passing<const B: usize>(maxima: &[f32], table_max: &[f64], floor: &[f64], i0: usize) -> u32 {
+    let (g, t, f): ([f32; B], [f64; B], [f64; B]) =
         (lanes(maxima, i0), lanes(table_max, i0), lanes(floor, i0));
     let mut bits = 0;
     for l in 0..B {
-        bits |= u32::from(g[l] + t[l] >= f[l]) << l;
+        bits |= u32::from(f64::from(g[l]) + t[l] >= f[l]) << l;
     }
     bits
+}
+
+/// The least f32 no lower than `v` (−∞ stays −∞): rounding to nearest may
+/// go below `v`, and a bound must not.
+#[inline(always)]
+fn upper_f32(v: f64) -> f32 {
+    let near = v as f32;
+    if f64::from(near) >= v {
+        near
+    } else if near == f32::NEG_INFINITY {
+        f32::MIN
+    } else if near > 0.0 {
+        f32::from_bits(near.to_bits() + 1)
+    } else if near < 0.0 {
+        f32::from_bits(near.to_bits() - 1)
+    } else {
+        // The least positive f32 (`f32::next_up` is newer than the MSRV).
+        f32::from_bits(1)
+    }
 }
 
 /// Appends `(piece, i0 + l)` for every bit `l` of `bits` at
@@ -314,7 +336,7 @@ impl<const B: usize> MaxFirst<B> {
 
 /// Lanes `i0..i0 + B` of `v`.
 #[inline(always)]
-fn lanes<const B: usize>(v: &[f64], i0: usize) -> [f64; B] {
+fn lanes<const B: usize, T: Copy>(v: &[T], i0: usize) -> [T; B] {
     v[i0..i0 + B].try_into().expect("B lanes")
 }
 
@@ -357,7 +379,7 @@ impl Lattice {
             max_duration_frames: d,
             tables,
             ring: vec![f64::NEG_INFINITY; tiles * m * TILE_SLOTS],
-            tile_max: vec![f64::NEG_INFINITY; tiles * m],
+            tile_max: vec![f32::NEG_INFINITY; tiles * m],
             emission_sum: vec![0.0; m],
             possible_from: vec![0; m],
             frames: 0,
@@ -452,7 +474,7 @@ impl Lattice {
             .iter_mut()
             .zip(lines.chunks_exact(TILE_SLOTS))
         {
-            *max = tree_max(line.try_into().expect("a tile's line"));
+            *max = upper_f32(tree_max(line.try_into().expect("a tile's line")));
         }
     }
 
@@ -572,7 +594,7 @@ impl Lattice {
                 }
                 next += 1;
                 let i = i as usize;
-                let max = tile_max[k * m + i];
+                let max = f64::from(tile_max[k * m + i]);
                 if !(reaches(max + dmax[i], floor_end[i], psi[i])
                     || (OPEN && reaches(max + smax[i], floor_open[i], still_open[i])))
                 {
@@ -729,7 +751,7 @@ impl Lattice {
                 line.fill(f64::NEG_INFINITY);
             }
             for max in self.tile_max.iter_mut().skip(i).step_by(m) {
-                *max = f64::NEG_INFINITY;
+                *max = f32::NEG_INFINITY;
             }
             self.last_best_entry[i] = NO_ENTRY;
         }
@@ -1096,6 +1118,39 @@ mod tests {
                 assert!(
                     lines_read * 3 < lines,
                     "case {case}: {lines_read} of {lines} tile lines read"
+                );
+            }
+        }
+    }
+
+    /// The stored tile maxima are bounds: never below the f64 max, and the
+    /// nearest f32 that is not.
+    #[test]
+    fn tile_maxima_round_up_to_f32() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut values = vec![
+            f64::NEG_INFINITY,
+            -1e300,
+            f64::from(f32::MIN),
+            -0.0,
+            0.0,
+            1.0 / 3.0,
+            -1.0 / 3.0,
+        ];
+        values.extend((0..10_000).map(|_| rng.random_range(-1e5..1e3)));
+        values.extend((0..1_000).map(|_| rng.random_range(-1e-40..1e-40)));
+        for v in values {
+            let (up, near) = (upper_f32(v), v as f32);
+            assert!(f64::from(up) >= v, "{v} rounded to {up}");
+            if f64::from(near) >= v {
+                assert_eq!(up.to_bits(), near.to_bits(), "{v}");
+            } else {
+                assert!(up > near, "{v}: {up} is not above {near}");
+                assert!(
+                    up.abs().to_bits().abs_diff(near.abs().to_bits()) == 1
+                        || near == 0.0
+                        || near == f32::NEG_INFINITY,
+                    "{v}: {up} is not next to {near}"
                 );
             }
         }
