@@ -34,6 +34,7 @@ pub mod metrics;
 pub mod mic;
 pub mod protocol;
 pub mod session;
+mod signal;
 pub mod stream;
 pub mod subscribe;
 pub mod web;
@@ -51,7 +52,6 @@ use axum::routing::get;
 use axum::serve::{ListenerExt, TapIo};
 use axum::{Json, Router};
 use tokio::net::{TcpListener, TcpStream};
-use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
 pub use metrics::Metrics;
@@ -61,6 +61,7 @@ pub use session::{LocalSession, SessionInfo, Sessions};
 use crate::config::ServerParams;
 use crate::model::Model;
 use crate::pipeline::PipelineError;
+use signal::Signal;
 
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -82,11 +83,11 @@ pub struct Server {
 struct App {
     sessions: Arc<Sessions>,
     /// Cancelled when shutdown starts: the sessions drain.
-    draining: CancellationToken,
+    draining: Arc<Signal>,
     /// Every WebSocket connection, from its upgrade request to its end.
     connections: TaskTracker,
-    /// Cancelled at the shutdown deadline: drops the connections still open.
-    abandon: CancellationToken,
+    /// Fired at the shutdown deadline: drops the connections still open.
+    abandon: Arc<Signal>,
 }
 
 impl Server {
@@ -116,19 +117,19 @@ impl Server {
         listener: TcpListener,
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> Result<(), ServerError> {
-        let draining = CancellationToken::new();
+        let draining = Arc::new(Signal::default());
         let app = App {
             sessions: self.sessions.clone(),
             draining: draining.clone(),
             connections: TaskTracker::new(),
-            abandon: CancellationToken::new(),
+            abandon: Arc::default(),
         };
         let (connections, abandon) = (app.connections.clone(), app.abandon.clone());
         let deadline = self.sessions.params().shutdown_deadline;
         let signal = async move {
             shutdown.await;
             tracing::info!("shutting down: draining sessions");
-            draining.cancel();
+            draining.fire();
         };
         // Returns once plain HTTP requests are done; upgraded WebSockets are
         // the connections', waited for below.
@@ -153,7 +154,7 @@ impl Server {
                 sessions.len(),
                 connections.len()
             );
-            abandon.cancel();
+            abandon.fire();
             connections.wait().await;
         }
         result.map_err(ServerError::Io)
@@ -261,7 +262,7 @@ async fn guard(State(app): State<App>, request: Request, next: Next) -> Response
             ),
         );
     }
-    if app.draining.is_cancelled() {
+    if app.draining.fired() {
         return refuse(
             StatusCode::SERVICE_UNAVAILABLE,
             Failure::new(ErrorCode::ShuttingDown, "the server is shutting down"),
@@ -306,12 +307,11 @@ impl App {
         ws.read_buffer_size(READ_BUFFER_BYTES)
             .on_upgrade(move |socket| async move {
                 let _live = live;
-                // A connection's own child: polling the shared token would
-                // lock its mutex on every wake of every connection.
-                let abandon = self.abandon.child_token();
+                let (_registered, abandoned) = self.abandon.register();
                 tokio::select! {
+                    biased;
                     () = serve(socket, self) => {}
-                    () = abandon.cancelled() => {}
+                    _ = abandoned => {}
                 }
             })
     }
@@ -321,7 +321,7 @@ async fn stream_route(State(app): State<App>, ws: WebSocketUpgrade) -> Response 
     let limit = app.sessions.params().max_message_bytes;
     let ws = ws.max_message_size(limit).max_frame_size(limit);
     app.upgrade(ws, |socket, app| {
-        stream::serve(socket, app.sessions, app.draining.child_token())
+        stream::serve(socket, app.sessions, app.draining)
     })
 }
 
@@ -332,7 +332,7 @@ async fn subscribe_route(
 ) -> Response {
     // Subscribers send nothing but control frames.
     app.upgrade(ws.max_message_size(4096), |socket, app| {
-        subscribe::serve(socket, app.sessions, id, app.draining.child_token())
+        subscribe::serve(socket, app.sessions, id, app.draining)
     })
 }
 

@@ -23,10 +23,10 @@ use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket};
 use futures_util::SinkExt;
 use tokio::sync::{mpsc, OwnedSemaphorePermit, Semaphore};
 use tokio::time::{sleep_until, timeout, Instant};
-use tokio_util::sync::CancellationToken;
 
 use super::protocol::{ClientMessage, ErrorCode, Failure, Pace, StreamSettings};
 use super::session::{Engine, Registration, Sessions};
+use super::signal::Signal;
 use super::workers::{Input, Output, INPUT_CREDITS};
 use crate::clock::frame_centre_s;
 
@@ -84,11 +84,7 @@ pub(crate) fn is_too_big(e: &axum::Error) -> bool {
 }
 
 /// Serves one `/v1/stream` connection to the end.
-pub(crate) async fn serve(
-    mut socket: WebSocket,
-    sessions: Arc<Sessions>,
-    draining: CancellationToken,
-) {
+pub(crate) async fn serve(mut socket: WebSocket, sessions: Arc<Sessions>, draining: Arc<Signal>) {
     match open(&mut socket, &sessions).await {
         Ok((registration, engine, settings)) => {
             if let Err(Some(f)) = run(
@@ -189,7 +185,7 @@ async fn run(
     registration: Registration,
     engine: Engine,
     settings: StreamSettings,
-    shutdown: CancellationToken,
+    shutdown: Arc<Signal>,
 ) -> Result<(), Option<Failure>> {
     let params = sessions.params().clone();
     let metrics = sessions.metrics().clone();
@@ -210,11 +206,8 @@ async fn run(
     let mut frames_taken: u64 = 0;
     let mut engine_done = false;
     let mut stopped = false;
-    let mut draining = shutdown.is_cancelled();
-    // One future for the whole connection: one made per event would join
-    // and leave the token's waiters every time.
-    let drain_signal = shutdown.cancelled();
-    tokio::pin!(drain_signal);
+    let mut draining = shutdown.fired();
+    let (_waiting, mut drain_signal) = shutdown.register();
     let mut last_heard = Instant::now();
     let mut ping =
         tokio::time::interval_at(Instant::now() + params.ping_interval, params.ping_interval);
@@ -257,7 +250,7 @@ async fn run(
             && (stopped || starved || next_frame_due.is_none_or(|d| d <= now));
         tokio::select! {
             biased;
-            () = &mut drain_signal, if !draining => {
+            _ = &mut drain_signal, if !draining => {
                 draining = true;
                 pace = Pace::Asap;
                 for h in held.iter_mut() {

@@ -23,20 +23,20 @@ use tokio::sync::broadcast::{
     error::{RecvError, TryRecvError},
 };
 use tokio::time::{timeout, Instant};
-use tokio_util::sync::CancellationToken;
 
 use super::metrics::Metrics;
 use super::protocol::{to_json, DroppedMessage, ErrorCode, Failure};
 use super::session::Sessions;
+use super::signal::Signal;
 use super::stream::{close, fail};
 
-/// Serves one subscriber to the end of its session (`draining`: cancelled
+/// Serves one subscriber to the end of its session (`draining`: fired
 /// once the server drains, which makes the close code 1001).
 pub(crate) async fn serve(
     mut socket: WebSocket,
     sessions: Arc<Sessions>,
     id: String,
-    draining: CancellationToken,
+    draining: Arc<Signal>,
 ) {
     let Some((session, mut rx, entry)) = sessions.subscribe(&id) else {
         let f = Failure::new(ErrorCode::UnknownSession, format!("no live session {id:?}"));
@@ -63,7 +63,7 @@ pub(crate) async fn serve(
                     let lost = Err(TryRecvError::Lagged(n));
                     write_queued(&mut socket, &mut rx, &metrics, lost, patience).await
                 }
-                Err(RecvError::Closed) => Ok(Some(if draining.is_cancelled() { 1001 } else { 1000 })),
+                Err(RecvError::Closed) => Ok(Some(if draining.fired() { 1001 } else { 1000 })),
             },
             m = socket.recv() => match m {
                 Some(Ok(Message::Close(_))) | None | Some(Err(_)) => Ok(Some(0)),
