@@ -155,50 +155,33 @@ struct Tally {
     errors: usize,
 }
 
-/// One connection's frame lateness and errors, as its messages come.
-struct Received {
-    t0: Instant,
-    latency_s: f64,
-    lateness_ms: Vec<f64>,
-    errors: usize,
-}
-
-impl Received {
-    fn new(t0: Instant, latency_s: f64) -> Self {
-        Received {
-            t0,
-            latency_s,
-            lateness_ms: Vec::new(),
-            errors: 0,
-        }
-    }
-
-    /// Takes one message; false once the connection is over.
-    fn take(&mut self, m: Option<Result<Message, tokio_tungstenite::tungstenite::Error>>) -> bool {
+/// Reads a session's messages until the close, recording frame lateness.
+async fn receive<S>(mut ws: S, t0: Instant, latency_s: f64, tally: Arc<Mutex<Tally>>)
+where
+    S: futures_util::Stream<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
+{
+    let mut lateness = Vec::new();
+    let mut errors = 0;
+    while let Some(m) = ws.next().await {
         match m {
-            Some(Ok(Message::Text(t))) => {
+            Ok(Message::Text(t)) => {
                 if let Some(seq) = frame_seq(&t) {
-                    let due = frame_centre_s(seq) + self.latency_s;
-                    let late_ms = (self.t0.elapsed().as_secs_f64() - due) * 1e3;
-                    self.lateness_ms.push(late_ms.max(0.0));
+                    let due = frame_centre_s(seq) + latency_s;
+                    lateness.push(((t0.elapsed().as_secs_f64() - due) * 1e3).max(0.0));
                 } else if t.starts_with(r#"{"type":"error""#)
                     || t.starts_with(r#"{"type":"dropped""#)
                 {
-                    self.errors += 1;
+                    errors += 1;
                 }
-                true
             }
-            Some(Ok(Message::Close(_)) | Err(_)) | None => false,
-            Some(Ok(_)) => true,
+            Ok(Message::Close(_)) | Err(_) => break,
+            Ok(_) => {}
         }
     }
-
-    fn into_tally(self, tally: &Mutex<Tally>) {
-        let mut t = tally.lock().unwrap_or_else(|p| p.into_inner());
-        t.frames += self.lateness_ms.len() as u64;
-        t.lateness_ms.extend(self.lateness_ms);
-        t.errors += self.errors;
-    }
+    let mut t = tally.lock().unwrap_or_else(|p| p.into_inner());
+    t.frames += lateness.len() as u64;
+    t.lateness_ms.extend(lateness);
+    t.errors += errors;
 }
 
 /// A WebSocket client with Nagle's algorithm off, as a real-time client
@@ -251,6 +234,7 @@ async fn session(
     }
     let chunk_bytes = RATE_HZ * 2 * CHUNK_MS as usize / 1000;
     let chunks = (seconds * 1000.0 / CHUNK_MS as f64) as usize;
+    let (mut sink, stream) = ws.split();
     let mut at = offset_bytes - offset_bytes % chunk_bytes;
     let mut next_chunk = || {
         if at + chunk_bytes > audio.len() {
@@ -259,7 +243,7 @@ async fn session(
         at += chunk_bytes;
         Message::Binary(audio.slice(at - chunk_bytes..at))
     };
-    if ws.send(next_chunk()).await.is_err() {
+    if sink.send(next_chunk()).await.is_err() {
         return fail(&tally);
     }
     // T0 is when the first chunk has left, as the server's clock starts
@@ -267,43 +251,19 @@ async fn session(
     // thread's own delay in sending it, as lateness of every frame.
     let t0 = Instant::now();
     let latency_s = latency_ms / 1000.0;
-    let subscriber = {
-        let tally = tally.clone();
-        tokio::spawn(async move {
-            let mut received = Received::new(t0, latency_s);
-            while received.take(sub.next().await) {}
-            received.into_tally(&tally);
-        })
-    };
-    // The stream client sends and reads in one task: split halves in two
-    // tasks cost a lock between them and a second task's wakes.
+    let owner = tokio::spawn(receive(stream, t0, latency_s, tally.clone()));
+    let subscriber = tokio::spawn(receive(sub, t0, latency_s, tally.clone()));
     let period = Duration::from_millis(CHUNK_MS);
     let mut tick = tokio::time::interval_at(t0 + period, period);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
-    let mut received = Received::new(t0, latency_s);
-    let (mut sent, mut stopped) = (1, false);
-    loop {
-        tokio::select! {
-            biased;
-            m = ws.next() => if !received.take(m) {
-                break;
-            },
-            _ = tick.tick(), if !stopped => {
-                let message = if sent < chunks {
-                    sent += 1;
-                    next_chunk()
-                } else {
-                    stopped = true;
-                    Message::Text(r#"{"type":"stop"}"#.into())
-                };
-                if ws.send(message).await.is_err() {
-                    received.errors += 1;
-                    break;
-                }
-            }
+    for _ in 1..chunks {
+        tick.tick().await;
+        if sink.send(next_chunk()).await.is_err() {
+            return fail(&tally);
         }
     }
-    received.into_tally(&tally);
+    let _ = sink.send(Message::Text(r#"{"type":"stop"}"#.into())).await;
+    let _ = owner.await;
     let _ = subscriber.await;
 }
 
