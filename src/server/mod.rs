@@ -82,7 +82,7 @@ pub struct Server {
 #[derive(Clone)]
 struct App {
     sessions: Arc<Sessions>,
-    /// Cancelled when shutdown starts: the sessions drain.
+    /// Fired when shutdown starts: the sessions drain.
     draining: Arc<Signal>,
     /// Every WebSocket connection, from its upgrade request to its end.
     connections: TaskTracker,

@@ -13,6 +13,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use tokio::sync::oneshot;
 
+/// Fires once; whoever registered, before or after, hears it.
 #[derive(Default)]
 pub(crate) struct Signal {
     fired: AtomicBool,
