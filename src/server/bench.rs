@@ -4,8 +4,11 @@
 //! latency_ms`, T0 when the first chunk was sent, at the streaming client
 //! and at the subscriber), the
 //! server's CPU and resident memory per session (from
-//! `/proc/PID/stat` and `/proc/PID/status`) and the load generator's own
-//! CPU. Not a stage (no delay).
+//! `/proc/PID/stat` and `/proc/PID/status`), the load generator's own
+//! CPU, and how late the generator itself sent its chunks (its p99): the
+//! generator shares the two cores, and audio it sends late makes frames
+//! late, so this tells a step whose lateness began at the client from one
+//! whose lateness is the server's. Not a stage (no delay).
 //!
 //! The clients send 20 ms of 16 kHz s16le speech every 20 ms, starting at
 //! random phases over the first second, and find a frame's `seq` without
@@ -49,6 +52,11 @@ pub struct LoadStep {
     pub server_rss_kib_per_session: f64,
     /// The load generator's CPU, percent of one core.
     pub client_cpu_pct: f64,
+    /// How long after its time the generator's 99th-percentile chunk had
+    /// been sent, ms: when this is large, the frames' lateness began at the
+    /// client (audio that arrives late makes frames late), not in the
+    /// server.
+    pub client_send_late_p99_ms: f64,
     pub errors: usize,
 }
 
@@ -151,6 +159,7 @@ fn frame_seq(text: &str) -> Option<u64> {
 #[derive(Default)]
 struct Tally {
     lateness_ms: Vec<f64>,
+    send_late_ms: Vec<f64>,
     frames: u64,
     errors: usize,
 }
@@ -256,12 +265,19 @@ async fn session(
     let period = Duration::from_millis(CHUNK_MS);
     let mut tick = tokio::time::interval_at(t0 + period, period);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    let mut send_late_ms = Vec::with_capacity(chunks);
     for _ in 1..chunks {
-        tick.tick().await;
+        let due = tick.tick().await;
         if sink.send(next_chunk()).await.is_err() {
             return fail(&tally);
         }
+        send_late_ms.push(due.elapsed().as_secs_f64() * 1e3);
     }
+    tally
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .send_late_ms
+        .extend(send_late_ms);
     let _ = sink.send(Message::Text(r#"{"type":"stop"}"#.into())).await;
     let _ = owner.await;
     let _ = subscriber.await;
@@ -320,6 +336,7 @@ async fn step(server: &ServerProcess, audio: &Bytes, n: usize, seconds: f64) -> 
     }
     let mut tally = std::mem::take(&mut *tally.lock().unwrap_or_else(|p| p.into_inner()));
     tally.lateness_ms.sort_by(f64::total_cmp);
+    tally.send_late_ms.sort_by(f64::total_cmp);
     let frames_per_session = crate::clock::frames_in(seconds);
     LoadStep {
         sessions: n,
@@ -331,6 +348,7 @@ async fn step(server: &ServerProcess, audio: &Bytes, n: usize, seconds: f64) -> 
         server_cpu_pct_per_session: 100.0 * (cpu1 - cpu0) as f64 / TICKS_PER_S / wall / n as f64,
         server_rss_kib_per_session: rss_load.saturating_sub(rss_idle) as f64 / n as f64,
         client_cpu_pct: 100.0 * (self1 - self0) as f64 / TICKS_PER_S / wall,
+        client_send_late_p99_ms: percentile(&tally.send_late_ms, 0.99),
         errors: tally.errors,
     }
 }
@@ -354,12 +372,12 @@ pub fn run_load(exe: &Path, sessions: &[usize], seconds: f64) -> Result<Vec<Load
         "load: realtime sessions of 16 kHz speech in {CHUNK_MS} ms chunks, lag 250 ms, one subscriber each, {seconds} s per step; server {}",
         server.addr
     );
-    println!("sessions | frames received/expected | lateness p50 / p99 / max (ms) | server CPU per session (% of a core) | server RSS per session (KiB) | load generator CPU (%) | errors | sustained");
+    println!("sessions | frames received/expected | lateness p50 / p99 / max (ms) | server CPU per session (% of a core) | server RSS per session (KiB) | load generator CPU (%) | generator send lateness p99 (ms) | errors | sustained");
     let mut steps = Vec::new();
     for &n in sessions {
         let s = runtime.block_on(step(&server, &audio, n, seconds));
         println!(
-            "{:>8} | {:>10}/{:<10} | {:>6.2} / {:>7.2} / {:>8.2} | {:>6.2} | {:>8.0} | {:>6.1} | {} | {}",
+            "{:>8} | {:>10}/{:<10} | {:>6.2} / {:>7.2} / {:>8.2} | {:>6.2} | {:>8.0} | {:>6.1} | {:>6.2} | {} | {}",
             s.sessions,
             s.frames_received,
             s.frames_expected,
@@ -369,6 +387,7 @@ pub fn run_load(exe: &Path, sessions: &[usize], seconds: f64) -> Result<Vec<Load
             s.server_cpu_pct_per_session,
             s.server_rss_kib_per_session,
             s.client_cpu_pct,
+            s.client_send_late_p99_ms,
             s.errors,
             if s.sustained() { "yes" } else { "no" }
         );
