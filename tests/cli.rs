@@ -261,7 +261,11 @@ fn the_load_benchmark_delivers_every_frame_of_a_small_step() {
     let cells: Vec<&str> = row.split('|').map(str::trim).collect();
     // 3 sessions × 2 s × 40 fps, at the client and at the subscriber.
     assert_eq!(cells[1], "480/480", "{row}");
-    assert_eq!(cells[6], "0", "errors: {row}");
+    let send_late_ms: f64 = cells[6]
+        .parse()
+        .unwrap_or_else(|_| panic!("generator send lateness: {row}"));
+    assert!(send_late_ms >= 0.0, "{row}");
+    assert_eq!(cells[7], "0", "errors: {row}");
 }
 
 #[test]
