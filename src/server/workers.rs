@@ -83,8 +83,9 @@ pub(crate) struct Job {
 }
 
 struct JobState {
-    /// `None` while a worker runs a turn, and after the end.
-    engine: Option<Engine>,
+    /// `None` while a worker runs a turn, and after the end. Boxed: the
+    /// engine is a few KiB, and a turn takes it out and puts it back.
+    engine: Option<Box<Engine>>,
     inputs: VecDeque<(Input, Option<OwnedSemaphorePermit>)>,
     /// Bytes of the front PCM input already run.
     front_offset: usize,
@@ -130,7 +131,7 @@ impl Workers {
         let (tx, rx) = mpsc::unbounded_channel();
         let job = Arc::new(Job {
             state: Mutex::new(JobState {
-                engine: Some(engine),
+                engine: Some(Box::new(engine)),
                 inputs: VecDeque::new(),
                 front_offset: 0,
                 scheduled: false,
