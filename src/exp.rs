@@ -16,7 +16,9 @@
 //! `f64x4` (SSE2 pairs; no `unsafe`, no target features):
 //! `x = r ln 2 + y` with `r = round(x / ln 2)` (ln 2 split in two so that
 //! `y` is exact to about 2⁻⁶⁰), `eʸ = 1 + 2y P(y²) / (Q(y²) − y P(y²))`
-//! on |y| ≤ ½ ln 2, and `2ʳ` built in the exponent bits.
+//! on |y| ≤ ½ ln 2, and `2ʳ` built in the exponent bits. Inlined into its
+//! callers' AVX2 builds (see the crate doc), it stays as SSE2 pairs there:
+//! `wide` chooses its instructions when it is itself compiled.
 //!
 //! # Accuracy and edges
 //! Against glibc on 5·10⁶ points of [−708, 0]: 86 % identical, the rest
@@ -96,6 +98,8 @@ pub fn exp(x: f64) -> f64 {
 
 /// Replaces every value by its `exp`, [`LANES`] at a time (a shorter tail
 /// padded).
+// Inlined into its callers, so their AVX2 builds cover it.
+#[inline]
 pub fn exp_in_place(values: &mut [f64]) {
     let mut chunks = values.chunks_exact_mut(LANES);
     for chunk in &mut chunks {

@@ -34,6 +34,15 @@
 //! look-ahead (100 ms by default), plus the decoder's lag L (set per
 //! stream). Affect lags its cause by about 3 s but holds nothing back: it is
 //! a slow input to the emissions, not a stage frames wait for.
+//!
+//! The binary is built for baseline x86-64 (SSE2), so it runs anywhere. The
+//! per-frame kernels that gain from wider vectors (the SVR kernel row, the
+//! emission scores, the decoder step) are also compiled for AVX2, by
+//! `multiversion`, and the AVX2 build is chosen at run time where the CPU
+//! has it. Both give the same results
+//! bit for bit: Rust neither fuses a multiply and an add nor reorders
+//! floating-point sums, so wider vectors only do the same operations more
+//! at a time.
 
 pub mod affect;
 pub mod animation;

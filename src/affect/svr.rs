@@ -38,6 +38,7 @@
 //!
 //! Delay: 0 frames (a per-frame function of its input).
 
+use multiversion::multiversion;
 use serde::{Deserialize, Serialize};
 
 use super::AffectError;
@@ -222,6 +223,11 @@ impl SvrSet {
     /// caller's scratch of [`SvrSet::distinct_support_vectors`] values, so
     /// one set serves any number of streams.
     pub fn predict(&self, x: &[f64], kernel: &mut [f64], out: &mut [f64]) {
+        predict_set(self, x, kernel, out)
+    }
+
+    #[inline(always)]
+    fn predict_inline(&self, x: &[f64], kernel: &mut [f64], out: &mut [f64]) {
         let len = self.len;
         let k = &mut kernel[..len];
         k.fill(0.0);
@@ -519,6 +525,13 @@ fn solution(x: &[f64], dims: usize, alpha: &[f64], grad: &[f64], c: f64, gamma: 
         support_vectors,
         dual_coef,
     }
+}
+
+/// [`SvrSet::predict`], compiled for AVX2 as well and chosen when the
+/// CPU has it (see the crate doc: the same results bit for bit).
+#[multiversion(targets("x86_64+avx2"))]
+fn predict_set(s: &SvrSet, x: &[f64], kernel: &mut [f64], out: &mut [f64]) {
+    s.predict_inline(x, kernel, out)
 }
 
 #[cfg(test)]

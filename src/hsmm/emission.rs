@@ -107,6 +107,7 @@
 use std::fmt;
 use std::str::FromStr;
 
+use multiversion::multiversion;
 use ndarray::{Array2, ArrayView2, Axis};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -757,6 +758,16 @@ impl EmissionModel {
         affect: &[f32; AFFECT_DIMS],
         out: &mut [f64],
     ) {
+        log_likelihoods_of(self, prosody, affect, out)
+    }
+
+    #[inline(always)]
+    fn log_likelihoods_inline(
+        &self,
+        prosody: &[f32; PROSODY_DIMS],
+        affect: &[f32; AFFECT_DIMS],
+        out: &mut [f64],
+    ) {
         assert_eq!(out.len(), self.classes(), "one output per gesture class");
         let mut joint = [0.0; JOINT_DIMS];
         for (x, v) in joint.iter_mut().zip(affect.iter().chain(prosody)) {
@@ -809,6 +820,19 @@ fn fit_class(
         report,
     };
     Ok((gmm, fit))
+}
+
+/// [`EmissionModel::log_likelihoods`], compiled for AVX2 as well and
+/// chosen when the CPU has it (see the crate doc: the same results bit for
+/// bit).
+#[multiversion(targets("x86_64+avx2"))]
+fn log_likelihoods_of(
+    e: &EmissionModel,
+    prosody: &[f32; PROSODY_DIMS],
+    affect: &[f32; AFFECT_DIMS],
+    out: &mut [f64],
+) {
+    e.log_likelihoods_inline(prosody, affect, out)
 }
 
 #[cfg(test)]

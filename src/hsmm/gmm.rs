@@ -729,6 +729,8 @@ impl Gmm {
 
     /// ln p(x), eq. (3)/(4), by log-sum-exp over the components: finite for
     /// any finite `x`. O(K·d²), allocation-free.
+    // Inlined where it is called, so the AVX2 build of the caller covers it.
+    #[inline(always)]
     pub fn log_density(&self, x: &[f64]) -> f64 {
         self.check_point(x);
         // The emission structures' dimensions as constants (see
@@ -1227,6 +1229,8 @@ impl ConditionalGmm {
     /// ln p(x_t | x_g), eq. (6), with `x` a point in the joint's
     /// coordinates (entries outside `given` and `target` are ignored).
     /// O(K·(g² + t·g + t²)), allocation-free.
+    // Inlined where it is called, so the AVX2 build of the caller covers it.
+    #[inline(always)]
     pub fn log_density(&self, x: &[f64]) -> f64 {
         assert_eq!(x.len(), self.joint.dims, "point of the wrong dimension");
         let (g, t) = (self.given.len(), self.target.len());

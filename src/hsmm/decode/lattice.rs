@@ -28,6 +28,8 @@
 
 use std::sync::Arc;
 
+use multiversion::multiversion;
+
 use super::DecodeError;
 use crate::hsmm::Hsmm;
 
@@ -490,6 +492,8 @@ impl Lattice {
     /// keeps the longest duration). Whole slot tiles are read only if they
     /// can reach the maximum (module doc), so the result is what reading
     /// every tile gives.
+    // Inlined into `step`, so its AVX2 build covers the scan.
+    #[inline(always)]
     fn scan<const OPEN: bool>(&mut self, base: usize, duration_back: &mut [u32]) {
         let (m, t, d) = (self.states, self.frames, self.max_duration_frames);
         let Lattice {
@@ -649,6 +653,17 @@ impl Lattice {
     /// ([`DecodeError::ImpossibleFrame`]) if there is none. A refused frame
     /// (bad input or impossible) leaves the state as it was.
     pub fn step(
+        &mut self,
+        log_emissions: &[f64],
+        open: bool,
+        duration_back: &mut [u32],
+        entry_from: &mut [u32],
+    ) -> Result<(), DecodeError> {
+        step_lattice(self, log_emissions, open, duration_back, entry_from)
+    }
+
+    #[inline(always)]
+    fn step_inline(
         &mut self,
         log_emissions: &[f64],
         open: bool,
@@ -836,6 +851,19 @@ pub(super) fn trace_back<'a>(
         duration = durations[class] as usize;
         end = s;
     }
+}
+
+/// [`Lattice::step`], compiled for AVX2 as well and chosen when the CPU
+/// has it (see the crate doc: the same results bit for bit).
+#[multiversion(targets("x86_64+avx2"))]
+fn step_lattice(
+    l: &mut Lattice,
+    log_emissions: &[f64],
+    open: bool,
+    duration_back: &mut [u32],
+    entry_from: &mut [u32],
+) -> Result<(), DecodeError> {
+    l.step_inline(log_emissions, open, duration_back, entry_from)
 }
 
 #[cfg(test)]
