@@ -42,7 +42,8 @@
 //! has it. Both give the same results
 //! bit for bit: Rust neither fuses a multiply and an add nor reorders
 //! floating-point sums, so wider vectors only do the same operations more
-//! at a time.
+//! at a time (the tests that hold the three to plain references bit for
+//! bit run the AVX2 builds on a CPU that has it).
 
 pub mod affect;
 pub mod animation;
