@@ -28,7 +28,7 @@
 //! sums its own terms in its own order — bit for bit [`SvrModel::predict`].
 //!
 //! Every kernel value — prediction, [`SvrSet`] and the solver's kernel
-//! cache — is `exp` by [`crate::exp`], four at a time: about twice as fast
+//! cache — is `exp` by `crate::exp`, four at a time: about twice as fast
 //! as glibc's scalar `exp` on baseline x86-64, within 2 ulp of it (most
 //! values identical), exactly 0 for `γ‖x − s‖² > 708`. Each lane's value
 //! does not depend on its neighbours, so one (γ, x, s) has the same kernel

@@ -82,7 +82,7 @@
 //!
 //! # Log-sum-exp, one vector `exp` per block
 //! The log-sum-exp over the components takes them a block of four at a
-//! time: the block's largest valid term, then one [`crate::exp`] of the four
+//! time: the block's largest valid term, then one `crate::exp` of the four
 //! (term − maximum), the lanes summed pairwise and added to the running sum
 //! — rescaled, by one scalar `exp`, only when a later block has a larger
 //! maximum. With K ≤ 4 (the default model) a class's density costs one
@@ -592,7 +592,7 @@ fn whitened_norm2(lower: &[Lanes], v: &[Lanes]) -> Lanes {
 /// A validated Gaussian mixture ready for evaluation. Serialises as its
 /// [`Mixture`]; deserialising validates and refactorises.
 ///
-/// The precomputed form is lane-wise: blocks of [`LANES`] components, each
+/// The precomputed form is lane-wise: blocks of `LANES` (4) components, each
 /// quantity of a block a row of one value per component, so every step of
 /// the evaluation runs over the components of a block at once (the compiler
 /// vectorises it, SSE2 suffices) while each component's own arithmetic is
