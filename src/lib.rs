@@ -39,11 +39,11 @@
 //! per-frame kernels that gain from wider vectors (the SVR kernel row, the
 //! emission scores, the decoder step) are also compiled for AVX2, by
 //! `multiversion`, and the AVX2 build is chosen at run time where the CPU
-//! has it. Both give the same results
-//! bit for bit: Rust neither fuses a multiply and an add nor reorders
-//! floating-point sums, so wider vectors only do the same operations more
-//! at a time (the tests that hold the three to plain references bit for
-//! bit run the AVX2 builds on a CPU that has it).
+//! has it. Both give the same results bit for bit: Rust neither fuses a
+//! multiply and an add nor reorders floating-point sums, so wider vectors
+//! only do the same operations more at a time (the tests that hold the
+//! three to plain references bit for bit run the AVX2 builds on a CPU that
+//! has it).
 
 pub mod affect;
 pub mod animation;
