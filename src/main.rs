@@ -197,12 +197,15 @@ enum BenchCommand {
         #[arg(
             long,
             value_delimiter = ',',
-            default_value = "25,50,100,150,200,300,400,500"
+            default_value = "100,200,300,400,450,500,550,600"
         )]
         sessions: Vec<usize>,
-        /// Seconds of streaming per step.
-        #[arg(long, default_value_t = 10.0)]
+        /// Seconds of streaming per run.
+        #[arg(long, default_value_t = 8.0)]
         seconds: f64,
+        /// Runs per session count; a count is sustained when most pass.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
     },
 }
 
@@ -444,13 +447,25 @@ fn run(cli: Cli) -> Result<()> {
             command: ModelCommand::Inspect { model, json },
         } => model_inspect(&model, json),
         Command::Bench {
-            command: BenchCommand::Load { sessions, seconds },
+            command:
+                BenchCommand::Load {
+                    sessions,
+                    seconds,
+                    repeats,
+                },
         } => {
-            if sessions.is_empty() || sessions.contains(&0) || seconds.is_nan() || seconds < 2.0 {
-                anyhow::bail!("bench load: --sessions takes counts ≥ 1, --seconds at least 2");
+            if sessions.is_empty()
+                || sessions.contains(&0)
+                || seconds.is_nan()
+                || seconds < 2.0
+                || repeats == 0
+            {
+                anyhow::bail!(
+                    "bench load: --sessions takes counts ≥ 1, --seconds at least 2, --repeats at least 1"
+                );
             }
             let exe = std::env::current_exe().context("cannot find the gestus executable")?;
-            gestus::server::bench::run_load(&exe, &sessions, seconds)?;
+            gestus::server::bench::run_load(&exe, &sessions, seconds, repeats)?;
             Ok(())
         }
         Command::Serve {

@@ -248,24 +248,64 @@ fn without_the_mic_feature_mic_says_so() {
 }
 
 /// `gestus bench load` runs real sessions against a real `gestus serve`
-/// child and accounts for every frame (no timing is asserted: the step's
-/// lateness depends on the machine).
+/// child and accounts for every frame of every run (no timing is
+/// asserted: the lateness depends on the machine). Cells are found by
+/// their header, so a new column cannot shift what is read.
 #[test]
 fn the_load_benchmark_delivers_every_frame_of_a_small_step() {
-    let (code, stdout, stderr) = gestus(&["bench", "load", "--sessions", "3", "--seconds", "2"]);
+    let (code, stdout, stderr) = gestus(&[
+        "bench",
+        "load",
+        "--sessions",
+        "3",
+        "--seconds",
+        "2",
+        "--repeats",
+        "2",
+    ]);
     assert_eq!(code, 0, "stderr: {stderr}");
-    let row = stdout
+    let cells = |l: &str| {
+        l.split('|')
+            .map(str::trim)
+            .map(String::from)
+            .collect::<Vec<_>>()
+    };
+    let header = stdout
         .lines()
-        .find(|l| l.trim_start().starts_with("3 |"))
-        .unwrap_or_else(|| panic!("no row for 3 sessions: {stdout}"));
-    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
-    // 3 sessions × 2 s × 40 fps, at the client and at the subscriber.
-    assert_eq!(cells[1], "480/480", "{row}");
-    let send_late_ms: f64 = cells[6]
-        .parse()
-        .unwrap_or_else(|_| panic!("generator send lateness: {row}"));
-    assert!(send_late_ms >= 0.0, "{row}");
-    assert_eq!(cells[7], "0", "errors: {row}");
+        .find(|l| l.starts_with("sessions |"))
+        .map(cells)
+        .unwrap_or_else(|| panic!("no header: {stdout}"));
+    let column = |name: &str| {
+        header
+            .iter()
+            .position(|h| h.starts_with(name))
+            .unwrap_or_else(|| panic!("no column {name:?}: {header:?}"))
+    };
+    let rows: Vec<Vec<String>> = stdout
+        .lines()
+        .filter(|l| l.trim_start().starts_with("3 |"))
+        .map(cells)
+        .collect();
+    assert_eq!(rows.len(), 2, "one row per run: {stdout}");
+    for (i, row) in rows.iter().enumerate() {
+        assert_eq!(row[column("run")], (i + 1).to_string(), "{row:?}");
+        // 3 sessions × 2 s × 40 fps, at the client and at the subscriber.
+        assert_eq!(
+            row[column("frames received/expected")],
+            "480/480",
+            "{row:?}"
+        );
+        let send_late_ms: f64 = row[column("generator send lateness")]
+            .parse()
+            .unwrap_or_else(|_| panic!("generator send lateness: {row:?}"));
+        assert!(send_late_ms >= 0.0, "{row:?}");
+        assert_eq!(row[column("errors")], "0", "{row:?}");
+    }
+    assert!(
+        stdout.contains("largest sustained: 3 sessions")
+            || stdout.contains("no session count sustained"),
+        "{stdout}"
+    );
 }
 
 #[test]
@@ -273,4 +313,7 @@ fn the_load_benchmark_refuses_a_zero_session_count() {
     let (code, _, stderr) = gestus(&["bench", "load", "--sessions", "0"]);
     assert_eq!(code, 1);
     assert!(stderr.contains("--sessions"), "{stderr}");
+    let (code, _, stderr) = gestus(&["bench", "load", "--sessions", "3", "--repeats", "0"]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("--repeats"), "{stderr}");
 }

@@ -1,14 +1,14 @@
 //! `gestus bench load`: N concurrent `realtime` sessions, each with one
 //! subscriber, over real loopback sockets against a `gestus serve` child
-//! process; for each N, frame lateness (arrival after `T0 + t_k +
-//! latency_ms`, T0 when the first chunk was sent, at the streaming client
-//! and at the subscriber), the
-//! server's CPU and resident memory per session (from
-//! `/proc/PID/stat` and `/proc/PID/status`), the load generator's own
-//! CPU, and how late the generator itself sent its chunks (its p99): the
-//! generator shares the two cores, and audio it sends late makes frames
-//! late, so this tells a step whose lateness began at the client from one
-//! whose lateness is the server's. Not a stage (no delay).
+//! process; for each run of N sessions, frame lateness (arrival after
+//! `T0 + t_k + latency_ms`, T0 when the first chunk was sent, at the
+//! streaming client and at the subscriber), the server's CPU and resident
+//! memory per session (from `/proc/PID/stat` and `/proc/PID/status`;
+//! memory above the idle server's before the first run), the load
+//! generator's own CPU, and how late the generator itself sent its chunks
+//! (its p99): the generator shares the two cores, and audio it sends late
+//! makes frames late, so this tells a run whose lateness began at the
+//! client from one whose lateness is the server's. Not a stage (no delay).
 //!
 //! The clients send 20 ms of 16 kHz s16le speech every 20 ms, starting at
 //! random phases over the first second, and find a frame's `seq` without
@@ -16,8 +16,17 @@
 //! They all run on one thread: on two threads the generator took a sixth
 //! more CPU (43 % against 37 % of a core at 500 sessions), most of it
 //! parking and waking its own threads, CPU the server then lacked.
-//! The largest N whose p99 lateness is under [`LATENESS_TARGET_MS`] with
-//! every frame delivered is "sustained".
+//!
+//! Each session count runs several times in a row (`--repeats`, 3 by
+//! default), each run a fresh set of sessions. A run *passes* when its p99
+//! lateness is under [`LATENESS_TARGET_MS`] with every frame delivered; a
+//! count is *sustained* when a majority of its runs pass, and the largest
+//! sustained N is the largest count up to which every count tried is
+//! sustained ([`largest_sustained`]). Why runs and a majority: the VM this
+//! was built on stalls now and then for 40–100 ms, every process at once,
+//! and one such stall fails an 8 s run's p99 at any N; saturation fails
+//! every run. Why "every count up to it": a count that passes once above
+//! counts that fail is luck, not capacity.
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -41,6 +50,8 @@ const RATE_HZ: usize = 16_000;
 #[derive(Clone, Debug)]
 pub struct LoadStep {
     pub sessions: usize,
+    /// Which run of this session count, from 1.
+    pub run: usize,
     pub frames_expected: u64,
     pub frames_received: u64,
     pub lateness_p50_ms: f64,
@@ -48,7 +59,8 @@ pub struct LoadStep {
     pub lateness_max_ms: f64,
     /// Server CPU per session, percent of one core.
     pub server_cpu_pct_per_session: f64,
-    /// Server resident memory per session (above idle), KiB.
+    /// Server resident memory during the run above the idle server's
+    /// (before the first run), per session, KiB.
     pub server_rss_kib_per_session: f64,
     /// The load generator's CPU, percent of one core.
     pub client_cpu_pct: f64,
@@ -61,7 +73,9 @@ pub struct LoadStep {
 }
 
 impl LoadStep {
-    pub fn sustained(&self) -> bool {
+    /// Whether this run met the target: p99 lateness under
+    /// [`LATENESS_TARGET_MS`], every frame delivered, no error.
+    pub fn passed(&self) -> bool {
         self.errors == 0
             && self.frames_received == self.frames_expected
             && self.lateness_p99_ms < LATENESS_TARGET_MS
@@ -290,12 +304,39 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize]
 }
 
+/// Whether a majority of `runs` passed.
+fn majority_passed(runs: &[&LoadStep]) -> bool {
+    2 * runs.iter().filter(|s| s.passed()).count() > runs.len()
+}
+
+/// The largest session count up to which every count in `steps` is
+/// sustained (a majority of its runs passed); `None` if the smallest is not.
+pub fn largest_sustained(steps: &[LoadStep]) -> Option<usize> {
+    let mut counts: Vec<usize> = steps.iter().map(|s| s.sessions).collect();
+    counts.sort_unstable();
+    counts.dedup();
+    counts
+        .into_iter()
+        .map_while(|n| {
+            let runs: Vec<&LoadStep> = steps.iter().filter(|s| s.sessions == n).collect();
+            majority_passed(&runs).then_some(n)
+        })
+        .last()
+}
+
 /// Runs one step of `n` sessions for `seconds` against `server`.
-async fn step(server: &ServerProcess, audio: &Bytes, n: usize, seconds: f64) -> LoadStep {
+async fn step(
+    server: &ServerProcess,
+    rss_idle_kib: u64,
+    audio: &Bytes,
+    n: usize,
+    run: usize,
+    seconds: f64,
+) -> LoadStep {
     let pid = server.child.id().to_string();
-    let rss_idle = rss_kib(&pid);
     let tally = Arc::new(Mutex::new(Tally::default()));
-    let mut rng_state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64;
+    // Each run its own phases and offsets.
+    let mut rng_state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64 ^ ((run as u64) << 32);
     let mut next = || {
         rng_state ^= rng_state << 13;
         rng_state ^= rng_state >> 7;
@@ -340,22 +381,29 @@ async fn step(server: &ServerProcess, audio: &Bytes, n: usize, seconds: f64) -> 
     let frames_per_session = crate::clock::frames_in(seconds);
     LoadStep {
         sessions: n,
+        run,
         frames_expected: 2 * n as u64 * frames_per_session,
         frames_received: tally.frames,
         lateness_p50_ms: percentile(&tally.lateness_ms, 0.5),
         lateness_p99_ms: percentile(&tally.lateness_ms, 0.99),
         lateness_max_ms: tally.lateness_ms.last().copied().unwrap_or(f64::NAN),
         server_cpu_pct_per_session: 100.0 * (cpu1 - cpu0) as f64 / TICKS_PER_S / wall / n as f64,
-        server_rss_kib_per_session: rss_load.saturating_sub(rss_idle) as f64 / n as f64,
+        server_rss_kib_per_session: rss_load.saturating_sub(rss_idle_kib) as f64 / n as f64,
         client_cpu_pct: 100.0 * (self1 - self0) as f64 / TICKS_PER_S / wall,
         client_send_late_p99_ms: percentile(&tally.send_late_ms, 0.99),
         errors: tally.errors,
     }
 }
 
-/// Runs the steps in order, printing each, until one loses more than 1 %
-/// of its frames (the server is past saturation); returns every step run.
-pub fn run_load(exe: &Path, sessions: &[usize], seconds: f64) -> Result<Vec<LoadStep>, BenchError> {
+/// Runs each session count `repeats` times, in order, printing each run,
+/// until a count's runs lose more than 1 % of their frames (the server is
+/// past saturation); returns every run.
+pub fn run_load(
+    exe: &Path,
+    sessions: &[usize],
+    seconds: f64,
+    repeats: usize,
+) -> Result<Vec<LoadStep>, BenchError> {
     let max = sessions.iter().copied().max().unwrap_or(1);
     let server = spawn_server(exe, max.max(1))?;
     let speech = synthesise(10.0, &Voice::default(), &[], 1).samples;
@@ -369,37 +417,103 @@ pub fn run_load(exe: &Path, sessions: &[usize], seconds: f64) -> Result<Vec<Load
         .enable_all()
         .build()?;
     println!(
-        "load: realtime sessions of 16 kHz speech in {CHUNK_MS} ms chunks, lag 250 ms, one subscriber each, {seconds} s per step; server {}",
+        "load: realtime sessions of 16 kHz speech in {CHUNK_MS} ms chunks, lag 250 ms, one subscriber each, {seconds} s per run, {repeats} runs per session count; server {}",
         server.addr
     );
-    println!("sessions | frames received/expected | lateness p50 / p99 / max (ms) | server CPU per session (% of a core) | server RSS per session (KiB) | load generator CPU (%) | generator send lateness p99 (ms) | errors | sustained");
+    println!("sessions | run | frames received/expected | lateness p50 / p99 / max (ms) | server CPU per session (% of a core) | server RSS per session (KiB) | load generator CPU (%) | generator send lateness p99 (ms) | errors | passed");
+    // Before any session: the allocator keeps what a run frees, so a
+    // baseline taken between runs would hide the memory of the sessions.
+    let rss_idle_kib = rss_kib(&server.child.id().to_string());
     let mut steps = Vec::new();
     for &n in sessions {
-        let s = runtime.block_on(step(&server, &audio, n, seconds));
-        println!(
-            "{:>8} | {:>10}/{:<10} | {:>6.2} / {:>7.2} / {:>8.2} | {:>6.2} | {:>8.0} | {:>6.1} | {:>6.2} | {} | {}",
-            s.sessions,
-            s.frames_received,
-            s.frames_expected,
-            s.lateness_p50_ms,
-            s.lateness_p99_ms,
-            s.lateness_max_ms,
-            s.server_cpu_pct_per_session,
-            s.server_rss_kib_per_session,
-            s.client_cpu_pct,
-            s.client_send_late_p99_ms,
-            s.errors,
-            if s.sustained() { "yes" } else { "no" }
-        );
-        let saturated = (s.frames_received as f64) < 0.99 * s.frames_expected as f64;
-        steps.push(s);
+        let mut saturated = false;
+        for run in 1..=repeats.max(1) {
+            let s = runtime.block_on(step(&server, rss_idle_kib, &audio, n, run, seconds));
+            println!(
+                "{:>8} | {:>3} | {:>10}/{:<10} | {:>6.2} / {:>7.2} / {:>8.2} | {:>6.2} | {:>8.0} | {:>6.1} | {:>6.2} | {} | {}",
+                s.sessions,
+                s.run,
+                s.frames_received,
+                s.frames_expected,
+                s.lateness_p50_ms,
+                s.lateness_p99_ms,
+                s.lateness_max_ms,
+                s.server_cpu_pct_per_session,
+                s.server_rss_kib_per_session,
+                s.client_cpu_pct,
+                s.client_send_late_p99_ms,
+                s.errors,
+                if s.passed() { "yes" } else { "no" }
+            );
+            saturated |= (s.frames_received as f64) < 0.99 * s.frames_expected as f64;
+            steps.push(s);
+        }
         if saturated {
             break;
         }
     }
-    match steps.iter().filter(|s| s.sustained()).map(|s| s.sessions).max() {
-        Some(n) => println!("largest sustained: {n} sessions (p99 lateness < {LATENESS_TARGET_MS} ms, every frame delivered)"),
-        None => println!("no step sustained p99 lateness < {LATENESS_TARGET_MS} ms"),
+    let majority = repeats.max(1) / 2 + 1;
+    match largest_sustained(&steps) {
+        Some(n) => println!("largest sustained: {n} sessions (every count up to it passed in at least {majority} of its {repeats} runs: p99 lateness < {LATENESS_TARGET_MS} ms, every frame delivered)"),
+        None => println!("no session count sustained (passed in at least {majority} of {repeats} runs: p99 lateness < {LATENESS_TARGET_MS} ms, every frame delivered)"),
     }
     Ok(steps)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(sessions: usize, run: usize, p99_ms: f64) -> LoadStep {
+        LoadStep {
+            sessions,
+            run,
+            frames_expected: 80,
+            frames_received: 80,
+            lateness_p50_ms: 1.0,
+            lateness_p99_ms: p99_ms,
+            lateness_max_ms: p99_ms,
+            server_cpu_pct_per_session: 0.2,
+            server_rss_kib_per_session: 20.0,
+            client_cpu_pct: 30.0,
+            client_send_late_p99_ms: 2.0,
+            errors: 0,
+        }
+    }
+
+    #[test]
+    fn a_count_is_sustained_when_most_of_its_runs_pass() {
+        let steps = [
+            run(100, 1, 3.0),
+            run(100, 2, 80.0),
+            run(100, 3, 3.0),
+            run(200, 1, 4.0),
+            run(200, 2, 12.0),
+            run(200, 3, 11.0),
+        ];
+        assert_eq!(largest_sustained(&steps), Some(100));
+    }
+
+    #[test]
+    fn a_count_that_passes_above_one_that_fails_does_not_count() {
+        let steps = [run(100, 1, 3.0), run(200, 1, 30.0), run(300, 1, 4.0)];
+        assert_eq!(largest_sustained(&steps), Some(100));
+        assert_eq!(largest_sustained(&steps[1..]), None);
+    }
+
+    #[test]
+    fn a_lost_frame_or_an_error_fails_a_run() {
+        let mut lost = run(100, 1, 3.0);
+        lost.frames_received -= 1;
+        let mut error = run(100, 2, 3.0);
+        error.errors = 1;
+        assert!(run(100, 3, 3.0).passed());
+        assert!(!lost.passed() && !error.passed());
+        assert_eq!(largest_sustained(&[lost, error, run(100, 3, 3.0)]), None);
+        // An even split is not a majority.
+        assert_eq!(
+            largest_sustained(&[run(100, 1, 3.0), run(100, 2, 20.0)]),
+            None
+        );
+    }
 }
