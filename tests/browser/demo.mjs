@@ -96,8 +96,12 @@ try {
   await waitFor("the microphone session's end", async () => (await status()).startsWith("ended after"));
   const micFrames = await frames();
 
-  // 2. A WAV file.
+  // 2. A WAV file. The status still reads the microphone session's end
+  // until the page has decoded the file: wait for it to move on first, or
+  // that old "ended after" passes for the file session's end.
+  const micStatus = await status();
   await page.setInputFiles("#file", wav);
+  await waitFor("the WAV session's start", async () => (await status()) !== micStatus);
   await waitFor("the WAV session's end", async () => (await status()).startsWith("ended after"));
   const fileFrames = await frames();
   const fileStatus = await status();
