@@ -193,11 +193,12 @@ enum BenchCommand {
     /// N concurrent realtime sessions with a subscriber each against a
     /// `gestus serve` child process: lateness, CPU and memory per session.
     Load {
-        /// Session counts to try in order (stops once frames are being lost).
+        /// Session counts to try in order (stops after the first that is
+        /// not sustained).
         #[arg(
             long,
             value_delimiter = ',',
-            default_value = "100,200,300,400,450,500,550,600"
+            default_value = "100,200,300,400,450,500,550,600,650,700,800"
         )]
         sessions: Vec<usize>,
         /// Seconds of streaming per run.

@@ -22,7 +22,8 @@
 //! lateness is under [`LATENESS_TARGET_MS`] with every frame delivered; a
 //! count is *sustained* when a majority of its runs pass, and the largest
 //! sustained N is the largest count up to which every count tried is
-//! sustained ([`largest_sustained`]). Why runs and a majority: the VM this
+//! sustained ([`largest_sustained`]), so the bench stops after the first
+//! count that is not. Why runs and a majority: the VM this
 //! was built on stalls now and then for 40–100 ms, every process at once,
 //! and one such stall fails an 8 s run's p99 at any N; saturation fails
 //! every run. Why "every count up to it": a count that passes once above
@@ -396,8 +397,8 @@ async fn step(
 }
 
 /// Runs each session count `repeats` times, in order, printing each run,
-/// until a count's runs lose more than 1 % of their frames (the server is
-/// past saturation); returns every run.
+/// until a count is not sustained (no larger count can then be the
+/// answer); returns every run.
 pub fn run_load(
     exe: &Path,
     sessions: &[usize],
@@ -426,7 +427,6 @@ pub fn run_load(
     let rss_idle_kib = rss_kib(&server.child.id().to_string());
     let mut steps = Vec::new();
     for &n in sessions {
-        let mut saturated = false;
         for run in 1..=repeats.max(1) {
             let s = runtime.block_on(step(&server, rss_idle_kib, &audio, n, run, seconds));
             println!(
@@ -445,10 +445,10 @@ pub fn run_load(
                 s.errors,
                 if s.passed() { "yes" } else { "no" }
             );
-            saturated |= (s.frames_received as f64) < 0.99 * s.frames_expected as f64;
             steps.push(s);
         }
-        if saturated {
+        let runs: Vec<&LoadStep> = steps.iter().filter(|s| s.sessions == n).collect();
+        if !majority_passed(&runs) {
             break;
         }
     }
