@@ -42,14 +42,14 @@ use tokio_tungstenite::tungstenite::Message;
 use crate::clock::frame_centre_s;
 use crate::corpus::speech::{synthesise, Voice};
 
-/// The lateness a step must stay under at the 99th percentile.
+/// The lateness a run must stay under at the 99th percentile.
 pub const LATENESS_TARGET_MS: f64 = 10.0;
 const CHUNK_MS: u64 = 20;
 const RATE_HZ: usize = 16_000;
 
-/// One step's figures.
+/// One run's figures: `sessions` sessions for the run's seconds.
 #[derive(Clone, Debug)]
-pub struct LoadStep {
+pub struct LoadRun {
     pub sessions: usize,
     /// Which run of this session count, from 1.
     pub run: usize,
@@ -73,7 +73,7 @@ pub struct LoadStep {
     pub errors: usize,
 }
 
-impl LoadStep {
+impl LoadRun {
     /// Whether this run met the target: p99 lateness under
     /// [`LATENESS_TARGET_MS`], every frame delivered, no error.
     pub fn passed(&self) -> bool {
@@ -306,34 +306,35 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 /// Whether a majority of `runs` passed.
-fn majority_passed(runs: &[&LoadStep]) -> bool {
+fn majority_passed(runs: &[&LoadRun]) -> bool {
     2 * runs.iter().filter(|s| s.passed()).count() > runs.len()
 }
 
-/// The largest session count up to which every count in `steps` is
+/// The largest session count up to which every count in `runs` is
 /// sustained (a majority of its runs passed); `None` if the smallest is not.
-pub fn largest_sustained(steps: &[LoadStep]) -> Option<usize> {
-    let mut counts: Vec<usize> = steps.iter().map(|s| s.sessions).collect();
+pub fn largest_sustained(runs: &[LoadRun]) -> Option<usize> {
+    let mut counts: Vec<usize> = runs.iter().map(|s| s.sessions).collect();
     counts.sort_unstable();
     counts.dedup();
     counts
         .into_iter()
         .map_while(|n| {
-            let runs: Vec<&LoadStep> = steps.iter().filter(|s| s.sessions == n).collect();
-            majority_passed(&runs).then_some(n)
+            let this_count: Vec<&LoadRun> = runs.iter().filter(|s| s.sessions == n).collect();
+            majority_passed(&this_count).then_some(n)
         })
         .last()
 }
 
-/// Runs one step of `n` sessions for `seconds` against `server`.
-async fn step(
+/// Runs `n` sessions for `seconds` against `server`: run number `run` of
+/// this count.
+async fn run_sessions(
     server: &ServerProcess,
     rss_idle_kib: u64,
     audio: &Bytes,
     n: usize,
     run: usize,
     seconds: f64,
-) -> LoadStep {
+) -> LoadRun {
     let pid = server.child.id().to_string();
     let tally = Arc::new(Mutex::new(Tally::default()));
     // Each run its own phases and offsets.
@@ -380,7 +381,7 @@ async fn step(
     tally.lateness_ms.sort_by(f64::total_cmp);
     tally.send_late_ms.sort_by(f64::total_cmp);
     let frames_per_session = crate::clock::frames_in(seconds);
-    LoadStep {
+    LoadRun {
         sessions: n,
         run,
         frames_expected: 2 * n as u64 * frames_per_session,
@@ -404,7 +405,8 @@ pub fn run_load(
     sessions: &[usize],
     seconds: f64,
     repeats: usize,
-) -> Result<Vec<LoadStep>, BenchError> {
+) -> Result<Vec<LoadRun>, BenchError> {
+    let repeats = repeats.max(1);
     let max = sessions.iter().copied().max().unwrap_or(1);
     let server = spawn_server(exe, max.max(1))?;
     let speech = synthesise(10.0, &Voice::default(), &[], 1).samples;
@@ -425,10 +427,10 @@ pub fn run_load(
     // Before any session: the allocator keeps what a run frees, so a
     // baseline taken between runs would hide the memory of the sessions.
     let rss_idle_kib = rss_kib(&server.child.id().to_string());
-    let mut steps = Vec::new();
+    let mut runs = Vec::new();
     for &n in sessions {
-        for run in 1..=repeats.max(1) {
-            let s = runtime.block_on(step(&server, rss_idle_kib, &audio, n, run, seconds));
+        for run in 1..=repeats {
+            let s = runtime.block_on(run_sessions(&server, rss_idle_kib, &audio, n, run, seconds));
             println!(
                 "{:>8} | {:>3} | {:>10}/{:<10} | {:>6.2} / {:>7.2} / {:>8.2} | {:>6.2} | {:>8.0} | {:>6.1} | {:>6.2} | {} | {}",
                 s.sessions,
@@ -445,27 +447,27 @@ pub fn run_load(
                 s.errors,
                 if s.passed() { "yes" } else { "no" }
             );
-            steps.push(s);
+            runs.push(s);
         }
-        let runs: Vec<&LoadStep> = steps.iter().filter(|s| s.sessions == n).collect();
-        if !majority_passed(&runs) {
+        let this_count: Vec<&LoadRun> = runs.iter().filter(|s| s.sessions == n).collect();
+        if !majority_passed(&this_count) {
             break;
         }
     }
-    let majority = repeats.max(1) / 2 + 1;
-    match largest_sustained(&steps) {
+    let majority = repeats / 2 + 1;
+    match largest_sustained(&runs) {
         Some(n) => println!("largest sustained: {n} sessions (every count up to it passed in at least {majority} of its {repeats} runs: p99 lateness < {LATENESS_TARGET_MS} ms, every frame delivered)"),
         None => println!("no session count sustained (passed in at least {majority} of {repeats} runs: p99 lateness < {LATENESS_TARGET_MS} ms, every frame delivered)"),
     }
-    Ok(steps)
+    Ok(runs)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn run(sessions: usize, run: usize, p99_ms: f64) -> LoadStep {
-        LoadStep {
+    fn run(sessions: usize, run: usize, p99_ms: f64) -> LoadRun {
+        LoadRun {
             sessions,
             run,
             frames_expected: 80,
@@ -483,7 +485,7 @@ mod tests {
 
     #[test]
     fn a_count_is_sustained_when_most_of_its_runs_pass() {
-        let steps = [
+        let runs = [
             run(100, 1, 3.0),
             run(100, 2, 80.0),
             run(100, 3, 3.0),
@@ -491,14 +493,14 @@ mod tests {
             run(200, 2, 12.0),
             run(200, 3, 11.0),
         ];
-        assert_eq!(largest_sustained(&steps), Some(100));
+        assert_eq!(largest_sustained(&runs), Some(100));
     }
 
     #[test]
     fn a_count_that_passes_above_one_that_fails_does_not_count() {
-        let steps = [run(100, 1, 3.0), run(200, 1, 30.0), run(300, 1, 4.0)];
-        assert_eq!(largest_sustained(&steps), Some(100));
-        assert_eq!(largest_sustained(&steps[1..]), None);
+        let runs = [run(100, 1, 3.0), run(200, 1, 30.0), run(300, 1, 4.0)];
+        assert_eq!(largest_sustained(&runs), Some(100));
+        assert_eq!(largest_sustained(&runs[1..]), None);
     }
 
     #[test]
