@@ -125,14 +125,32 @@ pub enum ConfigError {
         path: String,
         source: std::io::Error,
     },
-    #[error("{path}: {message}")]
-    Parse { path: String, message: String },
+    #[error("{path}: {source}")]
+    Parse { path: String, source: TomlError },
     #[error("server setting {name} = {value}: {problem}")]
     Server {
         name: &'static str,
         value: String,
         problem: String,
     },
+}
+
+/// A TOML syntax or field error, shown on one line (toml's own message
+/// spans several, with a source excerpt) so that a command's error stays one
+/// line; the original is its [`source`](std::error::Error::source).
+#[derive(Debug)]
+pub struct TomlError(pub toml::de::Error);
+
+impl std::fmt::Display for TomlError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.0.to_string().replace('\n', " ").trim())
+    }
+}
+
+impl std::error::Error for TomlError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(&self.0)
+    }
 }
 
 impl Config {
@@ -143,15 +161,12 @@ impl Config {
             path: name.clone(),
             source,
         })?;
-        Config::parse(&text).map_err(|message| ConfigError::Parse {
-            path: name,
-            message,
-        })
+        Config::parse(&text).map_err(|source| ConfigError::Parse { path: name, source })
     }
 
-    /// Parses TOML text; the error is one line.
-    pub fn parse(text: &str) -> Result<Config, String> {
-        toml::from_str(text).map_err(|e| e.to_string().replace('\n', " ").trim().to_string())
+    /// Parses TOML text.
+    pub fn parse(text: &str) -> Result<Config, TomlError> {
+        toml::from_str(text).map_err(TomlError)
     }
 
     /// The configuration as TOML (what `gestus serve --print-config` shows).

@@ -55,7 +55,7 @@ pub enum AudioError {
     NonFinite { index: u64, value: f32 },
     /// The resampler failed (an internal error; the stream cannot go on).
     #[error("resampler: {0}")]
-    Resampler(String),
+    Resampler(#[source] Box<dyn std::error::Error + Send + Sync>),
 }
 
 impl AudioError {
@@ -108,7 +108,7 @@ impl AudioInput {
                 1,
                 FixedSync::Both,
             )
-            .map_err(|e| AudioError::Resampler(e.to_string()))?;
+            .map_err(|e| AudioError::Resampler(e.into()))?;
             let (i, o, d) = (
                 r.input_frames_next(),
                 r.output_frames_max(),
@@ -235,13 +235,13 @@ impl AudioInput {
             return Ok(());
         };
         let input = InterleavedSlice::new(&self.chunk[..], 1, self.chunk.len())
-            .map_err(|e| AudioError::Resampler(e.to_string()))?;
+            .map_err(|e| AudioError::Resampler(e.into()))?;
         let cap = self.resampled.len();
         let mut output = InterleavedSlice::new_mut(&mut self.resampled[..], 1, cap)
-            .map_err(|e| AudioError::Resampler(e.to_string()))?;
+            .map_err(|e| AudioError::Resampler(e.into()))?;
         let (_, written) = r
             .process_into_buffer(&input, &mut output, None)
-            .map_err(|e| AudioError::Resampler(e.to_string()))?;
+            .map_err(|e| AudioError::Resampler(e.into()))?;
         let skip = self.delay_left.min(written);
         self.delay_left -= skip;
         let out = &self.resampled[skip..written];

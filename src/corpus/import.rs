@@ -46,14 +46,19 @@ pub enum Layout {
     Genea,
 }
 
+/// A layout name that is not one of [`Layout`]'s.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("unknown layout `{0}` (zeggs, beat or genea)")]
+pub struct UnknownLayout(pub String);
+
 impl FromStr for Layout {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownLayout;
+    fn from_str(s: &str) -> Result<Self, UnknownLayout> {
         match s.to_ascii_lowercase().as_str() {
             "zeggs" => Ok(Layout::Zeggs),
             "beat" => Ok(Layout::Beat),
             "genea" | "trinity" => Ok(Layout::Genea),
-            _ => Err(format!("unknown layout `{s}` (zeggs, beat or genea)")),
+            _ => Err(UnknownLayout(s.to_string())),
         }
     }
 }

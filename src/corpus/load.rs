@@ -40,6 +40,7 @@ use rayon::prelude::*;
 
 use super::affect::{self, AffectCsvError, AffectTrack};
 use super::manifest::{Manifest, SessionEntry, MANIFEST_VERSION};
+use crate::config::TomlError;
 use super::truth::{self, TruthCsvError};
 use crate::audio::wav::{WavError, WavSource};
 use crate::audio::ANALYSIS_RATE_HZ;
@@ -159,8 +160,8 @@ pub enum CorpusError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{}: {message}", path.display())]
-    Toml { path: PathBuf, message: String },
+    #[error("{}: {source}", path.display())]
+    Toml { path: PathBuf, source: TomlError },
     #[error("{}: {} problem(s):\n{}", path.display(), problems.len(), problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
     Invalid {
         path: PathBuf,
@@ -402,9 +403,9 @@ impl Corpus {
             path: manifest_path.clone(),
             source,
         })?;
-        let manifest = Manifest::parse(&text).map_err(|message| CorpusError::Toml {
+        let manifest = Manifest::parse(&text).map_err(|source| CorpusError::Toml {
             path: manifest_path.clone(),
-            message,
+            source,
         })?;
         let dir = manifest_path
             .parent()

@@ -24,6 +24,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::TomlError;
 use crate::mocap::joints::JointMapSpec;
 
 /// The manifest format version this build reads and writes.
@@ -72,8 +73,8 @@ impl Manifest {
 
     /// Parses TOML text (the syntax and the fields; the files it names are
     /// checked by validation).
-    pub fn parse(text: &str) -> Result<Manifest, String> {
-        toml::from_str(text).map_err(|e| e.to_string().replace('\n', " ").trim().to_string())
+    pub fn parse(text: &str) -> Result<Manifest, TomlError> {
+        toml::from_str(text).map_err(TomlError)
     }
 }
 

@@ -138,10 +138,10 @@ pub enum EvalError {
     Animation(#[from] AnimationError),
     #[error("affect estimate: {0}")]
     Affect(#[from] crate::affect::AffectError),
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {source}", path.display())]
     Write {
         path: std::path::PathBuf,
-        message: String,
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
     #[error("evaluation: {0}")]
     Invalid(String),

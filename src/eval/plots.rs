@@ -26,10 +26,13 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(255, 127, 14),
 ];
 
-fn failed(path: &Path) -> impl Fn(String) -> EvalError + '_ {
-    move |message| EvalError::Write {
+/// What plotters reports (its error type is generic over the backend).
+type PlotError = Box<dyn std::error::Error + Send + Sync>;
+
+fn failed(path: &Path) -> impl Fn(PlotError) -> EvalError + '_ {
+    move |source| EvalError::Write {
         path: path.to_path_buf(),
-        message,
+        source,
     }
 }
 
@@ -46,9 +49,9 @@ pub fn write(report: &EvalReport, dir: &Path) -> Result<(), EvalError> {
     Ok(())
 }
 
-fn fig4(report: &EvalReport, path: &Path) -> Result<(), String> {
+fn fig4(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
     let root = SVGBackend::new(path, (640, 420)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
     let max_m = report.sweep.iter().map(|s| s.0).max().unwrap_or(90) as f64;
     let min_m = report.sweep.iter().map(|s| s.0).min().unwrap_or(10) as f64;
     let mut chart = ChartBuilder::on(&root)
@@ -60,13 +63,13 @@ fn fig4(report: &EvalReport, path: &Path) -> Result<(), String> {
         .x_label_area_size(40)
         .y_label_area_size(50)
         .build_cartesian_2d((min_m - 5.0)..(max_m + 5.0), 0.0..1.0)
-        .map_err(|e| e.to_string())?;
+        ?;
     chart
         .configure_mesh()
         .x_desc("M (gesture classes)")
         .y_desc("ρ̄_M")
         .draw()
-        .map_err(|e| e.to_string())?;
+        ?;
     for (d, name) in ["A (activation)", "V (valence)", "D (dominance)"]
         .iter()
         .enumerate()
@@ -79,12 +82,12 @@ fn fig4(report: &EvalReport, path: &Path) -> Result<(), String> {
             .collect();
         chart
             .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
-            .map_err(|e| e.to_string())?
+            ?
             .label(*name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
         chart
             .draw_series(points.iter().map(|&p| Circle::new(p, 3, colour.filled())))
-            .map_err(|e| e.to_string())?;
+            ?;
     }
     chart
         .configure_series_labels()
@@ -92,8 +95,9 @@ fn fig4(report: &EvalReport, path: &Path) -> Result<(), String> {
         .border_style(BLACK)
         .position(SeriesLabelPosition::LowerRight)
         .draw()
-        .map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
+        ?;
+    root.present()?;
+    Ok(())
 }
 
 /// Class i's pmf over bins of `bin` frames.
@@ -112,7 +116,7 @@ fn binned_pmf(h: &DurationHistograms, class: usize, bin: usize) -> Vec<f64> {
         .collect()
 }
 
-fn durations(report: &EvalReport, path: &Path) -> Result<(), String> {
+fn durations(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
     const BIN: usize = 5;
     let weights = class_weights(&report.original_durations.frames);
     let mut classes: Vec<usize> = (0..weights.len()).filter(|&i| weights[i] > 0.0).collect();
@@ -128,14 +132,14 @@ fn durations(report: &EvalReport, path: &Path) -> Result<(), String> {
     .filter_map(|&s| report.scores(s))
     .collect();
     let root = SVGBackend::new(path, (1280, 640)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
     let (title, body) = root.split_vertically(36);
     title
         .titled(
             "Gesture durations of the held-out groups: original (black) against synthesised",
             ("sans-serif", 18),
         )
-        .map_err(|e| e.to_string())?;
+        ?;
     for (panel, &class) in body.split_evenly((2, 4)).iter().zip(&classes) {
         let series: Vec<(String, Vec<f64>)> = std::iter::once((
             "original".to_string(),
@@ -162,14 +166,14 @@ fn durations(report: &EvalReport, path: &Path) -> Result<(), String> {
             .x_label_area_size(28)
             .y_label_area_size(40)
             .build_cartesian_2d(0.0..(D_MAX_FRAMES as f64 / 40.0), 0.0..top * 1.1)
-            .map_err(|e| e.to_string())?;
+            ?;
         chart
             .configure_mesh()
             .x_desc("duration (s)")
             .x_labels(6)
             .y_labels(4)
             .draw()
-            .map_err(|e| e.to_string())?;
+            ?;
         for (k, (name, pmf)) in series.iter().enumerate() {
             let colour = COLOURS[k % COLOURS.len()];
             let points = pmf
@@ -181,7 +185,7 @@ fn durations(report: &EvalReport, path: &Path) -> Result<(), String> {
                     points,
                     colour.stroke_width(if k == 0 { 2 } else { 1 }),
                 ))
-                .map_err(|e| e.to_string())?
+                ?
                 .label(name.as_str())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
         }
@@ -191,12 +195,13 @@ fn durations(report: &EvalReport, path: &Path) -> Result<(), String> {
             .border_style(BLACK)
             .label_font(("sans-serif", 11))
             .draw()
-            .map_err(|e| e.to_string())?;
+            ?;
     }
-    root.present().map_err(|e| e.to_string())
+    root.present()?;
+    Ok(())
 }
 
-fn joint(report: &EvalReport, path: &Path) -> Result<(), String> {
+fn joint(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
     let panels: Vec<(String, &JointCounts)> =
         std::iter::once(("original".to_string(), &report.original_joint))
             .chain(
@@ -207,7 +212,7 @@ fn joint(report: &EvalReport, path: &Path) -> Result<(), String> {
             )
             .collect();
     let root = SVGBackend::new(path, (300 * panels.len() as u32, 460)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
     let q = report.original_joint.clusters;
     let (title, body) = root.split_vertically(36);
     title
@@ -217,7 +222,7 @@ fn joint(report: &EvalReport, path: &Path) -> Result<(), String> {
             ),
             ("sans-serif", 18),
         )
-        .map_err(|e| e.to_string())?;
+        ?;
     let top = panels
         .iter()
         .flat_map(|(_, j)| j.pmf())
@@ -231,7 +236,7 @@ fn joint(report: &EvalReport, path: &Path) -> Result<(), String> {
             .x_label_area_size(28)
             .y_label_area_size(32)
             .build_cartesian_2d(0..q, 0..m)
-            .map_err(|e| e.to_string())?;
+            ?;
         chart
             .configure_mesh()
             .disable_mesh()
@@ -240,7 +245,7 @@ fn joint(report: &EvalReport, path: &Path) -> Result<(), String> {
             .x_labels(4)
             .y_labels(5)
             .draw()
-            .map_err(|e| e.to_string())?;
+            ?;
         let pmf = counts.pmf();
         chart
             .draw_series((0..m).flat_map(|i| {
@@ -255,7 +260,8 @@ fn joint(report: &EvalReport, path: &Path) -> Result<(), String> {
                     )
                 })
             }))
-            .map_err(|e| e.to_string())?;
+            ?;
     }
-    root.present().map_err(|e| e.to_string())
+    root.present()?;
+    Ok(())
 }

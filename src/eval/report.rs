@@ -294,7 +294,7 @@ pub fn write(report: &EvalReport, dir: &Path) -> Result<(), EvalError> {
         let path = dir.join(name);
         std::fs::write(&path, text).map_err(|e| EvalError::Write {
             path,
-            message: e.to_string(),
+            source: e.into(),
         })
     };
     for t in tables(report, CSV_DECIMALS) {

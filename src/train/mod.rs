@@ -99,14 +99,19 @@ pub enum HatAffect {
     Estimated,
 }
 
-impl std::str::FromStr for HatAffect {
-    type Err = String;
+/// A `--hat-affect` value that is neither `annotated` nor `estimated`.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("`{0}`: want annotated or estimated")]
+pub struct UnknownHatAffect(pub String);
 
-    fn from_str(s: &str) -> Result<Self, String> {
+impl std::str::FromStr for HatAffect {
+    type Err = UnknownHatAffect;
+
+    fn from_str(s: &str) -> Result<Self, UnknownHatAffect> {
         match s {
             "annotated" => Ok(HatAffect::Annotated),
             "estimated" => Ok(HatAffect::Estimated),
-            _ => Err(format!("`{s}`: want annotated or estimated")),
+            _ => Err(UnknownHatAffect(s.to_string())),
         }
     }
 }
@@ -148,6 +153,8 @@ pub enum TrainError {
     Emission(#[from] EmissionError),
     #[error("affect estimator: {0}")]
     Affect(#[from] AffectError),
+    #[error("training: {0}")]
+    Prosody(#[from] crate::prosody::ProsodyConfigError),
     #[error("training: {0}")]
     Invalid(String),
 }
@@ -266,7 +273,7 @@ pub fn prepare(corpus: &Corpus, config: &TrainConfig) -> Result<Prepared, TrainE
         .prosody
         .clone()
         .check()
-        .map_err(|e| TrainError::Invalid(e.to_string()))?;
+        ?;
     let bars = Bars::new(config.progress);
     let loading = bars.bar("loading", corpus.sessions().len(), "sessions");
     let data = corpus.load_with_progress(&prosody_params, &|| loading.inc(1))?;
@@ -316,7 +323,7 @@ pub fn train_prepared(
         .prosody
         .clone()
         .check()
-        .map_err(|e| TrainError::Invalid(e.to_string()))?;
+        ?;
     if config.structures.is_empty() {
         return Err(TrainError::Invalid("no structures to train".into()));
     }

@@ -1,6 +1,6 @@
 //! Trains one ε-SVR (RBF, C = 10, ε = 0.1) with gestus's solver on a CSV and
 //! writes its predictions on another: the Rust half of
-//! `bench/svr_vs_sklearn.py`, which runs it.
+//! `svr_vs_sklearn.py` beside it, which runs it.
 //!
 //! Usage: `cargo run --release --example svr_csv -- TRAIN.csv TEST.csv OUT.csv GAMMA TOLERANCE`
 //! (CSV: a header line, then rows of features with the target last; OUT:

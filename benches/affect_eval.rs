@@ -1,7 +1,7 @@
 //! Accuracy of the affect estimator on the synthetic corpus, leave-one-
 //! group-out: the figures in `src/affect/mod.rs` come from here.
 //!
-//! Usage: `cargo run --release --example affect_eval -- [contexts|caps|smoothing] [SESSIONS MINUTES GROUPS]`
+//! Usage: `cargo bench --bench affect_eval -- [contexts|caps|smoothing] [SESSIONS MINUTES GROUPS]`
 //! (default `contexts 6 2 3`). Each row trains on all groups but one, tests
 //! on that one, for every group, and prints MSE and Pearson per attribute
 //! over the pooled held-out frames, the support vectors per attribute, the
@@ -147,7 +147,7 @@ fn run(args: &[String]) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let args: Vec<String> = std::env::args().skip(1).filter(|a| a != "--bench").collect();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -2,7 +2,7 @@
 //! several time constants of the online normaliser: the measurements in
 //! `src/prosody/normalise.rs` come from here.
 //!
-//! Usage: `cargo run --release --example prosody_affect -- CORPUS [TAU_S …]`
+//! Usage: `cargo bench --bench prosody_affect -- CORPUS [TAU_S …]`
 //! (default time constants 10 30 60 120 3600 s; 3600 s outlasts any session,
 //! so it is a cumulative mean from the session's start). The corpus needs
 //! labels CSVs (`gestus corpus synth` writes them): the planted gesture
@@ -333,7 +333,7 @@ fn print_row(
 }
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let args: Vec<String> = std::env::args().skip(1).filter(|a| a != "--bench").collect();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -4,7 +4,7 @@
 //! adjusted Rand index against the planted frame labels printed, with the
 //! confusion of planted and found classes and, per planted class, the
 //! durations of its gestures against those of the found class matched to it.
-//! Run: `cargo run --release --example cluster_seeds -- 1 2 3 4 5 6`.
+//! Run: `cargo bench --bench cluster_seeds -- 1 2 3 4 5 6`.
 
 #[path = "../tests/common/recovery.rs"]
 mod recovery;
@@ -16,6 +16,7 @@ use std::time::Instant;
 fn main() -> anyhow::Result<()> {
     let seeds: Vec<u64> = std::env::args()
         .skip(1)
+        .filter(|a| a != "--bench")
         .map(|a| a.parse())
         .collect::<Result<_, _>>()?;
     let seeds = if seeds.is_empty() {

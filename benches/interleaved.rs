@@ -2,14 +2,14 @@
 //! 20 ms chunks round-robin, as the server's workers run them: what a
 //! session costs once its state no longer stays in the caches. CPU time of
 //! the thread, so other jobs on the machine change it little.
-//! `cargo run --release --example interleaved -- 1 10 100 300`
+//! `cargo bench --bench interleaved -- 1 10 100 300`
 
 use gestus::corpus::speech::{synthesise, Voice};
 use gestus::model::Model;
 use gestus::pipeline::{Pipeline, PipelineConfig, SharedModel};
 use gestus::server::bench::rss_kib;
 
-#[path = "../benches/common/cpu.rs"]
+#[path = "common/cpu.rs"]
 mod cpu;
 use cpu::thread_cpu_s;
 
@@ -24,7 +24,7 @@ fn main() {
         lag_frames: 10,
         affect: None,
     };
-    for arg in std::env::args().skip(1) {
+    for arg in std::env::args().skip(1).filter(|a| a != "--bench") {
         let n: usize = arg.parse().expect("a session count");
         let rss0 = rss_kib("self");
         let mut pipelines: Vec<Pipeline> = (0..n)
