@@ -6,14 +6,16 @@ epsilon = 0.1, gamma = 'scale' (computed here, passed to both), at the same
 stopping tolerance; the script prints the RMS and max difference of their
 predictions on held-out points, and both fit times.
 
-Usage (from the repository root):
-    python3 -m venv bench/.venv
-    bench/.venv/bin/pip install scikit-learn numpy
-    bench/.venv/bin/python bench/svr_vs_sklearn.py [N_TRAIN ...]
-It builds and runs `cargo run --release --example svr_csv`. Default sizes:
-1000 and 3000 training points, tolerances 1e-3 (libsvm's default) and 1e-6.
+Usage (from the repository root; see README.md beside this script):
+    python3 -m venv ~/.cache/gestus-svr-venv
+    ~/.cache/gestus-svr-venv/bin/pip install scikit-learn numpy
+    ~/.cache/gestus-svr-venv/bin/python tools/svr-vs-sklearn/svr_vs_sklearn.py [N_TRAIN ...]
+It builds and runs the example `svr_csv` (`cargo build --release --example
+svr_csv`). Default sizes: 1000 and 3000 training points, tolerances 1e-3
+(libsvm's default) and 1e-6.
 """
 
+import os
 import subprocess
 import sys
 import tempfile
@@ -42,10 +44,11 @@ def write(path, x, y):
 
 def main():
     sizes = [int(a) for a in sys.argv[1:]] or [1000, 3000]
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     subprocess.run(["cargo", "build", "--release", "--example", "svr_csv"],
                    cwd=root, check=True)
-    exe = root / "target" / "release" / "examples" / "svr_csv"
+    target = Path(os.environ.get("CARGO_TARGET_DIR", root / "target"))
+    exe = target / "release" / "examples" / "svr_csv"
     print(f"{'n':>6} {'tol':>7} {'rms diff':>10} {'max diff':>10} "
           f"{'sklearn s':>9} {'gestus s':>9} {'SVs':>6}")
     with tempfile.TemporaryDirectory() as tmp:
