@@ -1,5 +1,5 @@
 //! Errors of the clustering stage: bad parameters (caught once, by
-//! [`ClusterConfig::check`](super::ClusterConfig::check)) and bad input data
+//! [`ClusterConfig::check`](super::params::ClusterConfig::check)) and bad input data
 //! (caught before any fitting starts). Nothing in `cluster` panics on input.
 
 /// Why clustering could not run.
@@ -9,7 +9,7 @@ pub enum ClusterError {
     /// A parameter is out of its valid range.
     #[error("invalid clustering parameter `{name}`: {reason}")]
     InvalidParameter {
-        /// The field of [`ClusterConfig`](super::ClusterConfig).
+        /// The field of [`ClusterConfig`](super::params::ClusterConfig).
         name: &'static str,
         /// What is wrong with its value.
         reason: String,

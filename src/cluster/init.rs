@@ -12,9 +12,10 @@
 use ndarray::{s, Array2, ArrayView2};
 use rand_chacha::ChaCha8Rng;
 
-use super::kmeans::kmeans;
+use super::error::ClusterError;
 use super::model::{class_members, GlobalStats, RawSegment, SessionAlignment};
-use super::{ClusterError, ClusterParams};
+use super::params::ClusterParams;
+use crate::kmeans::kmeans;
 
 /// Arm speed per frame: the norm of the velocity columns, moving-averaged
 /// over `smoothing_frames` (centred, shrinking at the edges).

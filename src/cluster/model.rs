@@ -4,6 +4,8 @@
 
 use ndarray::{Array1, Array2, ArrayView1, ArrayView2};
 
+use crate::segment::GestureSegment;
+
 /// Smallest and largest self-transition probability re-estimation may give:
 /// a state whose visits all lasted exactly the minimum would otherwise get
 /// log 0 and could never stretch again.
@@ -19,6 +21,18 @@ pub(super) struct RawSegment {
     pub start: usize,
     pub end: usize,
     pub class: usize,
+}
+
+impl RawSegment {
+    /// This segment as a [`GestureSegment`] of session `session`.
+    pub(super) fn in_session(&self, session: usize) -> GestureSegment {
+        GestureSegment {
+            session,
+            start_frame: self.start,
+            end_frame: self.end,
+            class: self.class,
+        }
+    }
 }
 
 /// A hard alignment of one session: its segments (tiling the session) and,

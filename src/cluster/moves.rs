@@ -33,9 +33,9 @@ use ndarray::{Array1, Array2, ArrayView2};
 use rand_chacha::ChaCha8Rng;
 
 use super::init::{split_evenly, summaries, velocity_mask};
-use super::kmeans::kmeans;
 use super::model::{class_members, RawSegment, SessionAlignment, StateStats};
-use super::ClusterParams;
+use super::params::ClusterParams;
+use crate::kmeans::kmeans;
 
 /// A proposed split of `class`: the segments (session, index) that leave
 /// it, and the predicted log-likelihood gain.
@@ -373,7 +373,7 @@ mod tests {
         .check()
         .unwrap_or_else(|e| panic!("{e}"));
         let views = [features.view()];
-        let global = crate::cluster::global_stats(&views, 2);
+        let global = crate::cluster::input::global_stats(&views, 2);
         let standardised = crate::cluster::init::standardise(&views, &global);
         let floor = global.variance.mapv(|v| v * 1e-2);
         let mut rng = ChaCha8Rng::seed_from_u64(0);

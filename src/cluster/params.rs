@@ -2,7 +2,7 @@
 //! fill in, validated once by [`ClusterConfig::check`] into a
 //! [`ClusterParams`] that `fit` trusts.
 
-use super::ClusterError;
+use super::error::ClusterError;
 
 /// The column layout of the mocap stage's arm features: 12 joint rotation
 /// components (rad) followed by their 12 velocities (rad/s).

@@ -19,8 +19,10 @@
 
 use ndarray::ArrayView2;
 
+use super::error::ClusterError;
+use super::input::validate_session;
 use super::model::{ClusterModel, RawSegment, SessionAlignment};
-use super::{validate_session, ClusterError, GestureSegment};
+use crate::segment::GestureSegment;
 
 /// The best segmentation of one session under a model.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,7 +47,7 @@ impl ClusterModel {
             segments: alignment
                 .segments
                 .iter()
-                .map(|s| GestureSegment::new(session, s))
+                .map(|s| s.in_session(session))
                 .collect(),
             log_likelihood,
         })

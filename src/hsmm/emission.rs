@@ -115,7 +115,7 @@ use serde::{Deserialize, Serialize};
 use super::gmm::{
     ConditionalGmm, Covariance, FitReport, Gmm, GmmConfig, GmmError, GmmParams, Mixture,
 };
-use crate::cluster::GestureSegment;
+use crate::segment::GestureSegment;
 
 /// Variance floor of the affect dimensions of the joint mixtures, as a
 /// fraction of their variance pooled over all classes (module doc).

@@ -105,8 +105,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::cluster::kmeans::kmeans;
 use crate::exp::{exp, exp_in_place, exp_lanes};
+use crate::kmeans::kmeans;
 
 /// The largest dimension a mixture may have ([f^a f^p] is 9-D).
 pub const MAX_DIMS: usize = 9;

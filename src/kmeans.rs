@@ -1,6 +1,7 @@
 //! A small k-means (Lloyd iterations, k-means++ seeding, best of several
-//! restarts) for the initial grouping of segment summaries, and for the
-//! initialisation of the HSMM's emission GMMs (`hsmm::gmm`).
+//! restarts), shared by the training side (`cluster`: the initial grouping of
+//! segment summaries) and the core (`hsmm::gmm`: the initialisation of the
+//! emission mixtures).
 //!
 //! Written here rather than taken from linfa-clustering because its current
 //! release (0.8) is built on ndarray 0.16 while gestus uses ndarray 0.17, and
