@@ -13,7 +13,7 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
-use crate::hsmm::emission::Structure;
+use crate::hsmm::structure::Structure;
 use crate::prosody::ProsodyConfig;
 
 /// The whole configuration.

@@ -1,5 +1,25 @@
 //! Fitting the parallel-branch HMM: restarts, hard EM and the split–merge
-//! rounds (the parent module describes the procedure).
+//! rounds.
+//!
+//! Hard EM: every session is Viterbi-decoded (in parallel with rayon; the
+//! results are combined in session order, so a seed gives the same result on
+//! any number of threads), then means, variances, self-transition and
+//! branch-entry probabilities are re-estimated from the alignment. A class
+//! that lost all its segments is re-seeded by splitting the class of largest
+//! scatter (summed squared deviation of its standardised frames) with
+//! 2-means on its segment summaries. The loop stops when the
+//! total log-likelihood improves by less than `relative_tolerance` of its
+//! magnitude (not counted right after a re-seed, nor while a class is
+//! empty) or after `max_iterations` decodings. The result is the decoding
+//! with the highest log-likelihood among those that use all M classes (the
+//! last decoding if none does, which only happens when re-seeding keeps
+//! failing until the cap).
+//!
+//! After EM, split–merge rounds (`moves.rs`): the best
+//! [`SPLIT_MERGE_CANDIDATES`] proposed moves are run through EM in order and
+//! the first that raises the log-likelihood is kept; rounds continue while a
+//! move is kept, up to `split_merge_rounds` (10). The whole fit is repeated
+//! from `restarts` (2) initialisations, keeping the best.
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ndarray::{Array1, ArrayView2};

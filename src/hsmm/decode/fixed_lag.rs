@@ -31,9 +31,10 @@
 
 use std::sync::Arc;
 
-use super::lattice::{trace_back, Lattice, LatticeTables};
-use super::DecodeError;
-use crate::hsmm::Hsmm;
+use super::error::DecodeError;
+use super::lattice::{trace_back, Lattice};
+use super::tables::LatticeTables;
+use crate::hsmm::semi_markov::Hsmm;
 
 /// The final label of one frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -7,9 +7,10 @@ use std::sync::Arc;
 
 use ndarray::ArrayView2;
 
-use super::lattice::{trace_back, Lattice, LatticeTables};
-use super::DecodeError;
-use crate::hsmm::Hsmm;
+use super::error::DecodeError;
+use super::lattice::{trace_back, Lattice};
+use super::tables::LatticeTables;
+use crate::hsmm::semi_markov::Hsmm;
 
 /// One decoded gesture segment.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
