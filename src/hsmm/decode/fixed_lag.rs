@@ -7,7 +7,7 @@
 //! segment), and commits the class that path gives frame `t − L`.
 //! [`FixedLagDecoder::finish`] commits the remaining frames along the best
 //! complete path, so with `L ≥` the stream length the labels are exactly the
-//! offline [`super::viterbi`] path.
+//! offline [`super::offline::viterbi`] path.
 //!
 //! Committed labels are never revised. At small `L` this is a real cost: a
 //! committed label may be one that a later, better path would have changed,

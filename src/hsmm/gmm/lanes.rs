@@ -1,7 +1,32 @@
 //! The lane-wise kernels of the mixture densities: parameters packed in
 //! blocks of [`LANES`] (4) components, the whitened norm over a block, and
-//! the log-sum-exp over blocks with one vector `exp` per block (the parent
-//! module says why these give the one-component formula's bits).
+//! the log-sum-exp over blocks.
+//!
+//! # Lane-wise evaluation, bit for bit
+//! [`super::density::Gmm`] and [`super::conditional::ConditionalGmm`] store their precomputed parameters in
+//! blocks of four components, each quantity one row of four values, so
+//! every step of a density runs over four components at once and the
+//! compiler vectorises it (SSE2 suffices; no target features). Each
+//! component's own arithmetic is the one-at-a-time formula's, operation for
+//! operation and in the same order (dot products start from −0.0 like
+//! `Iterator::sum`), so every component's log density is the same to the
+//! bit as that formula's — the tests keep it as the reference.
+//!
+//! # Log-sum-exp, one vector `exp` per block
+//! The log-sum-exp over the components takes them a block of four at a
+//! time: the block's largest valid term, then one `crate::exp` of the four
+//! (term − maximum), the lanes summed pairwise and added to the running sum
+//! — rescaled, by one scalar `exp`, only when a later block has a larger
+//! maximum. With K ≤ 4 (the default model) a class's density costs one
+//! vector `exp` instead of K − 1 scalar ones. That `exp` is within 2 ulp of
+//! glibc's (see its module), gives exactly 1 for the largest term, exactly 0
+//! for −∞ and for terms more than 708 below the largest (which could not
+//! change a sum ≥ 1 anyway); an all-−∞ block adds nothing, so a density
+//! every component rules out is −∞. The reference densities in the tests
+//! use the same log-sum-exp, and the offline
+//! (`EmissionModel::log_likelihoods`) and streaming paths call the same
+//! functions, so they stay equal to the bit. EM's responsibilities use the
+//! same `exp`. `ln` stays the platform's.
 
 use crate::exp::{exp, exp_lanes};
 

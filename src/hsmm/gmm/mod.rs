@@ -17,7 +17,8 @@
 //!   regression matrices Σ_tg Σ_gg⁻¹ (eq. 9) and the inverse Cholesky
 //!   factors of the conditional covariances Σ_tt − Σ_tg Σ_gg⁻¹ Σ_gt (eq. 10)
 //!   precomputed at construction.
-//! - `lanes`: the lane-wise kernels both densities share.
+//! - `lanes`: the lane-wise kernels both densities share (four components
+//!   at a time, bit for bit the one-component formula).
 //!
 //! Delay: none (a density of one frame).
 //!
@@ -72,32 +73,6 @@
 //! through the emission layer, while the serialised form is `Vec<f64>`
 //! anyway. The per-frame path uses only the precomputed factors and stack
 //! arrays.
-//!
-//! # Lane-wise evaluation, bit for bit
-//! [`Gmm`] and [`ConditionalGmm`] store their precomputed parameters in
-//! blocks of four components, each quantity one row of four values, so
-//! every step of a density runs over four components at once and the
-//! compiler vectorises it (SSE2 suffices; no target features). Each
-//! component's own arithmetic is the one-at-a-time formula's, operation for
-//! operation and in the same order (dot products start from −0.0 like
-//! `Iterator::sum`), so every component's log density is the same to the
-//! bit as that formula's — the tests keep it as the reference.
-//!
-//! # Log-sum-exp, one vector `exp` per block
-//! The log-sum-exp over the components takes them a block of four at a
-//! time: the block's largest valid term, then one `crate::exp` of the four
-//! (term − maximum), the lanes summed pairwise and added to the running sum
-//! — rescaled, by one scalar `exp`, only when a later block has a larger
-//! maximum. With K ≤ 4 (the default model) a class's density costs one
-//! vector `exp` instead of K − 1 scalar ones. That `exp` is within 2 ulp of
-//! glibc's (see its module), gives exactly 1 for the largest term, exactly 0
-//! for −∞ and for terms more than 708 below the largest (which could not
-//! change a sum ≥ 1 anyway); an all-−∞ block adds nothing, so a density
-//! every component rules out is −∞. The reference densities in the tests
-//! use the same log-sum-exp, and the offline
-//! (`EmissionModel::log_likelihoods`) and streaming paths call the same
-//! functions, so they stay equal to the bit. EM's responsibilities use the
-//! same `exp`. `ln` stays the platform's.
 
 pub(crate) mod conditional;
 pub(crate) mod density;
