@@ -6,8 +6,8 @@
 //!
 //! **Reading only what can matter.** With hundreds of streams a stream's
 //! ring is cold, and reading all of it (D × M scores, 64 KB at the paper's
-//! size) every frame was most of the decoder's time. So the ring is kept
-//! in *slot tiles*: [`TILE_SLOTS`] consecutive entry points of one state in
+//! size) every frame would dominate the decoder's time. So the ring is kept
+//! in *slot tiles* (`tables.rs`, `tiles.rs`): [`TILE_SLOTS`] consecutive entry points of one state in
 //! one cache line, with each tile's maximum per state kept beside it (as an
 //! f32 rounded up: an upper bound, in half the cache lines). A
 //! tile is read only if its maximum plus the largest log d (or log S) over
@@ -17,9 +17,8 @@
 //! (rounding is monotonic, so no sum exceeds its bound). The one tile the
 //! window starts in (split between the oldest and the newest entry
 //! points) is always read. Trained duration pmfs are peaked, so most
-//! tiles are skipped: on the default model (`synth` on the shipped speech
-//! file) 4–5 % of the other tiles' lines are read. The lines that pass the
-//! floors are fetched in one burst before any is read.
+//! tiles are skipped. The lines that pass the floors are fetched in one
+//! burst before any is read.
 //!
 //! A state's durations are cut at its latest −∞ emission by setting its
 //! older entries to −∞ rather than by shortening its window: −∞ entries
