@@ -59,6 +59,7 @@ pub(crate) mod kmeans;
 pub mod mocap;
 pub mod model;
 pub mod pipeline;
+pub(crate) mod progress;
 pub mod prosody;
 pub mod segment;
 pub mod server;

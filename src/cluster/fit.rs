@@ -21,12 +21,11 @@
 //! move is kept, up to `split_merge_rounds` (10). The whole fit is repeated
 //! from `restarts` (2) initialisations, keeping the best.
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::ProgressBar;
 use ndarray::{Array1, ArrayView2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use std::io::IsTerminal;
 
 use super::error::ClusterError;
 use super::init;
@@ -34,6 +33,7 @@ use super::input::{global_stats, validate_session};
 use super::model::{ClusterModel, GlobalStats, SessionAlignment};
 use super::moves;
 use super::params::ClusterParams;
+use crate::progress;
 use crate::segment::GestureSegment;
 
 /// Absolute variance floor, for columns that are constant in the whole data.
@@ -94,21 +94,6 @@ impl ClusterFit {
 
 /// A spinner with a count of decoded sessions: how many EM runs the
 /// split–merge moves take is not known in advance.
-fn progress_bar(enabled: bool) -> ProgressBar {
-    let target = if enabled && std::io::stderr().is_terminal() {
-        ProgressDrawTarget::stderr()
-    } else {
-        ProgressDrawTarget::hidden()
-    };
-    let bar = ProgressBar::with_draw_target(None, target);
-    if let Ok(style) = ProgressStyle::with_template(
-        "clustering {spinner} {pos} sessions decoded, {elapsed}  {msg}",
-    ) {
-        bar.set_style(style);
-    }
-    bar
-}
-
 impl ClusterParams {
     /// Clusters the sessions' feature matrices (each T × D, the same D for
     /// all) into M gesture classes.
@@ -128,7 +113,11 @@ impl ClusterParams {
             .variance
             .mapv(|v| (v * config.variance_floor_ratio).max(MIN_VARIANCE));
         let standardised = init::standardise(sessions, &global);
-        let progress = progress_bar(config.progress);
+        let progress = progress::bar(
+            config.progress,
+            None,
+            "clustering {spinner} {pos} sessions decoded, {elapsed}  {msg}",
+        );
         let mut best: Option<ClusterFit> = None;
         let mut decoding_passes = 0;
         for restart in 0..config.restarts {

@@ -76,5 +76,3 @@ pub use fit::ClusterFit;
 pub use model::ClusterModel;
 pub use params::{ClusterConfig, ClusterParams, ARM_VELOCITY_COLUMNS};
 pub use viterbi::Decoding;
-// The k-means moved to the crate root; this path stays for its older users.
-pub(crate) use crate::kmeans;

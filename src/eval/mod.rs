@@ -53,10 +53,8 @@ pub mod proxies;
 pub mod report;
 pub mod stats;
 
-use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ndarray::{Array2, ArrayView2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -67,7 +65,8 @@ use crate::affect::reference::relative_affect;
 use crate::animation::pool::DEFAULT_MAX_CANDIDATES_PER_CLASS;
 use crate::animation::{animate_offline, identity_pose, AnimationError, Pose, UnitPool};
 use crate::clock::FPS;
-use crate::cluster::kmeans::kmeans;
+use crate::kmeans::kmeans;
+use crate::progress;
 use crate::cluster::{ClusterError, GestureSegment};
 use crate::corpus::{Corpus, CorpusError};
 use crate::hsmm::decode::{viterbi, DecodeError, Segment};
@@ -241,19 +240,6 @@ struct HeldOut {
     annotated_affect: Array2<f32>,
 }
 
-fn progress_bar(enabled: bool, len: u64, template: &str) -> ProgressBar {
-    let target = if enabled && std::io::stderr().is_terminal() {
-        ProgressDrawTarget::stderr()
-    } else {
-        ProgressDrawTarget::hidden()
-    };
-    let bar = ProgressBar::with_draw_target(Some(len), target);
-    if let Ok(style) = ProgressStyle::with_template(template) {
-        bar.set_style(style);
-    }
-    bar
-}
-
 /// Runs the whole evaluation of `corpus` (see the module doc).
 pub fn evaluate(corpus: &Corpus, config: &EvalConfig) -> Result<EvalReport, EvalError> {
     let start = Instant::now();
@@ -306,9 +292,9 @@ pub fn evaluate(corpus: &Corpus, config: &EvalConfig) -> Result<EvalReport, Eval
     timing.sweep = t.elapsed();
 
     let t = Instant::now();
-    let bar = progress_bar(
+    let bar = progress::bar(
         config.progress,
-        folds.len() as u64,
+        Some(folds.len() as u64),
         "folds      {bar:30} {pos}/{len} groups held out  {msg}",
     );
     let mut held_out = Vec::new();
@@ -336,9 +322,9 @@ fn sweep(
     classes: &[usize],
     progress: bool,
 ) -> Result<Vec<(usize, [f64; 3])>, EvalError> {
-    let bar = progress_bar(
+    let bar = progress::bar(
         progress,
-        classes.len() as u64,
+        Some(classes.len() as u64),
         "Fig. 4     {bar:30} {pos}/{len} clusterings  M = {msg}",
     );
     let views: Vec<ArrayView2<'_, f32>> = prepared.data.iter().map(|s| s.gesture.view()).collect();

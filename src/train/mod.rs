@@ -48,16 +48,16 @@
 
 pub mod hsmm;
 
-use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
-use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar};
 use ndarray::{Array2, ArrayView2};
 use rayon::prelude::*;
 
 use crate::affect::reference::relative_affect;
 use crate::affect::{AffectConfig, AffectError, AffectModel, AffectParams};
 use crate::cluster::{ClusterConfig, ClusterError, ClusterFit, GestureSegment};
+use crate::progress;
 use crate::corpus::{Corpus, CorpusError, SessionData};
 use crate::hsmm::emission::{
     frames_by_class, AffectSource, EmissionError, EmissionModel, EmissionParameters, Structure,
@@ -203,25 +203,14 @@ struct Bars {
 impl Bars {
     fn new(enabled: bool) -> Bars {
         Bars {
-            draw: enabled && std::io::stderr().is_terminal(),
-        }
-    }
-
-    fn target(&self) -> ProgressDrawTarget {
-        if self.draw {
-            ProgressDrawTarget::stderr()
-        } else {
-            ProgressDrawTarget::hidden()
+            draw: progress::drawn(enabled),
         }
     }
 
     /// A bar of `steps` steps named `what`, counting `unit`.
     fn bar(&self, what: &str, steps: usize, unit: &str) -> ProgressBar {
-        let bar = ProgressBar::with_draw_target(Some(steps as u64), self.target());
         let template = format!("{what:<15} {{bar:30}} {{pos}}/{{len}} {unit}  {{elapsed}}");
-        if let Ok(style) = ProgressStyle::with_template(&template) {
-            bar.set_style(style);
-        }
+        let bar = progress::bar(self.draw, Some(steps as u64), &template);
         if self.draw {
             bar.enable_steady_tick(Duration::from_millis(250));
         }
@@ -230,7 +219,7 @@ impl Bars {
 
     /// Bars for stages that run at the same time.
     fn side_by_side(&self, bars: [(&str, usize, &str); 2]) -> (MultiProgress, [ProgressBar; 2]) {
-        let multi = MultiProgress::with_draw_target(self.target());
+        let multi = MultiProgress::with_draw_target(progress::target(self.draw));
         let bars = bars.map(|(what, steps, unit)| multi.add(self.bar(what, steps, unit)));
         (multi, bars)
     }
