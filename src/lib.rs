@@ -59,5 +59,6 @@ pub mod mocap;
 pub mod model;
 pub mod pipeline;
 pub mod prosody;
+pub mod rng;
 pub mod server;
 pub mod train;

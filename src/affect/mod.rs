@@ -66,8 +66,9 @@ use ndarray::Array2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::corpus::{SeededRng, SessionData};
+use crate::corpus::SessionData;
 use crate::prosody::ProsodyFrame;
+use crate::rng::SeededRng;
 pub use context::{Context, ContextWindow, Smoother};
 pub use params::{AffectConfig, AffectParams};
 pub use svr::{SvrModel, SvrSet};

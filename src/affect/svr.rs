@@ -587,7 +587,7 @@ mod tests {
     #[test]
     fn kkt_conditions_hold_at_the_solution() {
         // Noisy targets so that some coefficients reach the bound C.
-        let mut rng = crate::corpus::SeededRng::new(3);
+        let mut rng = crate::rng::SeededRng::new(3);
         let (x, y): (Vec<f64>, Vec<f64>) = (0..300)
             .map(|i| {
                 let t = i as f64 / 30.0;
@@ -651,7 +651,7 @@ mod tests {
     fn a_set_predicts_bit_for_bit_what_each_model_predicts() {
         // Three models on the same frames (shared support vectors) and a
         // fourth with another γ, which must not share kernel values.
-        let mut rng = crate::corpus::SeededRng::new(8);
+        let mut rng = crate::rng::SeededRng::new(8);
         let x: Vec<f64> = (0..3 * 150).map(|_| rng.normal()).collect();
         let targets: Vec<Vec<f64>> = (0..3)
             .map(|a| {
