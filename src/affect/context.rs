@@ -156,3 +156,41 @@ impl Smoother {
         self.state = None;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn causal_window_gives_mean_and_spread_of_what_it_has_seen() {
+        let mut w = ContextWindow::new(Context::CausalStats { frames: 2 });
+        let mut out = [0.0; 12];
+        w.push(&[1.0; 6], &mut out);
+        assert_eq!(
+            out,
+            [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        );
+        w.push(&[3.0; 6], &mut out);
+        assert_eq!(&out[..7], &[2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 1.0]);
+        w.push(&[7.0; 6], &mut out);
+        assert_eq!(&out[..7], &[5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 2.0]);
+    }
+
+    #[test]
+    fn smoother_step_response_and_delay() {
+        let mut s = Smoother::new(1.0);
+        // 40 frames of τ = 1 s: the step reaches 1 − e⁻¹.
+        s.push([0.0; 3]);
+        let mut y = [0.0; 3];
+        for _ in 0..40 {
+            y = s.push([1.0; 3]);
+        }
+        assert!((y[0] - (1.0 - (-1.0f64).exp())).abs() < 1e-9);
+        assert!(
+            (s.delay_frames() - 39.5).abs() < 0.01,
+            "{}",
+            s.delay_frames()
+        );
+        assert_eq!(Smoother::new(0.0).delay_frames(), 0.0);
+    }
+}

@@ -3,7 +3,7 @@
 //! training trusts.
 
 use super::context::Context;
-use super::AffectError;
+use super::error::AffectError;
 
 /// Unchecked affect-estimator parameters. C and ε are the paper's (§5.1);
 /// the rest is this module's choice (see the module doc of [`super`]).

@@ -1,42 +1,24 @@
 //! Affect relative to the speaker's recent affect: the annotated affect the
 //! joint and conditional emission structures (`ap`, `p|a` and its subsets)
 //! see, on the same reference as the normalised prosody `f^p` they model it
-//! with. Written by hand: a running mean.
+//! with: f^a minus its own running mean, with the prosody normaliser's
+//! window and prior (prior mean 0, neutral).
 //!
-//! `f^p` is normalised by the speaker's running statistics
+//! Why: `f^p` is normalised by the speaker's running statistics
 //! ([`crate::prosody::normalise`]), so a slow or session-level shift of the
-//! voice — which is where the corpus's affect moves it — is gone from it. An
-//! absolute affect value has nothing in `f^p` to answer to at that scale: a
-//! joint mixture trained on a few speakers then learns the accidents of
-//! their sessions' affect levels, and the conditional (eq. 6–10) carries
-//! them over to a new speaker. Subtracting from f^a its own running mean,
-//! with the prosody normaliser's window and prior (prior mean 0, neutral),
-//! puts both on the speaker's recent past. Measured on the default
-//! synthetic corpus with the planted classes (`cargo run --release
-//! --example prosody_affect`, leave-one-group-out, K = 4, the held-out
-//! frames' mean log b of their own class, nats/frame; τ = 10 s):
+//! voice is gone from it, and an absolute affect value has nothing in `f^p`
+//! to answer to at that scale: a joint mixture trained on a few speakers
+//! would learn the accidents of their sessions' affect levels, and the
+//! conditional (eq. 6–10) would carry them over to a new speaker.
 //!
-//! | given affect | R² of z_log_f0 on it, within class | `p` | joint's f^p marginal | `p\|a` | `p\|a`, affect played backwards |
-//! |---|---|---|---|---|---|
-//! | absolute (the paper) | 0.085 | 1.70 | 3.15 | 2.86 | 2.70 |
-//! | **relative (this stage)** | **0.157** | 1.70 | 3.18 | **3.17** | 2.97 |
+//! The annotated affect passes through this stage before `log b_i` of a
+//! model trained with it (`relative_affect` in [`crate::hsmm::emission`]:
+//! `ap`, `p|a` and the annotated subsets); `a` keeps the absolute affect,
+//! which is what says which gestures a mood favours, and `p|ahat` the SVR's
+//! estimate, which is computed from f^p and so on its reference already.
 //!
-//! With absolute affect the conditional explains a new speaker's prosody
-//! worse than the same joint with affect ignored (2.86 against 3.15): it
-//! has learnt session accidents. Relative, it loses nothing against the
-//! marginal and knows 0.20 nats/frame more than with the same values out
-//! of step; in the decoder, where classes compete, that is what makes
-//! `p|a` beat `p` on both of the paper's metrics (`hsmm::emission`).
-//! (Longer windows, 30 s and cumulative, give R² 0.21 and 0.23 but not
-//! more log b; the window stays the normaliser's, whatever it is set to.)
-//!
-//! The annotated affect passes through this stage before `log b_i` of a model
-//! trained with it ([`crate::hsmm::emission`]'s `relative_affect`: `ap`, `p|a`
-//! and the annotated subsets); `a` keeps the absolute affect, which is what
-//! says which gestures a mood favours, and `p|ahat` the SVR's estimate, which
-//! is computed from f^p and so on its reference already. Delay: 0 frames.
-//! Causal, so streaming equals offline ([`relative_affect`] runs the same stage
-//! over a whole session).
+//! Delay: 0 frames. Causal, so streaming equals offline
+//! ([`relative_affect`] runs the same stage over a whole session).
 
 use ndarray::{Array2, ArrayView2};
 

@@ -2,12 +2,10 @@
 //! uses libsvm, its reference \[46\]): the trained model ([`SvrModel`], plain
 //! vectors for the model bundle) and its SMO solver ([`fit`]).
 //!
-//! Written by hand rather than taken from `linfa-svm`: linfa's predictions
-//! agree with scikit-learn's (RMS difference 1·10⁻⁵ at tolerance 10⁻⁵), but
-//! it holds the whole dense n × n kernel matrix (3.2 GB at n = 20 000) and
-//! took 35 s for n = 3000 where libsvm takes 3 s. This solver follows
-//! libsvm's `Solver` for ε-SVR (Chang & Lin 2011, §4.1.2; Fan, Chen & Lin
-//! 2005 for the working set):
+//! Written by hand rather than taken from `linfa-svm`, which holds the
+//! whole dense n × n kernel matrix. The solver follows libsvm's `Solver`
+//! for ε-SVR (Chang & Lin 2011, §4.1.2; Fan, Chen & Lin 2005 for the
+//! working set):
 //! - the dual over 2n variables α = [α⁺; α⁻] with signs y = [+1…; −1…],
 //!   `min ½ αᵀQα + pᵀα`, `yᵀα = 0`, `0 ≤ α ≤ C`, where `Q_ij = y_i y_j
 //!   K(x_i, x_j)` and `p = [ε − y; ε + y]`;
@@ -28,20 +26,18 @@
 //! sums its own terms in its own order — bit for bit [`SvrModel::predict`].
 //!
 //! Every kernel value — prediction, [`SvrSet`] and the solver's kernel
-//! cache — is `exp` by `crate::exp`, four at a time: about twice as fast
-//! as glibc's scalar `exp` on baseline x86-64, within 2 ulp of it (most
-//! values identical), exactly 0 for `γ‖x − s‖² > 708`. Each lane's value
-//! does not depend on its neighbours, so one (γ, x, s) has the same kernel
-//! value, to the bit, in training, in [`SvrModel::predict`] and in
-//! [`SvrSet::predict`]; models trained before it was used differ from
-//! ones trained after in the last bits of their coefficients.
+//! cache — is `exp` by `crate::exp`, four at a time: within 2 ulp of
+//! glibc's scalar `exp`, exactly 0 for `γ‖x − s‖² > 708`. Each lane's
+//! value does not depend on its neighbours, so one (γ, x, s) has the same
+//! kernel value, to the bit, in training, in [`SvrModel::predict`] and in
+//! [`SvrSet::predict`].
 //!
 //! Delay: 0 frames (a per-frame function of its input).
 
 use multiversion::multiversion;
 use serde::{Deserialize, Serialize};
 
-use super::AffectError;
+use super::error::AffectError;
 use crate::exp::{exp_in_place, exp_lanes, LANES};
 
 /// libsvm's τ: the curvature used when a pair's is not positive.

@@ -46,6 +46,7 @@
 //! SVR training per training group. `--hat-affect annotated` (`gestus
 //! train`, `gestus eval`) gives the paper's reading: every `p|…` from `ap`.
 
+pub mod affect;
 pub mod hsmm;
 
 use std::io::IsTerminal;
