@@ -18,37 +18,14 @@
 //! - Deltas are backward differences of the normalised values,
 //!   `z_t − z_{t−1}` (0 on the first frame): causal, no look-ahead.
 //!
-//! **Why 10 s, and not a longer window** (issue 7). The synthetic corpus
-//! moves pitch level, range and loudness with affect over 15–90 s, and a
-//! 10 s window removes most of such slow shifts, so it was suspected of
-//! hiding the affect dependence `p|a` should exploit. Measured on the
-//! default synthetic corpus, it does not: `cargo run --release --example
-//! prosody_affect -- CORPUS 10 30 60 3600` (R² of z_log_f0 on affect within
-//! each planted class; the others stay ≤ 0.013) and `gestus eval CORPUS
-//! --config F --structures p,a,p|a,p|ahat --sweep none --resamples 20`
-//! with `normaliser_time_constant_s` set in F (absolute affect and the
-//! per-class affect floor of that time; `p` / `p|a`; activation Pearson
-//! of the SVR):
-//!
-//! | τ | R² | D_KL^d, M = 40 | D_KL^gp(16), M = 40 | D_KL^d, M = 8 | D_KL^gp(16), M = 8 | activation r |
-//! |---|---|---|---|---|---|---|
-//! | **10 s** | 0.085 | 3.84 / 3.84 | 0.69 / 0.65 | 3.61 / 3.66 | 0.19 / 0.12 | **0.60** |
-//! | 30 s | 0.098 | 3.88 / 3.73 | 0.84 / 0.67 | 3.71 / 3.76 | 0.20 / 0.14 | 0.56 |
-//! | 60 s | 0.101 | 3.92 / 3.91 | 0.77 / 0.74 | 3.46 / 3.50 | 0.20 / 0.14 | 0.57 |
-//! | 120 s, 3600 s (cumulative over a 2 min session) | 0.101 | 3.89 / 3.95 | 0.95 / 0.77 | 3.47 / 3.49 | 0.21 / 0.15 | 0.57 |
-//!
-//! A longer window keeps little more affect in f^p (R² 0.085 → 0.10), the
-//! duration KLD of `p|a` against `p` flips sign from one τ to the next,
-//! and the affect SVR gets worse. Any per-stream normaliser removes a
-//! session's affect level, which is most of the corpus's affect variance
-//! (between sessions 0.04–0.10, within 0.05); only normalising each
-//! speaker offline over all of its sessions keeps it (R² 0.29), which a
-//! stream cannot do. The real cause was on the affect side: see
-//! [`crate::affect::reference`].
+//! τ = 10 s: a longer window keeps little more of the affect in `f^p` (any
+//! per-stream normaliser removes a session's affect level) and makes the
+//! affect SVR worse; the emission side compares affect on the same
+//! reference instead ([`crate::affect::reference`]).
 //!
 //! Delay: 0 frames.
 
-use super::ProsodyParams;
+use super::config::ProsodyParams;
 
 /// Prior (mean, standard deviation) per raw feature: intensity in dB,
 /// natural log of F0 in Hz, confidence.

@@ -25,7 +25,7 @@ use std::sync::Arc;
 use realfft::num_complex::Complex;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 
-use super::ProsodyParams;
+use super::config::ProsodyParams;
 
 /// Pitch candidates kept per frame besides the unvoiced one.
 pub const MAX_CANDIDATES: usize = 15;

@@ -6,9 +6,8 @@
 //! The costs are per transition between our 25 ms frames. Praat's (0.35 and
 //! 0.14 per 10 ms, scaled by `0.01 s / time step`) would, scaled to a 25 ms
 //! hop, make a one-frame octave excursion five times cheaper than at Praat's
-//! usual 5 ms step, and `prosody-check` shows exactly those one-frame errors.
-//! The defaults (0.7 per octave, 0.14 per voicing change) were chosen on that
-//! check: gross pitch error 0.2 % against Praat's 0.4 %.
+//! usual 5 ms step; the defaults are 0.7 per octave and 0.14 per voicing
+//! change, checked against Praat's pitch track.
 //!
 //! Frame `t − lag` is committed when frame `t` arrives, by tracing the best
 //! path ending at `t` back `lag` steps: the look-ahead is what lets the
@@ -18,8 +17,8 @@
 //!
 //! Delay: `lag_frames` frames. Written by hand: it is this tracker's own DP.
 
+use super::config::ProsodyParams;
 use super::pitch::{Candidate, FrameAnalysis, MAX_CANDIDATES};
-use super::ProsodyParams;
 
 const STATES: usize = MAX_CANDIDATES + 1;
 
