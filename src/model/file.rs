@@ -20,24 +20,17 @@
 //! the bad value (`pool[3].rotations[17][1]: invalid type: null, …`).
 //! Loading then runs [`Model::validate`]; saving runs it first, so every
 //! file written loads.
-//!
-//! Load time (`cargo bench --bench model_load`, 2 shared cores under load):
-//! M = 40, K = 4, 16 minutes of pool × 6 bones, 3 × 1200 support vectors —
-//! with `p`, `a`, `ap` stored (12.5 MB of JSON, 5.3 MB file) 79 ms: gunzip
-//! 32, JSON 46, validation 1; with all seventeen structures stored (16.7 MB,
-//! 6.7 MB) 106 ms. The pool's random test rotations are the worst case for
-//! size; gzip is `zlib-rs` (pure Rust), 25 % faster to inflate than
-//! `miniz_oxide` here.
 
 use std::io::{Read, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use flate2::read::GzDecoder;
 use flate2::write::GzEncoder;
 use flate2::Compression;
 use serde::{Deserialize, Serialize};
 
-use super::{HsmmParameters, Model, PoolSegment, SkeletonSpec, MODEL_VERSION};
+use super::bundle::{check_version, HsmmParameters, Model, PoolSegment, SkeletonSpec};
+use super::error::ModelError;
 use crate::affect::AffectModel;
 use crate::hsmm::emission::EmissionParameters;
 use crate::prosody::ProsodyConfig;
@@ -52,47 +45,6 @@ const GZIP_MAGIC: [u8; 2] = [0x1f, 0x8b];
 /// stops a gzip bomb from exhausting memory.
 const MAX_JSON_BYTES: u64 = 1 << 30;
 
-/// Why a model could not be read, written or used. Nothing here panics on
-/// file data.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum ModelError {
-    #[error("cannot read {}: {source}", path.display())]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("cannot write {}: {source}", path.display())]
-    Write {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    /// Any other error, about the file `path`.
-    #[error("{}: {source}", path.display())]
-    InFile {
-        path: PathBuf,
-        source: Box<ModelError>,
-    },
-    #[error("not a gestus model: not gzip-compressed (a model is gzip-compressed JSON)")]
-    NotGzip,
-    #[error("damaged or truncated model: {0}")]
-    Decompress(std::io::Error),
-    #[error("cannot compress the model: {0}")]
-    Compress(std::io::Error),
-    #[error("not a gestus model: {0}")]
-    NotAModel(String),
-    #[error(
-        "model version {found} was made by a newer gestus (this one reads version {supported})"
-    )]
-    NewerVersion { found: u64, supported: u32 },
-    #[error("model version {found} is not supported (this gestus reads version {supported})")]
-    UnsupportedVersion { found: u64, supported: u32 },
-    #[error("malformed model JSON: {0}")]
-    Json(String),
-    #[error("invalid model: {part}: {problem}")]
-    Invalid { part: String, problem: String },
-}
-
 impl ModelError {
     fn in_file(self, path: &Path) -> ModelError {
         match self {
@@ -102,16 +54,6 @@ impl ModelError {
                 source: Box::new(e),
             },
         }
-    }
-}
-
-/// Refuses a version this build does not read.
-pub(super) fn check_version(found: u64) -> Result<(), ModelError> {
-    let supported = MODEL_VERSION;
-    match found.cmp(&u64::from(supported)) {
-        std::cmp::Ordering::Equal => Ok(()),
-        std::cmp::Ordering::Greater => Err(ModelError::NewerVersion { found, supported }),
-        std::cmp::Ordering::Less => Err(ModelError::UnsupportedVersion { found, supported }),
     }
 }
 
@@ -299,5 +241,19 @@ impl Model {
             source,
         })?;
         Model::from_file_bytes(&bytes).map_err(|e| e.in_file(path))
+    }
+}
+
+/// The default model's file, built into the binary so `gestus` works from
+/// any folder with no `--model`. It is rebuilt by
+/// `gestus corpus synth --out /tmp/synthetic --seed 1 &&
+/// gestus train /tmp/synthetic --out models/default.gmodel` (the default
+/// synthetic corpus; training is seeded).
+const DEFAULT_MODEL_FILE: &[u8] = include_bytes!("../../models/default.gmodel");
+
+impl Model {
+    /// The default model (trained on the default synthetic corpus).
+    pub fn default_model() -> Result<Model, ModelError> {
+        Model::from_file_bytes(DEFAULT_MODEL_FILE)
     }
 }
