@@ -1,5 +1,5 @@
-//! The output frame, as the server sends it (DESIGN.md wire protocol,
-//! message `frame`): sequence number, audio time, gesture class, and per arm
+//! The output frame, as the server sends it (message `frame` of the wire
+//! protocol, `proto/stream-v1.md`): sequence number, audio time, gesture class, and per arm
 //! bone its local rotation as a quaternion and as Euler angles in the BVH
 //! joint's channel order. Not a stage (no delay).
 //!
@@ -19,7 +19,8 @@
 
 use serde::ser::{Serialize, SerializeMap, Serializer};
 
-use super::{AnimationError, Pose};
+use super::error::AnimationError;
+use super::pose::Pose;
 use crate::clock::frame_centre_s;
 use crate::mocap::{Channel, EulerOrder};
 use crate::model::SkeletonSpec;

@@ -28,90 +28,24 @@
 //! this project's own (no crate does them); the quaternion maths is nalgebra's
 //! and [`crate::mocap::rotation`]'s.
 
+pub mod error;
 pub mod frame;
 pub mod offline;
 pub mod pool;
+pub mod pose;
 pub mod resample;
 pub mod select;
 pub mod smooth;
 pub mod streaming;
 
+pub use error::AnimationError;
 pub use frame::{BonePose, Frame};
 pub use offline::{animate_offline, OfflineAnimation};
 pub use pool::UnitPool;
+pub use pose::{geodesic_rad, identity_pose, Pose, MAX_BONES};
 pub use select::{fill_transition_bounds, select_units, LabelTarget};
 pub use smooth::{BlendWindow, MAX_JOINT_SPEED_DEG_PER_S};
 pub use streaming::{predicted_remaining_frames, AnimatorInput, StreamingAnimator};
-
-use nalgebra::UnitQuaternion;
-
-/// The most arm bones a skeleton animates: the six of
-/// [`crate::mocap::ArmBone::ALL`].
-pub const MAX_BONES: usize = 6;
-
-/// One local rotation per arm bone; slots past the skeleton's bone count are
-/// the identity.
-pub type Pose = [UnitQuaternion<f64>; MAX_BONES];
-
-/// The pose with every bone at the identity.
-pub fn identity_pose() -> Pose {
-    [UnitQuaternion::identity(); MAX_BONES]
-}
-
-/// The geodesic angle between two rotations, radians in [0, π]; precise near
-/// zero, unlike `acos` of the dot product.
-pub fn geodesic_rad(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
-    let d = a.inverse() * b;
-    2.0 * d.imag().norm().atan2(d.w.abs())
-}
-
-/// Why the animation stage cannot run on its input.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[non_exhaustive]
-pub enum AnimationError {
-    #[error("animation: the gesture pool has no usable segment (every segment is empty, or the pool is)")]
-    EmptyPool,
-    #[error("animation: the skeleton animates {got} arm bones; at most {MAX_BONES} are supported")]
-    TooManyBones { got: usize },
-    #[error("animation: the skeleton has no arm bones")]
-    NoBones,
-    #[error("animation: pool segment {segment} frame {frame} has {got} bone rotations, the skeleton has {want} arm bones")]
-    BoneCount {
-        segment: usize,
-        frame: usize,
-        got: usize,
-        want: usize,
-    },
-    #[error("animation: pool segment {segment} frame {frame} bone {bone}: rotation {value:?} is not a finite non-zero quaternion")]
-    BadRotation {
-        segment: usize,
-        frame: usize,
-        bone: usize,
-        value: [f32; 4],
-    },
-    #[error("animation: arm bone {bone} names joint {joint}, the skeleton has {joints} joints")]
-    BadJoint {
-        bone: usize,
-        joint: usize,
-        joints: usize,
-    },
-    #[error("animation: joint {joint} has no three rotation channels, so its Euler angles are undefined")]
-    NoRotationChannels { joint: String },
-    #[error("animation: {what} has {got} frames, the decoded segments cover {want}")]
-    FrameCount {
-        what: &'static str,
-        got: usize,
-        want: usize,
-    },
-    #[error("animation: segment {index} starts at frame {start_frame}, expected {expected} (segments must tile the frames in order), or has zero duration")]
-    BadSegments {
-        index: usize,
-        start_frame: usize,
-        expected: usize,
-    },
-    #[error("animation: {what} is not finite")]
-    NotFinite { what: &'static str },
-}
 
 #[cfg(test)]
 mod tests;

@@ -11,10 +11,12 @@
 //! segment's unit keeps its timing, so speech that resumes inside a segment
 //! picks the unit up where it would have been.
 
+use super::error::AnimationError;
+use super::pool::UnitPool;
+use super::pose::{identity_pose, Pose};
 use super::resample::{phase_at, sample_into};
 use super::select::{select_units, LabelTarget, Selection};
 use super::smooth::{BlendWindow, Blender};
-use super::{identity_pose, AnimationError, Pose, UnitPool};
 use crate::hsmm::decode::Segment;
 
 /// The result of [`animate_offline`].

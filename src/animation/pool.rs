@@ -27,7 +27,8 @@ use std::sync::OnceLock;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector4};
 
-use super::{geodesic_rad, identity_pose, AnimationError, Pose, MAX_BONES};
+use super::error::AnimationError;
+use super::pose::{geodesic_rad, identity_pose, Pose, MAX_BONES};
 use crate::model::{PoolSegment, SkeletonSpec};
 
 /// The default cap on candidates per class.

@@ -17,7 +17,8 @@
 
 use nalgebra::UnitQuaternion;
 
-use super::{identity_pose, Pose, UnitPool};
+use super::pool::UnitPool;
+use super::pose::{identity_pose, Pose};
 
 /// The source position (frames) of output frame `k` of `duration_frames`
 /// for a unit of `unit_frames` frames.

@@ -29,7 +29,8 @@
 //! Written by hand (this project's own). Delay: offline, the whole sequence;
 //! streaming, 0 frames.
 
-use super::{geodesic_rad, UnitPool};
+use super::pool::UnitPool;
+use super::pose::geodesic_rad;
 
 /// What label l asks of its unit.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -28,24 +28,22 @@
 //! **Speed limit.** That bound still lets a joint turn 0.233 × 140° = 33° in
 //! one frame at a boundary between far-apart units, and a unit compressed to
 //! a short predicted duration (up to [`super::streaming::MAX_PLAYBACK_RATE`]
-//! times its own speed) turns up to 4 × its own step: `gestus synth`
-//! measured 33° (1300°/s) on the synthetic corpus, all within a few frames
-//! of a boundary, on long units played fast. So after blending, each bone
-//! turns from the last pose sent toward the blend's pose by at most
-//! [`MAX_JOINT_SPEED_DEG_PER_S`] × 25 ms (along the geodesic, `p·(p⁻¹q)^f`
-//! with the largest `f ≤ 1` that keeps to the limit). 720°/s (18° per
-//! frame) is above 99.9 % of the gesture pool's own steps (p99.9 16°, max
-//! 20°, on the default model's mocap) so played at its own speed a unit is
-//! all but untouched, and below the ~1000°/s peak of fast voluntary elbow
-//! and shoulder movements, so no joint turns faster than an arm can; what
-//! the limit holds back is made up in the next frames (the pose lags its
-//! target and catches up; no extra delay otherwise). Bit-identical whatever
-//! the chunking: it is a function of the frames sent so far.
+//! times its own speed) turns up to 4 × its own step. So after blending,
+//! each bone turns from the last pose sent toward the blend's pose by at
+//! most [`MAX_JOINT_SPEED_DEG_PER_S`] × 25 ms (along the geodesic,
+//! `p·(p⁻¹q)^f` with the largest `f ≤ 1` that keeps to the limit). 720°/s
+//! (18° per frame) is above nearly all of the gesture pool's own steps, so
+//! played at its own speed a unit is all but untouched, and below the
+//! ~1000°/s peak of fast voluntary elbow and shoulder movements, so no
+//! joint turns faster than an arm can; what the limit holds back is made up
+//! in the next frames (the pose lags its target and catches up; no extra
+//! delay otherwise). Bit-identical whatever the chunking: it is a function
+//! of the frames sent so far.
 
 use nalgebra::UnitQuaternion;
 
+use super::pose::{geodesic_rad, identity_pose, Pose};
 use super::resample::scale_rotation;
-use super::{geodesic_rad, identity_pose, Pose};
 use crate::clock::HOP_S;
 
 /// The fastest a joint turns in the output, degrees per second (module

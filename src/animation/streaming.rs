@@ -1,6 +1,6 @@
-//! Streaming unit selection and playback (paper §3.3, §4.4; DESIGN.md: "it
-//! plays the unit against the predicted duration and re-times the rest when
-//! the decoder's duration changes"). One committed label in, one pose out;
+//! Streaming unit selection and playback (paper §3.3, §4.4): the unit plays
+//! against the predicted duration, and the rest of it is re-timed when the
+//! decoder's duration changes. One committed label in, one pose out;
 //! no allocation after [`StreamingAnimator::new`]. Delay: 0 frames beyond the
 //! decoder's lag.
 //!
@@ -32,10 +32,12 @@
 
 use std::sync::Arc;
 
+use super::error::AnimationError;
+use super::pool::UnitPool;
+use super::pose::{identity_pose, Pose};
 use super::resample::sample_into;
 use super::select::{select_next, LabelTarget};
 use super::smooth::{BlendWindow, Blender};
-use super::{identity_pose, AnimationError, Pose, UnitPool};
 use crate::hsmm::decode::{Committed, Provisional};
 
 /// The fastest playback, source frames per output frame (4× the unit's
