@@ -32,7 +32,7 @@
 //!   stage, one prosody frame in, one [A, V, D] out, no allocation after
 //!   `new`. Training from corpus sessions ([`AffectModel::train`]) lives on
 //!   the training side, `crate::train::affect`.
-//! - [`reference`]: the affect relative to its running mean.
+//! - [`reference`](mod@reference): the affect relative to its running mean.
 //! - [`metrics`]: MSE and Pearson's r.
 
 pub mod context;
