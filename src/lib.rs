@@ -61,6 +61,7 @@ pub mod model;
 pub mod pipeline;
 pub(crate) mod progress;
 pub mod prosody;
+pub mod rng;
 pub mod segment;
 pub mod server;
 pub mod train;
