@@ -258,8 +258,7 @@ impl Serve {
 
 /// examples/speech.wav's samples (16 kHz mono 16-bit).
 fn speech() -> Vec<i16> {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
-    let mut reader = hound::WavReader::open(path).unwrap();
+    let mut reader = hound::WavReader::open(common::SPEECH_WAV).unwrap();
     assert_eq!(reader.spec().sample_rate, 16_000);
     reader.samples::<i16>().map(Result::unwrap).collect()
 }

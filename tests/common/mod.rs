@@ -3,8 +3,12 @@
 
 use gestus::prosody::{ProsodyExtractor, ProsodyFrame, ProsodyParams};
 use std::f64::consts::PI;
+use std::path::PathBuf;
 
 pub const SR: f64 = 16_000.0;
+
+/// The repository's sample speech (16 kHz mono 16-bit, 6 s).
+pub const SPEECH_WAV: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
 
 /// A small deterministic generator (xorshift64*), so tests need no RNG crate.
 pub struct Rng(u64);
@@ -103,4 +107,21 @@ pub fn synth_frames(wav: &std::path::Path, lag_ms: u64) -> Vec<String> {
         .lines()
         .map(String::from)
         .collect()
+}
+
+/// The folder `GESTUS_DATA_DIR` names, which holds the real corpora the
+/// repository does not ship (`zeggs/`, `beat/`, …); the tests that read it
+/// are `#[ignore]`d, and fail when run without it.
+pub fn data_dir() -> PathBuf {
+    let dir = std::env::var_os("GESTUS_DATA_DIR")
+        .map(PathBuf::from)
+        .expect(
+            "this test reads real data: set GESTUS_DATA_DIR to the folder holding zeggs/ and beat/",
+        );
+    assert!(
+        dir.is_dir(),
+        "GESTUS_DATA_DIR={} is not a folder",
+        dir.display()
+    );
+    dir
 }

@@ -2,7 +2,7 @@
 //! HSMM, `p`, `a` and `ap` emission models fitted on random frames (and,
 //! for size, the `p|…` structures stored as copies of `ap`), hand-made SVRs,
 //! a pool of random unit-quaternion segments on the synthetic corpus's
-//! skeleton. Included with `#[path]` by `tests/model.rs` and
+//! skeleton. Included with `#[path]` by `tests/core/main.rs` and
 //! `benches/model_load.rs`, each using one of the sizes.
 #![allow(dead_code)]
 

@@ -10,6 +10,7 @@ use std::time::Duration;
 
 use futures_util::{SinkExt, Stream, StreamExt};
 use gestus::config::ServerParams;
+use gestus::corpus::speech::{synthesise, Voice};
 use gestus::model::Model;
 use gestus::server::{Server, Sessions};
 use serde_json::Value;
@@ -356,4 +357,9 @@ pub fn request(
         req.headers_mut().insert(*k, v.parse().unwrap());
     }
     req
+}
+
+/// `seconds` of the default voice's synthetic speech (16 kHz).
+pub fn speech(seconds: f64, seed: u64) -> Vec<f32> {
+    synthesise(seconds, &Voice::default(), &[], seed).samples
 }

@@ -1,6 +1,6 @@
 //! The animation tests' skeleton: hips and both arms (upper and lower),
 //! five joints, four arm bones. Shared by the unit tests in
-//! src/animation/tests.rs and by tests/animation_alloc.rs, which include this
+//! src/animation/tests.rs and by tests/alloc/animation.rs, which include this
 //! file with `#[path]` and import `ArmBone`, `JointSpec` and `SkeletonSpec`
 //! themselves (the crate is `crate` in one, `gestus` in the other).
 

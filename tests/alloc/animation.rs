@@ -8,10 +8,9 @@ use gestus::animation::{AnimatorInput, Frame, StreamingAnimator, UnitPool};
 use gestus::mocap::ArmBone;
 use gestus::model::{JointSpec, PoolSegment, SkeletonSpec};
 
-mod counting_alloc;
-use counting_alloc::allocations_in;
+use crate::counting_alloc::allocations_in;
 
-#[path = "common/skeleton.rs"]
+#[path = "../common/skeleton.rs"]
 mod skeleton;
 use skeleton::skeleton;
 

@@ -4,8 +4,7 @@
 
 use gestus::hsmm::emission::{ClassFrames, EmissionModel, Structure};
 
-mod counting_alloc;
-use counting_alloc::allocations_in;
+use crate::counting_alloc::allocations_in;
 
 /// A deterministic pseudo-random value in [−1, 1) (no RNG crate needed).
 fn wobble(i: usize, j: usize) -> f32 {

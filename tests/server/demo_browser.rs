@@ -5,22 +5,19 @@
 //! `/v1/stream`, frames arrive and the drawing moves; the WAV-file input
 //! streams the whole file (one frame per 25 ms) to its `end`.
 //!
-//! Needs `chromium` (apt) and `tests/browser/node_modules` (`npm ci`); `.ci/run`
+//! Needs `chromium` (apt) and `tests/browser/node_modules` (`npm ci`); `tests/run`
 //! installs both. Set `GESTUS_DEMO_SHOTS=DIR` to keep the screenshots.
-
-mod common;
-#[path = "common/server.rs"]
-mod server_common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use crate::common::SPEECH_WAV;
+use crate::server_common::TestServer;
 use gestus::config::ServerParams;
 use serde_json::Value;
-use server_common::TestServer;
 
 const INSTALL: &str =
-    "install them with: apt-get install -y chromium nodejs npm && (cd tests/browser && npm ci)";
+    "tests/run installs them (as root), or: apt-get install -y chromium nodejs npm && (cd tests/browser && npm ci)";
 
 fn chromium() -> PathBuf {
     std::env::var_os("CHROMIUM")
@@ -70,7 +67,7 @@ fn drive(url: &str, wav: &Path, shots: &Path) -> Value {
 async fn the_page_streams_the_microphone_and_a_wav_file_and_draws_the_arms_moving() {
     let server = TestServer::start(ServerParams::default()).await;
     let url = format!("http://{}/", server.addr);
-    let wav = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/speech.wav");
+    let wav = PathBuf::from(SPEECH_WAV);
     let tmp = tempfile::tempdir().unwrap();
     let shots = std::env::var_os("GESTUS_DEMO_SHOTS")
         .map(PathBuf::from)

@@ -7,18 +7,13 @@
 //! that streams all along, and answers pings, loses nothing. Nothing here
 //! asserts how long anything took.
 
-mod common;
-#[path = "common/server.rs"]
-mod server_common;
-
 use std::time::Duration;
 
+use crate::server_common::*;
 use futures_util::StreamExt;
 use gestus::clock::frames_in;
 use gestus::config::ServerParams;
-use gestus::corpus::speech::{synthesise, Voice};
 use serde_json::json;
-use server_common::*;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
 use tokio_tungstenite::tungstenite::Message;
@@ -39,7 +34,7 @@ impl Streamer {
     async fn begin(server: &TestServer) -> Streamer {
         let mut ws = server.connect("/v1/stream").await;
         let session = start(&mut ws, start_s16(16_000, "asap", 250)).await;
-        let audio = s16le(&synthesise(4.0, &Voice::default(), &[], 21).samples);
+        let audio = s16le(&speech(4.0, 21));
         let (done, mut finish) = watch::channel(false);
         let task = tokio::spawn(async move {
             let mut texts = Vec::new();
@@ -159,11 +154,7 @@ async fn no_message_within_the_idle_timeout() {
     case(p, async |s, _| {
         let mut ws = s.connect("/v1/stream").await;
         start(&mut ws, start_s16(16_000, "asap", 250)).await;
-        send_pcm(
-            &mut ws,
-            s16le(&synthesise(0.5, &Voice::default(), &[], 3).samples),
-        )
-        .await;
+        send_pcm(&mut ws, s16le(&speech(0.5, 3))).await;
         // Reading all along (so pings are answered), sending nothing more.
         let message = timeout_message(&mut ws).await;
         assert!(message.starts_with("no message for"), "{message}");
@@ -233,7 +224,7 @@ async fn a_subscriber_whose_socket_takes_nothing_more_is_dropped() {
         let (mut pcm, mut messages) = ws.split();
         let client = tokio::spawn(async move { drain(&mut messages).await });
         let seconds = 20.0;
-        for chunk in s16le(&synthesise(seconds, &Voice::default(), &[], 8).samples).chunks(3200) {
+        for chunk in s16le(&speech(seconds, 8)).chunks(3200) {
             pcm.send(Message::Binary(chunk.to_vec().into()))
                 .await
                 .unwrap();
@@ -273,7 +264,7 @@ async fn a_stream_client_whose_socket_takes_nothing_more_is_dropped() {
         let session = start(&mut stalled, start_s16(16_000, "asap", 250)).await;
         let id = session["id"].as_str().unwrap().to_string();
         // asap output fills its socket at once; the client reads none of it.
-        for chunk in s16le(&synthesise(20.0, &Voice::default(), &[], 8).samples).chunks(3200) {
+        for chunk in s16le(&speech(20.0, 8)).chunks(3200) {
             let sent = stalled.send(Message::Binary(chunk.to_vec().into())).await;
             if sent.is_err() || !live(&id) {
                 break;

@@ -5,6 +5,7 @@ use std::f32::consts::PI;
 use std::path::Path;
 use std::process::Command;
 
+use crate::common::data_dir;
 use gestus::audio::wav::write_mono_i16;
 use gestus::corpus::import::{import, parse_zeggs_info, Layout};
 use gestus::corpus::{Corpus, CorpusError, Problem};
@@ -561,12 +562,10 @@ fn import_fails_clearly_when_nothing_matches() {
 }
 
 #[test]
+#[ignore = "needs GESTUS_DATA_DIR: the ZEGGS corpus's zeggs/info.csv"]
 fn the_real_zeggs_info_csv_header_is_understood() {
-    let path = Path::new("/work/shared/data/zeggs/info.csv");
-    let Ok(text) = std::fs::read_to_string(path) else {
-        eprintln!("skipped: {} is absent", path.display());
-        return;
-    };
+    let path = data_dir().join("zeggs/info.csv");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let rows = parse_zeggs_info(&text).expect("header has style and file columns");
     assert!(!rows.is_empty());
     for row in &rows {

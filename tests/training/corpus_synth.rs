@@ -5,8 +5,7 @@
 //! seeds, and the prosody extractor tracks the planted F0 of its speech
 //! (GPE ≤ 2 %).
 
-#[path = "common/recovery.rs"]
-mod recovery;
+use crate::recovery;
 
 use gestus::cluster::{adjusted_rand_index, ClusterConfig};
 use gestus::corpus::synth::{write_corpus, SynthConfig, SynthParams, PROTOTYPES};

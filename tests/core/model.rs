@@ -4,11 +4,9 @@
 //! gives an error naming the file and the part, never a panic; the JSON
 //! form matches `proto/model.schema.json`; `gestus model inspect`.
 
-#[path = "common/model.rs"]
-mod fixture;
+use crate::fixture;
 
-mod common;
-use common::gestus;
+use crate::common::gestus;
 use std::path::Path;
 use std::sync::OnceLock;
 

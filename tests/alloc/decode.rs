@@ -6,8 +6,7 @@ use gestus::hsmm::decode::FixedLagDecoder;
 use gestus::hsmm::{Hsmm, D_MAX_FRAMES};
 use ndarray::Array2;
 
-mod counting_alloc;
-use counting_alloc::allocations_in;
+use crate::counting_alloc::allocations_in;
 
 #[test]
 fn fixed_lag_decoder_does_not_allocate_per_frame() {

@@ -2,9 +2,7 @@
 //! missing fundamental, a glide, noise, silence, DC, the intensity of a sine,
 //! and invariance to chunking.
 
-mod common;
-
-use common::{harmonics, interior, prosody, tone, white_noise, Rng, SR};
+use crate::common::{harmonics, interior, prosody, tone, white_noise, Rng, SR};
 use gestus::audio::AudioInput;
 use gestus::prosody::{ProsodyExtractor, ProsodyFrame, ProsodyParams};
 use proptest::prelude::*;

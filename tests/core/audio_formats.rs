@@ -2,9 +2,7 @@
 //! same path as a live stream: a 200 Hz tone must come out as 200 Hz, at the
 //! right level, with one frame per 25 ms.
 
-mod common;
-
-use common::tone;
+use crate::common::tone;
 use gestus::audio::wav::read_analysis;
 use gestus::prosody::{ProsodyExtractor, ProsodyParams};
 

@@ -1,18 +1,13 @@
 //! Bad input to the server, each case its own test: the documented error
 //! code and close code (or HTTP status before any WebSocket), and a
 //! session streaming at the same time on the same server is unharmed.
-//! (The timeouts are tests/server_timeouts.rs.)
+//! (The timeouts are in `server_timeouts`.)
 
-mod common;
-#[path = "common/server.rs"]
-mod server_common;
-
+use crate::server_common::*;
 use futures_util::SinkExt;
 use gestus::clock::frames_in;
 use gestus::config::ServerParams;
-use gestus::corpus::speech::{synthesise, Voice};
 use serde_json::{json, Value};
-use server_common::*;
 use tokio_tungstenite::tungstenite::{Error as WsError, Message};
 
 const TOKEN: &str = "s3cret-token";
@@ -35,7 +30,7 @@ struct Witness {
 impl Witness {
     async fn begin(server: &TestServer, path: &str) -> Witness {
         let seconds = 3.0;
-        let bytes = s16le(&synthesise(seconds, &Voice::default(), &[], 21).samples);
+        let bytes = s16le(&speech(seconds, 21));
         let mut ws = server.connect(path).await;
         start(&mut ws, start_s16(16_000, "asap", 250)).await;
         let (first, rest) = bytes.split_at(bytes.len() / 2);

@@ -1,30 +1,24 @@
 //! The server over real sockets on port 0: a WAV streamed in random chunk
 //! sizes gives the same frames as `gestus synth`; subscribers get the same
 //! messages; a stalled subscriber loses messages and is told, slowing
-//! nothing; `realtime` pacing (measured and printed, not asserted); the
+//! nothing; `realtime` pacing (no frame before its time, one frame per
+//! 25 ms); the
 //! in-process local session; the HTTP routes; shutdown draining.
 
-mod common;
-#[path = "common/server.rs"]
-mod server_common;
+use crate::common;
 
-use common::Rng;
+use crate::common::Rng;
+use crate::server_common::*;
 use gestus::clock::frames_in;
 use gestus::config::ServerParams;
-use gestus::corpus::speech::{synthesise, Voice};
 use gestus::server::Server;
 use serde_json::{json, Value};
-use server_common::*;
 
 fn params() -> ServerParams {
     ServerParams {
         subscriber_queue: 8192,
         ..ServerParams::default()
     }
-}
-
-fn speech(seconds: f64, seed: u64) -> Vec<f32> {
-    synthesise(seconds, &Voice::default(), &[], seed).samples
 }
 
 /// The frames `gestus synth --frames` writes for `samples` (a 16 kHz WAV).
@@ -208,23 +202,45 @@ async fn realtime_pacing_is_measured() {
     assert_eq!(arrivals.len() as u64, frames_in(seconds));
     let mut intervals: Vec<f64> = arrivals.windows(2).map(|w| w[1].1 - w[0].1).collect();
     intervals.sort_by(f64::total_cmp);
-    // Lateness against the due time T0 + t_k + latency (the tail after
-    // `stop` leaves at once, so only frames before the last second count).
+    // Lateness against the due time T0 + t_k + latency: `arrivals` count
+    // from just before the first chunk was sent, and the server's T0 (the
+    // first chunk's arrival) can only be later, so no frame is early; 1 ms
+    // allows for the clocks' granularity.
     let mut lateness: Vec<f64> = arrivals
         .iter()
-        .filter(|(k, _)| gestus::clock::frame_centre_s(*k) < seconds - 1.0)
         .map(|&(k, at)| at - (gestus::clock::frame_centre_s(k) + latency_s))
         .collect();
     lateness.sort_by(f64::total_cmp);
+    let (median_interval, p99_interval) =
+        (percentile(&intervals, 0.5), percentile(&intervals, 0.99));
+    let (median_lateness, p99_lateness) = (percentile(&lateness, 0.5), percentile(&lateness, 0.99));
     println!(
         "realtime pacing over {} frames: median interval {:.2} ms, p99 interval {:.2} ms, \
          lateness median {:.2} ms, p99 {:.2} ms (latency_ms {})",
         arrivals.len(),
-        1e3 * percentile(&intervals, 0.5),
-        1e3 * percentile(&intervals, 0.99),
-        1e3 * percentile(&lateness, 0.5),
-        1e3 * percentile(&lateness, 0.99),
+        1e3 * median_interval,
+        1e3 * p99_interval,
+        1e3 * median_lateness,
+        1e3 * p99_lateness,
         (latency_s * 1e3).round()
+    );
+    let earliest = lateness[0];
+    assert!(
+        earliest >= -0.001,
+        "a frame arrived {:.2} ms before T0 + t + latency",
+        -1e3 * earliest
+    );
+    // The median, not the worst case: a loaded machine delays some frames,
+    // but the due times do not drift, so most intervals stay one frame.
+    assert!(
+        (median_interval - gestus::clock::HOP_S).abs() <= 0.001,
+        "median interval {:.2} ms, not 25 ± 1 ms",
+        1e3 * median_interval
+    );
+    assert!(
+        median_lateness < gestus::clock::HOP_S,
+        "median lateness {:.2} ms, over a frame",
+        1e3 * median_lateness
     );
 }
 
@@ -401,6 +417,10 @@ async fn shutdown_drains_every_session_with_end() {
         assert_eq!(frames_of(&texts).len(), 40);
     }
     println!("shutdown with 3 live sessions took {waited:?}");
+    assert!(
+        waited < params().shutdown_deadline,
+        "the sessions drained, not cut at the deadline: {waited:?}"
+    );
 }
 
 /// `/v1/stream` client: `start` (asap, lag 250 ms) and a subscriber's
@@ -418,8 +438,9 @@ async fn stream_and_subscriber(addr: std::net::SocketAddr, pace: &str) -> (Ws, W
 async fn shutdown_mid_stream_ends_client_and_subscriber_with_1001_before_run_returns() {
     // The server's runtime goes when `run` returns: a subscriber that `run`
     // did not wait for would lose its tail and close frame (1006).
+    let deadline = std::time::Duration::from_secs(30);
     let server = ServeThread::start(ServerParams {
-        shutdown_deadline: std::time::Duration::from_secs(30),
+        shutdown_deadline: deadline,
         ..params()
     });
     let (mut ws, mut sub, _) = stream_and_subscriber(server.addr, "realtime").await;
@@ -444,6 +465,7 @@ async fn shutdown_mid_stream_ends_client_and_subscriber_with_1001_before_run_ret
         "the subscriber got the tail and `end` too"
     );
     println!("shutdown with a stream and a subscriber took {took:?}");
+    assert!(took < deadline, "drained before the deadline: {took:?}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -452,8 +474,9 @@ async fn a_subscriber_that_never_reads_holds_shutdown_no_longer_than_the_deadlin
     use tokio_tungstenite::tungstenite::Message;
 
     let seconds = 30.0;
+    let deadline = std::time::Duration::from_secs(3);
     let server = ServeThread::start(ServerParams {
-        shutdown_deadline: std::time::Duration::from_secs(3),
+        shutdown_deadline: deadline,
         ..params()
     });
     let (ws, mut sub, path) = stream_and_subscriber(server.addr, "asap").await;
@@ -502,9 +525,14 @@ async fn a_subscriber_that_never_reads_holds_shutdown_no_longer_than_the_deadlin
         .iter()
         .any(|t| t.starts_with(r#"{"type":"end""#)));
     println!(
-        "shutdown with a stalled subscriber took {took:?} (deadline 3 s); it had received {} messages of {}",
+        "shutdown with a stalled subscriber took {took:?} (deadline {deadline:?}); it had received {} messages of {}",
         stalled_texts.len(),
         texts.len()
+    );
+    // Slack for the server thread's exit on a loaded machine.
+    assert!(
+        took < deadline + std::time::Duration::from_secs(5),
+        "shutdown took {took:?}, deadline {deadline:?}"
     );
 }
 

@@ -4,6 +4,7 @@
 
 use std::process::Command;
 
+use crate::common::SPEECH_WAV;
 use gestus::animation::{Frame, MAX_JOINT_SPEED_DEG_PER_S};
 use gestus::corpus::speech::{synthesise, Voice};
 use gestus::hsmm::emission::Structure;
@@ -118,7 +119,7 @@ fn no_joint_jumps_between_consecutive_frames() {
 #[test]
 fn synth_writes_a_bvh_labels_and_frames() {
     let dir = tempfile::tempdir().unwrap();
-    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
+    let sample = SPEECH_WAV;
     let bvh = dir.path().join("arms.bvh");
     let labels = dir.path().join("labels.csv");
     let frames = dir.path().join("frames.jsonl");
@@ -161,7 +162,7 @@ fn synth_refuses_bad_input_with_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let bvh = dir.path().join("arms.bvh");
     let missing = dir.path().join("missing.wav");
-    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
+    let sample = SPEECH_WAV;
     for args in [
         vec![
             "synth",
@@ -202,7 +203,7 @@ fn synth_refuses_bad_input_with_one_line() {
 fn synth_takes_affect_as_three_comma_separated_values() {
     let dir = tempfile::tempdir().unwrap();
     let bvh = dir.path().join("arms.bvh");
-    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
+    let sample = SPEECH_WAV;
     let run = |affect: &str| {
         Command::new(env!("CARGO_BIN_EXE_gestus"))
             .args([

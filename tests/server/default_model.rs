@@ -2,8 +2,7 @@
 //! built on models work end to end: `gestus train` writes a model that loads,
 //! `gestus affect` estimates affect with the default model or a given one.
 
-mod common;
-use common::gestus;
+use crate::common::{gestus, SPEECH_WAV};
 
 use gestus::corpus::synth::{write_corpus, SynthConfig};
 use gestus::hsmm::emission::Structure;
@@ -90,7 +89,7 @@ fn model_commands_give_one_line_errors_on_bad_files() {
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("bad.gmodel");
     std::fs::write(&bad, b"not a model").unwrap();
-    let wav = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
+    let wav = SPEECH_WAV;
     let typo = dir.path().join("typo.toml");
     std::fs::write(&typo, "[prosody]\nnormaliser_time_constant = 30.0\n").unwrap();
     for args in [

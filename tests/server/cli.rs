@@ -1,11 +1,9 @@
 //! `gestus prosody` end to end: the CSV contract, and one clear line of error
 //! (naming the file) with a non-zero exit for every kind of bad input.
 
-mod common;
-
 use std::path::{Path, PathBuf};
 
-use common::{gestus, tone, SR};
+use crate::common::{gestus, tone, SPEECH_WAV, SR};
 
 fn write_wav(path: &Path, spec: hound::WavSpec, samples: &[f32]) {
     let mut w = hound::WavWriter::create(path, spec).unwrap();
@@ -226,7 +224,7 @@ fn a_config_file_applies_and_a_bad_one_is_a_clear_error() {
 
 #[test]
 fn the_readme_command_runs_on_the_shipped_sample() {
-    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
+    let sample = SPEECH_WAV;
     let (code, stdout, stderr) = gestus(&["prosody", sample]);
     assert_eq!(code, 0, "{stderr}");
     let rows: Vec<&str> = stdout.lines().skip(1).collect();

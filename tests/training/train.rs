@@ -28,7 +28,7 @@ fn a_small_corpus_trains_a_complete_model() {
         ..TrainConfig::default()
     };
     let (model, report) = train(&corpus, &config).unwrap();
-    println!("{report:?}");
+    assert_eq!(report.sessions, 4);
     let m = 6;
     // Π, A, D: valid probabilities (Hsmm::new checks sums and the diagonal).
     let initial = Array1::from(model.hsmm.initial.clone());

@@ -2,9 +2,7 @@
 //! planted truth of the paper's Tables 1–2, the files the command writes,
 //! and its errors.
 
-mod common;
-
-use common::gestus;
+use crate::common::gestus;
 use gestus::corpus::synth::{write_corpus, SynthConfig};
 use gestus::corpus::Corpus;
 use gestus::eval::{evaluate, EvalConfig};

@@ -5,8 +5,7 @@
 use gestus::audio::AudioInput;
 use gestus::prosody::{ProsodyExtractor, ProsodyParams};
 
-mod counting_alloc;
-use counting_alloc::allocations_in;
+use crate::counting_alloc::allocations_in;
 
 #[test]
 fn no_allocation_per_frame_after_warm_up() {

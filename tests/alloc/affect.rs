@@ -6,8 +6,7 @@ use gestus::corpus::{SeededRng, SessionData};
 use gestus::prosody::ProsodyFrame;
 use ndarray::Array2;
 
-mod counting_alloc;
-use counting_alloc::allocations_in;
+use crate::counting_alloc::allocations_in;
 
 fn frames(n: usize, seed: u64) -> Vec<ProsodyFrame> {
     let mut rng = SeededRng::new(seed);

@@ -2,15 +2,10 @@
 //! prototypes must be recovered (per-frame adjusted Rand index ≥ 0.8, and
 //! per-class mean gesture durations within 20 % of the planted ones).
 
-#[path = "common/planted.rs"]
-mod planted;
-#[path = "common/recovery.rs"]
-mod recovery;
-
+use crate::planted::{planted_corpus, PlantedSession, PROTOTYPES};
+use crate::recovery::{best_matching, frame_classes, mean, planted_durations};
 use gestus::cluster::{adjusted_rand_index, ClusterConfig, ClusterFit};
 use ndarray::ArrayView2;
-use planted::{planted_corpus, PlantedSession, PROTOTYPES};
-use recovery::{best_matching, frame_classes, mean, planted_durations};
 
 /// 0.3 s: shorter than any planted gesture, longer than a transition.
 const MIN_SEGMENT_FRAMES: usize = 12;

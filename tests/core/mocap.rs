@@ -1,17 +1,15 @@
 //! Motion capture: BVH round trips on generated files, one test per kind of
 //! malformed input, and plausibility checks on the real ZEGGS and BEAT files
-//! in `shared/data` (skipped with a note when that folder is absent; they are
-//! never copied into the repository).
+//! in `GESTUS_DATA_DIR` (ignored unless asked for: the repository does not
+//! ship them).
 
+use crate::common::data_dir;
 use gestus::mocap::{
     ArmBone, ArmFeatures, Bvh, BvhError, Channel, EulerOrder, Joint, JointMap, Skeleton,
     FEATURE_DIM,
 };
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
-use std::path::{Path, PathBuf};
-
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data");
 
 /// 2·atan2(|v|, |w|) of the relative rotation: precise near zero.
 fn angle_between(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
@@ -485,17 +483,6 @@ proptest! {
     }
 }
 
-/// The real data folder, or `None` (with a note) when it is absent.
-fn data_dir() -> Option<PathBuf> {
-    let dir = Path::new(DATA);
-    if dir.is_dir() {
-        Some(dir.to_path_buf())
-    } else {
-        eprintln!("note: {DATA} is absent; skipping the real-data test");
-        None
-    }
-}
-
 /// Elbow flexion (0 = straight arm) and forearm length from FK, per frame.
 fn elbow_stats(bvh: &Bvh, map: &JointMap, left: bool) -> (Vec<f64>, Vec<f64>) {
     let (up, low, hand) = if left {
@@ -532,8 +519,9 @@ fn range(v: &[f64]) -> (f64, f64) {
 }
 
 #[test]
+#[ignore = "needs GESTUS_DATA_DIR: the ZEGGS start poses, zeggs/start_poses/*.bvh"]
 fn zeggs_start_poses_load_map_and_look_plausible() {
-    let Some(dir) = data_dir() else { return };
+    let dir = data_dir();
     let mut files: Vec<_> = std::fs::read_dir(dir.join("zeggs/start_poses"))
         .expect("start_poses folder")
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -585,8 +573,9 @@ fn zeggs_start_poses_load_map_and_look_plausible() {
 }
 
 #[test]
+#[ignore = "needs GESTUS_DATA_DIR: beat/1_wayne_0_1_1_smplx_retarget_first250f.bvh"]
 fn beat_smplx_loads_maps_and_moves() {
-    let Some(dir) = data_dir() else { return };
+    let dir = data_dir();
     let bvh = Bvh::from_file(dir.join("beat/1_wayne_0_1_1_smplx_retarget_first250f.bvh"))
         .expect("BEAT file loads");
     assert_eq!(bvh.skeleton().len(), 56);

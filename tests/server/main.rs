@@ -1,0 +1,16 @@
+//! The `gestus` binary and its server end to end, in one binary: the
+//! commands, the WebSocket server, its errors and timeouts, the default
+//! model and the browser demo.
+
+#[path = "../common/mod.rs"]
+mod common;
+#[path = "../common/server.rs"]
+mod server_common;
+
+mod cli;
+mod default_model;
+mod demo_browser;
+mod server;
+mod server_errors;
+mod server_timeouts;
+mod synth;
