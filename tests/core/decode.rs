@@ -361,10 +361,13 @@ fn fixed_lag_agreement_with_offline_on_data_from_the_model() {
     let agree = |a: &[usize], b: &[usize]| {
         a.iter().zip(b).filter(|(x, y)| x == y).count() as f64 / a.len() as f64 * 100.0
     };
+    let offline_with_truth = agree(&offline.labels, &truth);
     println!(
-        "M = {m}, D = {d}, T = {frames}: offline agrees with the sampled truth on {:.1} % of frames",
-        agree(&offline.labels, &truth)
+        "M = {m}, D = {d}, T = {frames}: offline agrees with the sampled truth on {offline_with_truth:.1} % of frames"
     );
+    // Means 2 standard deviations apart and durations of at least 3 frames:
+    // the offline path finds the sampled classes (98 % with this seed).
+    assert!(offline_with_truth >= 95.0, "{offline_with_truth:.1} %");
     let mut at = Vec::new();
     for lag in [0, 2, 5, 10, 20, 40, 80] {
         let (labels, _) = run_fixed_lag(&hsmm, &e, lag).unwrap();
