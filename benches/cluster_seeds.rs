@@ -1,5 +1,5 @@
 //! Gesture clustering across synthetic-corpus seeds: for each seed, the
-//! corpus of `tests/corpus_synth.rs` (4 sessions × 1.5 min, K = 8) is
+//! corpus of `tests/training/corpus_synth.rs` (4 sessions × 1.5 min, K = 8) is
 //! synthesised in memory, its arm features clustered with M = K, and the
 //! adjusted Rand index against the planted frame labels printed, with the
 //! confusion of planted and found classes and, per planted class, the

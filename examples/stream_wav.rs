@@ -122,7 +122,7 @@ async fn main() -> Result<()> {
             }
         }
         tx.send(Message::text(r#"{"type":"stop"}"#)).await?;
-        Ok::<_, anyhow::Error>(tx)
+        Ok::<_, anyhow::Error>(())
     });
 
     let mut out = BufWriter::new(

@@ -313,8 +313,12 @@ mod tests {
     #[test]
     fn unknown_keys_are_errors() {
         let e = Config::parse("[prosody]\nf0_mx_hz = 400.0\n").unwrap_err();
-        assert!(e.contains("f0_mx_hz"), "{e}");
-        assert!(!e.contains('\n'));
+        let shown = e.to_string();
+        assert!(shown.contains("f0_mx_hz"), "{shown}");
+        assert!(!shown.contains('\n'), "one line: {shown}");
+        // The one-line form keeps toml's own error as its source.
+        let source = std::error::Error::source(&e).expect("a source");
+        assert!(source.to_string().contains('\n'), "{source}");
     }
 
     #[test]

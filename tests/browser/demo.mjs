@@ -1,6 +1,6 @@
 // Drives the gestus demo page in a real headless Chromium (Debian's
 // /usr/bin/chromium through playwright-core), fed by Chromium's fake
-// microphone playing a WAV. Run by tests/demo_browser.rs:
+// microphone playing a WAV. Run by tests/server/demo_browser.rs:
 //
 //   node demo.mjs URL WAV OUT_DIR
 //
