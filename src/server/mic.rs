@@ -1,7 +1,7 @@
 //! `gestus serve --mic [--device NAME]`: a live session named `mic` fed from
 //! a sound card (`audio::mic`, cargo feature `mic`). Its subscribers
 //! connect to `/v1/sessions/mic/frames`; the server's default lag and
-//! structure apply. [`Server::start_mic`](super::Server::start_mic) starts
+//! structure apply. `Server::start_mic` starts
 //! it and the server's shutdown stops it, after the server is marked as
 //! draining, so that its subscribers close with 1001. Not a stage: the
 //! delay is the session's pipeline's.
@@ -10,7 +10,7 @@
 
 use std::sync::Arc;
 
-use super::Sessions;
+use super::session::Sessions;
 
 /// The session's id.
 pub const SESSION_ID: &str = "mic";
@@ -70,7 +70,7 @@ pub fn start(_sessions: &Arc<Sessions>, _device: Option<&str>) -> Result<LiveMic
 
 /// The capture's sink: the local session.
 #[cfg(feature = "mic")]
-struct Feed(super::LocalSession);
+struct Feed(super::session::LocalSession);
 
 #[cfg(feature = "mic")]
 impl crate::audio::mic::Sink for Feed {

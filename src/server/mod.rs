@@ -13,11 +13,13 @@
 //!
 //! The async side only moves bytes: the streams' pipelines run on a pool of
 //! one worker thread per core ([`workers`] says why a pool and how it stays
-//! fair). Every `/v1` route
-//! checks the bearer token (`Authorization: Bearer …`, or `?token=…` for
+//! fair). Every `/v1` route checks the bearer token (`Authorization: Bearer …`, or `?token=…` for
 //! browsers, whose WebSocket API cannot set headers) and the browser's
 //! `Origin` (the server's own, or one in `allowed_origins`) before any
 //! WebSocket opens; refusals are HTTP 401/403 with an `error` body.
+//!
+//! Logs (tracing, `info`): each session's opening (id, peer, structure,
+//! lag) and end (frames, duration, reason), and the shutdown.
 //!
 //! Shutdown: when `shutdown` resolves the server stops accepting and stops
 //! the microphone; every stream flushes its tail and gets `end` (close code
@@ -30,6 +32,8 @@
 //! [`Pipeline`]: crate::pipeline::Pipeline
 
 pub mod bench;
+mod engine;
+mod error;
 pub mod metrics;
 pub mod mic;
 pub mod protocol;
@@ -41,10 +45,11 @@ pub mod web;
 pub mod workers;
 
 use std::future::Future;
+use std::net::SocketAddr;
 use std::sync::Arc;
 
 use axum::extract::ws::{WebSocket, WebSocketUpgrade};
-use axum::extract::{Path, Request, State};
+use axum::extract::{ConnectInfo, Path, Request, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
@@ -54,23 +59,14 @@ use axum::{Json, Router};
 use tokio::net::{TcpListener, TcpStream};
 use tokio_util::task::TaskTracker;
 
+pub use error::ServerError;
 pub use metrics::Metrics;
 pub use protocol::{ErrorCode, Failure};
 pub use session::{LocalSession, SessionInfo, Sessions};
 
 use crate::config::ServerParams;
 use crate::model::Model;
-use crate::pipeline::PipelineError;
 use signal::Signal;
-
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum ServerError {
-    #[error("{0}")]
-    Io(#[from] std::io::Error),
-    #[error("model: {0}")]
-    Model(#[from] PipelineError),
-}
 
 /// A server before it runs: its sessions can already be opened in-process
 /// ([`Sessions::open_local`], e.g. for the microphone).
@@ -133,7 +129,8 @@ impl Server {
         };
         // Returns once plain HTTP requests are done; upgraded WebSockets are
         // the connections', waited for below.
-        let result = axum::serve(no_delay(listener), router(app))
+        let service = router(app).into_make_service_with_connect_info::<SocketAddr>();
+        let result = axum::serve(no_delay(listener), service)
             .with_graceful_shutdown(signal)
             .await;
         let sessions = self.sessions;
@@ -157,14 +154,14 @@ impl Server {
             abandon.fire();
             connections.wait().await;
         }
+        tracing::info!("shut down");
         result.map_err(ServerError::Io)
     }
 }
 
-/// `listener` with Nagle's algorithm off on every connection. With it on,
-/// a subscriber (which sends nothing, so its ACKs are delayed) had each
-/// small frame held until the previous one was acknowledged: frames left in
-/// bunches of four, up to 21 ms late.
+/// `listener` with Nagle's algorithm off on every connection: with it on, a
+/// subscriber (which sends nothing, so its ACKs are delayed) has each small
+/// frame held until the previous one is acknowledged.
 fn no_delay(listener: TcpListener) -> TapIo<TcpListener, fn(&mut TcpStream)> {
     fn set(tcp: &mut TcpStream) {
         if let Err(e) = tcp.set_nodelay(true) {
@@ -287,11 +284,9 @@ fn forbidden_origin(headers: &HeaderMap, allowed: &[String]) -> Option<String> {
     (!own && !listed).then(|| origin.to_string())
 }
 
-/// The WebSocket read buffer per connection. tungstenite zero-fills the
-/// buffer's free capacity before every read, so its default of 128 KiB cost
-/// a 128 KiB memset per PCM chunk and per poll (a fifth of the server's CPU
-/// under load; at 8 KiB still 1.3 % of the machine at 500 sessions); bigger
-/// messages simply take several reads.
+/// The WebSocket read buffer per connection, small: tungstenite zero-fills
+/// the buffer's free capacity before every read (its default is 128 KiB),
+/// once per PCM chunk and per poll; bigger messages take several reads.
 const READ_BUFFER_BYTES: usize = 4 * 1024;
 
 impl App {
@@ -317,11 +312,15 @@ impl App {
     }
 }
 
-async fn stream_route(State(app): State<App>, ws: WebSocketUpgrade) -> Response {
+async fn stream_route(
+    State(app): State<App>,
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    ws: WebSocketUpgrade,
+) -> Response {
     let limit = app.sessions.params().max_message_bytes;
     let ws = ws.max_message_size(limit).max_frame_size(limit);
-    app.upgrade(ws, |socket, app| {
-        stream::serve(socket, app.sessions, app.draining)
+    app.upgrade(ws, move |socket, app| {
+        stream::serve(socket, app.sessions, app.draining, peer)
     })
 }
 

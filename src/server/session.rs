@@ -1,16 +1,7 @@
-//! Sessions: the registry of live sessions, the per-session engine that
-//! runs the synchronous [`Pipeline`] and turns its output into protocol
-//! messages, and the in-process [`LocalSession`] (the microphone's seam).
-//! Delay: the pipeline's (prosody look-ahead + decoder lag); the engine adds
-//! none.
-//!
-//! Threads: a WebSocket stream's engine runs on the server's pool of
-//! workers ([`super::workers`] says why a pool, and how it stays fair), so
-//! the async workers only move bytes. A [`LocalSession`] runs its engine on
-//! the caller's thread.
-//!
-//! Allocation: the engine allocates in `new` (the pipeline) and then only
-//! serialises: one `String` per outgoing message.
+//! Sessions: the registry of live sessions and the in-process
+//! [`LocalSession`] (the microphone's seam). A WebSocket stream's engine
+//! runs on the server's worker pool; a [`LocalSession`] runs its engine on
+//! the caller's thread. Delay: the engine's (none of its own).
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -21,267 +12,15 @@ use axum::extract::ws::Utf8Bytes;
 use serde::Serialize;
 use tokio::sync::{broadcast, Notify};
 
+use super::engine::{Engine, Outgoing};
+use super::error::ServerError;
 use super::metrics::Metrics;
-use super::protocol::{
-    to_json, AffectMessage, EndMessage, ErrorCode, Failure, Pace, SampleFormat, SegmentMessage,
-    SessionMessage, SkeletonMessage, StreamSettings,
-};
+use super::protocol::{ErrorCode, Failure, Pace, SampleFormat, StreamSettings};
 use super::workers::Workers;
-use crate::animation::Frame;
-use crate::audio::AudioError;
-use crate::clock::{frame_centre_s, FPS, HOP_S};
+use crate::clock::frame_centre_s;
 use crate::config::ServerParams;
 use crate::model::Model;
-use crate::pipeline::{
-    ClientAffect, FrameContext, Pipeline, PipelineConfig, PipelineError, SharedModel,
-};
-
-/// An `affect` message goes out every this many frames (5 per second).
-const AFFECT_EVERY_FRAMES: u64 = 8;
-
-/// One outgoing message: the `seq` of the frame it belongs to and its JSON.
-pub(crate) struct Outgoing {
-    pub seq: u64,
-    pub is_frame: bool,
-    pub text: String,
-}
-
-/// A session's synthesis: the pipeline plus the protocol's view of it.
-pub(crate) struct Engine {
-    pipeline: Pipeline,
-    format: SampleFormat,
-    channels: usize,
-    sample_rate_hz: u32,
-    pcm: Vec<f32>,
-    tracker: Tracker,
-    pub latency_ms: u64,
-    pub lookahead_ms: u64,
-}
-
-/// Turns frames into `segment`, `frame` and `affect` messages.
-struct Tracker {
-    open: Option<OpenSegment>,
-    frames: u64,
-}
-
-#[derive(Clone, Copy)]
-struct OpenSegment {
-    class: usize,
-    start: u64,
-    predicted_frames: u64,
-}
-
-fn pipeline_failure(e: PipelineError) -> Failure {
-    match e {
-        PipelineError::Audio(e @ AudioError::NonFinite { .. }) => {
-            Failure::new(ErrorCode::BadSamples, e.to_string())
-        }
-        e => Failure::new(ErrorCode::Internal, e.to_string()),
-    }
-}
-
-impl Engine {
-    /// An engine for a checked stream (`unsupported` if the model or the
-    /// audio stage refuses the settings).
-    pub fn new(
-        model: &Model,
-        shared: &SharedModel,
-        settings: &StreamSettings,
-    ) -> Result<Self, Failure> {
-        let lag_frames = (settings.lag_ms as usize).div_ceil((HOP_S * 1000.0) as usize);
-        let config = PipelineConfig {
-            sample_rate_hz: settings.sample_rate_hz,
-            channels: settings.channels,
-            structure: settings.structure,
-            lag_frames,
-            affect: settings.affect,
-        };
-        let pipeline = Pipeline::with_shared(model, shared, &config).map_err(|e| match e {
-            PipelineError::Audio(_) | PipelineError::Model(_) => {
-                Failure::new(ErrorCode::Unsupported, e.to_string())
-            }
-            e => Failure::new(ErrorCode::Internal, e.to_string()),
-        })?;
-        let hop_ms = HOP_S * 1000.0;
-        let delay_ms = pipeline.delay_frames() as f64 * hop_ms;
-        // Frames are due one frame (or one resampler chunk, if longer)
-        // after the audio that completes them.
-        let slack_ms = (pipeline.input_buffering_s() * 1000.0).max(hop_ms);
-        let lookahead_frames = pipeline.delay_frames() - lag_frames;
-        Ok(Engine {
-            latency_ms: (delay_ms + slack_ms).ceil() as u64,
-            lookahead_ms: (lookahead_frames as f64 * hop_ms) as u64,
-            pipeline,
-            format: settings.format,
-            channels: settings.channels as usize,
-            sample_rate_hz: settings.sample_rate_hz,
-            pcm: Vec::new(),
-            tracker: Tracker {
-                open: None,
-                frames: 0,
-            },
-        })
-    }
-
-    /// Audio seconds in `bytes` of PCM.
-    pub fn audio_s(&self, bytes: usize) -> f64 {
-        (bytes / self.format.bytes()) as f64 / (self.channels as f64 * self.sample_rate_hz as f64)
-    }
-
-    /// Bytes of PCM in `seconds` of audio: a whole number of sample
-    /// frames, at least one.
-    pub fn bytes_in(&self, seconds: f64) -> usize {
-        let frame_bytes = self.format.bytes() * self.channels;
-        ((seconds * self.sample_rate_hz as f64) as usize).max(1) * frame_bytes
-    }
-
-    /// Pushes PCM in the stream's format (a whole number of samples: the
-    /// connection checks that).
-    pub fn push_bytes(
-        &mut self,
-        bytes: &[u8],
-        emit: &mut impl FnMut(Outgoing),
-    ) -> Result<(), Failure> {
-        let mut pcm = std::mem::take(&mut self.pcm);
-        pcm.clear();
-        match self.format {
-            SampleFormat::S16le => pcm.extend(
-                bytes
-                    .chunks_exact(2)
-                    .map(|b| f32::from(i16::from_le_bytes([b[0], b[1]])) / 32768.0),
-            ),
-            SampleFormat::F32le => pcm.extend(
-                bytes
-                    .chunks_exact(4)
-                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-            ),
-        }
-        let result = self.push_f32(&pcm, emit);
-        self.pcm = pcm;
-        result
-    }
-
-    pub fn push_f32(
-        &mut self,
-        pcm: &[f32],
-        emit: &mut impl FnMut(Outgoing),
-    ) -> Result<(), Failure> {
-        let Engine {
-            pipeline, tracker, ..
-        } = self;
-        pipeline
-            .push_f32_with(pcm, &mut |f, cx| tracker.on_frame(f, cx, emit))
-            .map_err(pipeline_failure)
-    }
-
-    pub fn set_affect(&mut self, affect: Option<ClientAffect>) {
-        self.pipeline.set_affect(affect);
-    }
-
-    /// Ends the stream: the tail of frames, the last segment, then `end`.
-    pub fn finish(&mut self, emit: &mut impl FnMut(Outgoing)) -> Result<(), Failure> {
-        let Engine {
-            pipeline, tracker, ..
-        } = self;
-        pipeline
-            .finish_with(&mut |f, cx| tracker.on_frame(f, cx, emit))
-            .map_err(pipeline_failure)?;
-        let seq = tracker.frames.saturating_sub(1);
-        if let Some(open) = tracker.open.take() {
-            emit(tracker.segment(open, tracker.frames - open.start, true, seq));
-        }
-        emit(Outgoing {
-            seq,
-            is_frame: false,
-            text: to_json(&EndMessage {
-                r#type: "end",
-                frames: tracker.frames,
-            }),
-        });
-        Ok(())
-    }
-
-    /// The `session` message for session `id`.
-    pub fn session_message(&self, id: &str, settings: &StreamSettings, model: &Model) -> String {
-        to_json(&SessionMessage {
-            r#type: "session",
-            id,
-            fps: FPS,
-            latency_ms: self.latency_ms,
-            lag_ms: settings.lag_ms,
-            lookahead_ms: self.lookahead_ms,
-            pace: settings.pace.as_str(),
-            structure: settings.structure.to_string(),
-            sample_rate: settings.sample_rate_hz,
-            format: settings.format.as_str(),
-            channels: settings.channels,
-            skeleton: SkeletonMessage::new(&model.skeleton),
-        })
-    }
-}
-
-impl Tracker {
-    fn segment(&self, s: OpenSegment, duration: u64, committed: bool, seq: u64) -> Outgoing {
-        Outgoing {
-            seq,
-            is_frame: false,
-            text: to_json(&SegmentMessage {
-                r#type: "segment",
-                class: s.class,
-                start: s.start,
-                t: frame_centre_s(s.start),
-                duration,
-                committed,
-            }),
-        }
-    }
-
-    fn on_frame(&mut self, f: &Frame, cx: &FrameContext, emit: &mut impl FnMut(Outgoing)) {
-        let seq = f.seq;
-        let predicted = |start: u64| seq - start + 1 + cx.remaining_frames.max(0.0).round() as u64;
-        match self.open {
-            Some(mut open) if open.class == f.class => {
-                let p = predicted(open.start);
-                if p != open.predicted_frames {
-                    open.predicted_frames = p;
-                    self.open = Some(open);
-                    emit(self.segment(open, p, false, seq));
-                }
-            }
-            previous => {
-                if let Some(done) = previous {
-                    emit(self.segment(done, seq - done.start, true, seq));
-                }
-                let open = OpenSegment {
-                    class: f.class,
-                    start: seq,
-                    predicted_frames: predicted(seq),
-                };
-                self.open = Some(open);
-                emit(self.segment(open, open.predicted_frames, false, seq));
-            }
-        }
-        emit(Outgoing {
-            seq,
-            is_frame: true,
-            text: to_json(f),
-        });
-        if seq % AFFECT_EVERY_FRAMES == 0 {
-            emit(Outgoing {
-                seq,
-                is_frame: false,
-                text: to_json(&AffectMessage {
-                    r#type: "affect",
-                    seq,
-                    t: f.t_s,
-                    affect: cx.affect,
-                    estimate: cx.estimate,
-                }),
-            });
-        }
-        self.frames = seq + 1;
-    }
-}
+use crate::pipeline::SharedModel;
 
 /// A live session as the registry holds it.
 pub(crate) struct Entry {
@@ -347,12 +86,12 @@ impl Sessions {
         model: Arc<Model>,
         params: Arc<ServerParams>,
         metrics: Arc<Metrics>,
-    ) -> Result<Self, super::ServerError> {
+    ) -> Result<Self, ServerError> {
         let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
         let shared = SharedModel::new(&model)?;
-        // Every class pair's unit-selection bounds (131 ms of CPU at M = 40),
-        // off the start-up path and off the first sessions' frames; a
-        // session that needs one meanwhile waits for it.
+        // Every class pair's unit-selection bounds, off the start-up path and
+        // off the first sessions' frames; a session that needs one meanwhile
+        // waits for it.
         let pool = shared.pool().clone();
         std::thread::Builder::new()
             .name("gestus-warm".into())
@@ -536,6 +275,14 @@ impl Sessions {
         let engine = Engine::new(&self.model, &self.shared, &settings)?;
         let message = engine.session_message(name, &settings, &self.model);
         let registration = self.register(name.to_string(), "local", settings, message)?;
+        tracing::info!(
+            id = %name,
+            peer = "local",
+            structure = %self.params.structure,
+            lag_ms = self.params.lag_ms,
+            pace = Pace::Realtime.as_str(),
+            "session opened"
+        );
         Ok(LocalSession {
             engine,
             registration,
@@ -597,10 +344,7 @@ impl LocalSession {
                 m,
             ))
         });
-        metrics.pipeline(
-            pcm.len() as f64 / (engine.channels as f64 * engine.sample_rate_hz as f64),
-            started.elapsed(),
-        );
+        metrics.pipeline(engine.samples_s(pcm.len()), started.elapsed());
         if let Err(f) = &result {
             let _ = registration.entry.broadcast.send(f.to_json().into());
             *failed = Some(f.clone());
@@ -623,6 +367,19 @@ impl LocalSession {
     /// ends when the capture or the server stops, with nothing left to pace
     /// against); the session leaves the registry.
     pub fn finish(mut self) -> Result<(), Failure> {
+        let result = self.flush();
+        let entry = &self.registration.entry;
+        tracing::info!(
+            id = %entry.id,
+            frames = entry.frames.load(Ordering::Relaxed),
+            duration_s = format_args!("{:.3}", entry.opened.elapsed().as_secs_f64()),
+            reason = result.as_ref().map_or_else(|f| f.code.as_str(), |()| "finished"),
+            "session ended"
+        );
+        result
+    }
+
+    fn flush(&mut self) -> Result<(), Failure> {
         if let Some(f) = self.failed.take() {
             return Err(f);
         }

@@ -2,10 +2,9 @@
 //! has begun) and abandon (the shutdown deadline has passed). Not a stage:
 //! no delay.
 //!
-//! Each connection waits on a oneshot whose sender is registered here, as
-//! the connections' tasks poll it on every wake (65 000 a second at 500
-//! sessions): polling a oneshot is an atomic load, where a
-//! `CancellationToken`, even a child per connection, locked a mutex.
+//! Each connection waits on a oneshot whose sender is registered here: the
+//! connections' tasks poll it on every wake, and polling a oneshot is an
+//! atomic load, where a `CancellationToken` locks a mutex.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};

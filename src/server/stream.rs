@@ -14,6 +14,7 @@
 //! memory.
 
 use std::collections::VecDeque;
+use std::net::SocketAddr;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
@@ -24,8 +25,9 @@ use futures_util::SinkExt;
 use tokio::sync::{mpsc, OwnedSemaphorePermit, Semaphore};
 use tokio::time::{sleep_until, timeout, Instant};
 
+use super::engine::Engine;
 use super::protocol::{ClientMessage, ErrorCode, Failure, Pace, StreamSettings};
-use super::session::{Engine, Registration, Sessions};
+use super::session::{Registration, Sessions};
 use super::signal::Signal;
 use super::workers::{Input, Output, INPUT_CREDITS};
 use crate::clock::frame_centre_s;
@@ -83,11 +85,26 @@ pub(crate) fn is_too_big(e: &axum::Error) -> bool {
     )
 }
 
-/// Serves one `/v1/stream` connection to the end.
-pub(crate) async fn serve(mut socket: WebSocket, sessions: Arc<Sessions>, draining: Arc<Signal>) {
+/// Serves one `/v1/stream` connection from `peer` to the end; logs the
+/// session's opening and its end.
+pub(crate) async fn serve(
+    mut socket: WebSocket,
+    sessions: Arc<Sessions>,
+    draining: Arc<Signal>,
+    peer: SocketAddr,
+) {
     match open(&mut socket, &sessions).await {
         Ok((registration, engine, settings)) => {
-            if let Err(Some(f)) = run(
+            let entry = registration.entry.clone();
+            tracing::info!(
+                id = %entry.id,
+                %peer,
+                structure = %settings.structure,
+                lag_ms = settings.lag_ms,
+                pace = settings.pace.as_str(),
+                "session opened"
+            );
+            let result = run(
                 &mut socket,
                 &sessions,
                 registration,
@@ -95,12 +112,45 @@ pub(crate) async fn serve(mut socket: WebSocket, sessions: Arc<Sessions>, draini
                 settings,
                 draining,
             )
-            .await
-            {
+            .await;
+            let reason = match &result {
+                Ok(end) => end.as_str(),
+                Err(Some(f)) => f.code.as_str(),
+                Err(None) => "dropped: a write failed or stalled",
+            };
+            tracing::info!(
+                id = %entry.id,
+                frames = entry.frames.load(Ordering::Relaxed),
+                duration_s = format_args!("{:.3}", entry.opened.elapsed().as_secs_f64()),
+                reason,
+                "session ended"
+            );
+            if let Err(Some(f)) = result {
                 fail(&mut socket, &sessions, &f).await;
             }
         }
         Err(f) => fail(&mut socket, &sessions, &f).await,
+    }
+}
+
+/// How a session that did not fail ended.
+#[derive(Clone, Copy)]
+enum End {
+    /// The client sent `stop` and got everything.
+    Stopped,
+    /// The server's shutdown ended it.
+    Shutdown,
+    /// The client closed or its connection broke.
+    ClientLeft,
+}
+
+impl End {
+    fn as_str(self) -> &'static str {
+        match self {
+            End::Stopped => "stopped",
+            End::Shutdown => "shutdown",
+            End::ClientLeft => "client left",
+        }
     }
 }
 
@@ -151,9 +201,8 @@ async fn open(
         ));
     }
     // Built here, on the runtime: with the model's tables shared a pipeline
-    // takes about 60 µs. On the blocking pool, hundreds of sessions opening
-    // at once made tokio start a thread each time none was idle (18 at 500
-    // sessions), and their exits ten seconds later stalled every stream.
+    // is cheap to build, and on the blocking pool a burst of openings would
+    // make tokio start (and later stop) a thread for each.
     let engine = Engine::new(sessions.model(), sessions.shared(), &settings)?;
     let id = sessions.new_id();
     let message = engine.session_message(&id, &settings, sessions.model());
@@ -186,7 +235,7 @@ async fn run(
     engine: Engine,
     settings: StreamSettings,
     shutdown: Arc<Signal>,
-) -> Result<(), Option<Failure>> {
+) -> Result<End, Option<Failure>> {
     let params = sessions.params().clone();
     let metrics = sessions.metrics().clone();
     let entry = registration.entry.clone();
@@ -307,9 +356,9 @@ async fn run(
                     },
                     Some(Ok(Message::Ping(_) | Message::Pong(_))) => {}
                     // The client left: nothing to flush to.
-                    Some(Ok(Message::Close(_))) | None => return Ok(()),
+                    Some(Ok(Message::Close(_))) | None => return Ok(End::ClientLeft),
                     Some(Err(e)) if is_too_big(&e) => return Err(Some(too_big(params.max_message_bytes))),
-                    Some(Err(_)) => return Ok(()),
+                    Some(Err(_)) => return Ok(End::ClientLeft),
                 }
             }
             _ = ping.tick() => {
@@ -353,7 +402,11 @@ async fn run(
                 within(patience, &metrics, write).await?;
             }
             close(socket, if draining { 1001 } else { 1000 }).await;
-            return Ok(());
+            return Ok(if draining {
+                End::Shutdown
+            } else {
+                End::Stopped
+            });
         }
     }
 }

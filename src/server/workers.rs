@@ -2,12 +2,10 @@
 //! every `/v1/stream` session's `Engine` off the async runtime. Not a
 //! stage: it adds no delay of its own beyond waiting for a free worker.
 //!
-//! Why a pool and not a thread per session: with a thread each, every
-//! 20 ms PCM chunk woke a sleeping thread and that thread woke the
-//! connection back, and the kernel's scheduler (context switches, futex
-//! wake-ups, caches refilled for each switch) cost as much CPU as the
-//! pipelines themselves at a few hundred sessions. A worker drains the
-//! ready queue without sleeping while there is work.
+//! A pool and not a thread per session: a thread each would be woken for
+//! every PCM chunk and wake the connection back, and at a few hundred
+//! sessions the scheduler's work would rival the pipelines'. A worker
+//! drains the ready queue without sleeping while there is work.
 //!
 //! A session is an actor: its inputs queue in its `Job`, and the job is
 //! in the ready queue at most once. A turn runs at most [`TURN_S`] of audio
@@ -29,9 +27,9 @@ use std::time::Instant;
 use axum::body::Bytes;
 use tokio::sync::{mpsc, OwnedSemaphorePermit};
 
+use super::engine::{Engine, Outgoing};
 use super::metrics::Metrics;
 use super::protocol::Failure;
-use super::session::{Engine, Outgoing};
 use crate::pipeline::ClientAffect;
 
 /// Messages a connection may have in flight (read, and their output not
