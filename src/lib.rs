@@ -26,7 +26,7 @@
 //! audio (off the async threads, so no stream holds up another), all
 //! sharing one [`pipeline::SharedModel`]; frames go to the client (paced to `latency_ms` after
 //! audio time in `realtime`) and to any number of subscribers; config in
-//! [`config`] (`[server]`), `gestus bench load` in [`server::bench`].
+//! [`config`] (`[server]`), `gestus bench load` in [`commands::bench`].
 //!
 //! Latency budget of a live stream, audio time to frame out: the audio
 //! stage's chunk (10 ms; 20 ms at 22.05 kHz and 40 ms at 11.025 kHz, where
@@ -50,6 +50,7 @@ pub mod animation;
 pub mod audio;
 pub mod clock;
 pub mod cluster;
+pub mod commands;
 pub mod config;
 pub mod corpus;
 pub mod eval;
@@ -58,6 +59,7 @@ pub mod hsmm;
 pub mod mocap;
 pub mod model;
 pub mod pipeline;
+pub mod procfs;
 pub mod prosody;
 pub mod server;
 pub mod train;

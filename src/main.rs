@@ -1,25 +1,19 @@
-//! The `gestus` command line: parses arguments and hands over to the library.
+//! The `gestus` command line: parses arguments and hands over to
+//! [`gestus::commands`].
 
-use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::io::IsTerminal;
+use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use gestus::affect::AffectEstimator;
-use gestus::animation::Frame;
-use gestus::audio::wav::WavSource;
-use gestus::config::Config;
-use gestus::corpus::import::{import, Layout};
-use gestus::corpus::synth::{write_corpus, SynthConfig};
-use gestus::corpus::Corpus;
-use gestus::eval::{evaluate, plots, report, EvalConfig};
+use gestus::commands::{self, output::one_line, serve::ServeOptions, synth::SynthOptions};
+use gestus::config::{ServerConfig, MAX_LAG_MS};
+use gestus::corpus::import::Layout;
+use gestus::corpus::synth::SynthConfig;
+use gestus::eval::EvalConfig;
 use gestus::hsmm::emission::Structure;
-use gestus::mocap::bvh::Bvh;
-use gestus::model::Model;
-use gestus::pipeline::{Pipeline, PipelineConfig};
-use gestus::prosody::{ProsodyConfig, ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
-use gestus::train::{train, HatAffect, TrainConfig};
+use gestus::train::{HatAffect, TrainConfig};
 
 #[derive(Parser)]
 #[command(
@@ -64,8 +58,13 @@ enum Command {
         /// Emission structure: p, a, ap, p|a, p|ahat, p|A, …
         #[arg(long, default_value = "p|ahat")]
         structure: Structure,
-        /// Decoder lag, milliseconds.
-        #[arg(long, default_value_t = 1000)]
+        /// Decoder lag, milliseconds (0 to 10000).
+        #[arg(
+            long,
+            default_value_t = 1000,
+            allow_negative_numbers = true,
+            value_parser = commands::synth::parse_lag_ms
+        )]
         lag_ms: u64,
         /// Decode the whole file at once (the offline Viterbi path).
         #[arg(long)]
@@ -166,14 +165,17 @@ enum Command {
         command: BenchCommand,
     },
     /// The streaming server (WebSocket protocol v1, see proto/stream-v1.md).
+    #[command(after_help = serve_defaults())]
     Serve {
-        /// A configuration file (see config/default.toml); its [server] table applies.
+        /// A configuration file (see config/default.toml); its [server] table
+        /// applies [default: none, the built-in defaults below]
         #[arg(long)]
         config: Option<PathBuf>,
-        /// A model bundle (default: the configured one, else the built-in model).
+        /// A model bundle [default: the configured one, else the built-in model]
         #[arg(long)]
         model: Option<PathBuf>,
-        /// ADDR:PORT to listen on (port 0 picks a free port).
+        /// ADDR:PORT to listen on; port 0 picks a free port [default: the
+        /// configured one, see below]
         #[arg(long)]
         listen: Option<String>,
         /// Print the configuration (file, environment and flags merged) as TOML and exit.
@@ -257,20 +259,39 @@ enum CorpusCommand {
 }
 
 fn main() {
+    // Without RUST_LOG: errors, and the server's sessions and shutdown.
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("error,gestus::server=info"));
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .init();
     if let Err(e) = run(Cli::parse()) {
-        // One line: the error and its causes.
-        let msg = e
-            .chain()
-            .map(|c| c.to_string())
-            .collect::<Vec<_>>()
-            .join(": ");
-        eprintln!("gestus: {msg}");
+        eprintln!("gestus: {}", one_line(&e));
         std::process::exit(1);
     }
+}
+
+/// The `[server]` defaults, for `serve --help`.
+fn serve_defaults() -> String {
+    let d = ServerConfig::default();
+    format!(
+        "Defaults of the [server] settings (a configuration file, then the GESTUS_* \
+         environment variables, then the flags override them; --print-config shows \
+         the result): listen {}, model {}, lag_ms {} (at most {MAX_LAG_MS}), structure {}, \
+         max_sessions {}, shutdown_deadline_s {}.",
+        d.listen,
+        if d.model.is_empty() {
+            "built-in"
+        } else {
+            &d.model
+        },
+        d.lag_ms,
+        d.structure,
+        d.max_sessions,
+        d.shutdown_deadline_s,
+    )
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -280,12 +301,7 @@ fn run(cli: Cli) -> Result<()> {
             config,
             f0_min_hz,
             f0_max_hz,
-        } => {
-            let mut prosody = prosody_config(config.as_deref())?;
-            prosody.f0_min_hz = f0_min_hz.unwrap_or(prosody.f0_min_hz);
-            prosody.f0_max_hz = f0_max_hz.unwrap_or(prosody.f0_max_hz);
-            prosody_csv(&input, ProsodyExtractor::new(prosody.check()?))
-        }
+        } => commands::prosody::run(&input, config.as_deref(), f0_min_hz, f0_max_hz),
         Command::Synth {
             input,
             out,
@@ -297,72 +313,49 @@ fn run(cli: Cli) -> Result<()> {
             affect,
             model,
         } => {
-            let model = match model {
-                Some(path) => Model::load(&path)?,
-                None => Model::default_model()?,
+            let model = commands::model::load(model.as_deref())?;
+            let affect = commands::synth::check_affect(affect.as_deref())?;
+            let options = SynthOptions {
+                input,
+                out,
+                frames,
+                labels,
+                structure,
+                lag_ms,
+                offline,
+                affect,
             };
-            let affect = match affect.as_deref() {
-                None => None,
-                Some(&[a, v, d]) if [a, v, d].iter().all(|x| (-1.0..=1.0).contains(x)) => {
-                    Some([a, v, d])
-                }
-                Some(_) => anyhow::bail!("--affect takes three values in [-1, 1]"),
-            };
-            synth(
-                &input, &model, structure, lag_ms, offline, affect, &out, frames, labels,
-            )
+            commands::synth::run(&model, &options)
         }
         Command::Affect { input, model } => {
-            let model = match model {
-                Some(path) => Model::load(&path)?,
-                None => Model::default_model()?,
-            };
-            affect_csv(&input, &model)
+            let model = commands::model::load(model.as_deref())?;
+            commands::affect::run(&input, &model)
         }
         Command::Train {
             corpus,
             out,
-            config: config_file,
+            config,
             classes,
             mixtures,
             structures,
             hat_affect,
             seed,
         } => {
-            let prosody = prosody_config(config_file.as_deref())?;
-            let corpus = Corpus::open(&corpus)?;
-            let config = TrainConfig {
+            let train = TrainConfig {
                 classes,
                 mixtures,
                 structures,
                 hat_affect,
                 seed,
                 progress: true,
-                prosody,
                 ..TrainConfig::default()
             };
-            let (model, report) = train(&corpus, &config)?;
-            model.save(&out)?;
-            eprintln!(
-                "trained on {} sessions ({:.1} min, {} gestures) in {:.1} s \
-                 (load {:.1} s, clustering {:.1} s, emissions + SVRs {:.1} s); \
-                 peak memory {}; wrote {}",
-                report.sessions,
-                report.frames as f64 / 2400.0,
-                report.gestures,
-                report.total.as_secs_f64(),
-                report.load.as_secs_f64(),
-                report.cluster.as_secs_f64(),
-                report.emissions_and_affect.as_secs_f64(),
-                peak_memory(),
-                out.display()
-            );
-            Ok(())
+            commands::train::run(&corpus, &out, config.as_deref(), train)
         }
         Command::Eval {
             corpus,
             out,
-            config: config_file,
+            config,
             folds,
             structures,
             classes,
@@ -372,25 +365,15 @@ fn run(cli: Cli) -> Result<()> {
             hat_affect,
             seed,
         } => {
-            let sweep_classes = if sweep.iter().any(|s| s == "none") {
-                Vec::new()
-            } else {
-                sweep
-                    .iter()
-                    .map(|s| s.parse::<usize>())
-                    .collect::<Result<_, _>>()
-                    .with_context(|| format!("--sweep {}: want whole numbers", sweep.join(",")))?
-            };
-            let corpus = Corpus::open(&corpus)?;
+            let sweep_classes = commands::eval::parse_sweep(&sweep)?;
             let defaults = EvalConfig::default();
-            let config = EvalConfig {
+            let eval = EvalConfig {
                 train: TrainConfig {
                     classes,
                     mixtures,
                     structures: structures.unwrap_or(defaults.train.structures.clone()),
                     seed,
                     hat_affect,
-                    prosody: prosody_config(config_file.as_deref())?,
                     ..defaults.train.clone()
                 },
                 folds,
@@ -399,19 +382,7 @@ fn run(cli: Cli) -> Result<()> {
                 progress: true,
                 ..defaults
             };
-            std::fs::create_dir_all(&out)
-                .with_context(|| format!("{}: cannot create", out.display()))?;
-            let result = evaluate(&corpus, &config)?;
-            report::write(&result, &out)?;
-            plots::write(&result, &out)?;
-            print!("{}", report::markdown(&result));
-            eprintln!(
-                "evaluated in {:.1} s; peak memory {}; wrote {}",
-                result.timing.total.as_secs_f64(),
-                peak_memory(),
-                out.display()
-            );
-            Ok(())
+            commands::eval::run(&corpus, &out, config.as_deref(), eval)
         }
         Command::Corpus {
             command:
@@ -423,30 +394,22 @@ fn run(cli: Cli) -> Result<()> {
                     groups,
                     classes,
                 },
-        } => {
-            let params = SynthConfig {
+        } => commands::corpus::synth(
+            &out,
+            SynthConfig {
                 seed,
                 sessions,
                 minutes_per_session: minutes,
                 groups,
                 classes,
-            }
-            .check()?;
-            let manifest = write_corpus(&out, &params)?;
-            eprintln!(
-                "wrote {} sessions ({:.1} minutes) to {}",
-                manifest.sessions.len(),
-                sessions as f64 * minutes,
-                out.join("corpus.toml").display()
-            );
-            Ok(())
-        }
+            },
+        ),
         Command::Corpus {
             command: CorpusCommand::Import { layout, dir, out },
-        } => corpus_import(layout, &dir, out),
+        } => commands::corpus::import_manifest(layout, &dir, out),
         Command::Model {
             command: ModelCommand::Inspect { model, json },
-        } => model_inspect(&model, json),
+        } => commands::model::inspect(&model, json),
         Command::Bench {
             command:
                 BenchCommand::Load {
@@ -454,21 +417,7 @@ fn run(cli: Cli) -> Result<()> {
                     seconds,
                     repeats,
                 },
-        } => {
-            if sessions.is_empty()
-                || sessions.contains(&0)
-                || seconds.is_nan()
-                || seconds < 2.0
-                || repeats == 0
-            {
-                anyhow::bail!(
-                    "bench load: --sessions takes counts ≥ 1, --seconds at least 2, --repeats at least 1"
-                );
-            }
-            let exe = std::env::current_exe().context("cannot find the gestus executable")?;
-            gestus::server::bench::run_load(&exe, &sessions, seconds, repeats)?;
-            Ok(())
-        }
+        } => commands::bench::load(&sessions, seconds, repeats),
         Command::Serve {
             config,
             model,
@@ -476,297 +425,12 @@ fn run(cli: Cli) -> Result<()> {
             print_config,
             mic,
             device,
-        } => {
-            let mut config = match config {
-                Some(path) => Config::load(&path)?,
-                None => Config::default(),
-            };
-            config.server.apply_env(|k| std::env::var(k).ok())?;
-            if let Some(m) = model {
-                config.server.model = m.display().to_string();
-            }
-            if let Some(l) = listen {
-                config.server.listen = l;
-            }
-            if print_config {
-                print!("{}", config.to_toml());
-                return Ok(());
-            }
-            let mic_device = mic.then_some(device);
-            serve(config.server.check()?, mic_device)
-        }
-    }
-}
-
-/// `mic_device`: `Some(device)` runs the `mic` session (`device` `None`: the
-/// default input).
-fn serve(params: gestus::config::ServerParams, mic_device: Option<Option<String>>) -> Result<()> {
-    let model = match &params.model {
-        Some(path) => Model::load(path)?,
-        None => Model::default_model()?,
-    };
-    let listen = params.listen;
-    let mut server = gestus::server::Server::new(params, std::sync::Arc::new(model))?;
-    if let Some(device) = &mic_device {
-        server.start_mic(device.as_deref())?;
-    }
-    let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
-    runtime.block_on(async {
-        let listener = tokio::net::TcpListener::bind(listen)
-            .await
-            .with_context(|| format!("cannot listen on {listen}"))?;
-        let addr = listener.local_addr()?;
-        eprintln!("gestus: listening on {addr} (http://{addr}/)");
-        server
-            .run(listener, gestus::server::shutdown_signal())
-            .await?;
-        Ok(())
-    })
-}
-
-fn model_inspect(path: &std::path::Path, json: bool) -> Result<()> {
-    let model = Model::load(path)?;
-    let stdout = std::io::stdout();
-    let mut out = BufWriter::new(stdout.lock());
-    if json {
-        writeln!(out, "{}", model.to_json_string()?)
-    } else {
-        let bytes = std::fs::metadata(path)
-            .with_context(|| format!("{}: cannot read", path.display()))?
-            .len();
-        write!(out, "{}", model.summary()).and_then(|()| {
-            writeln!(
-                out,
-                "file size: {:.2} MB ({bytes} bytes)",
-                bytes as f64 / 1e6
-            )
-        })
-    }
-    .and_then(|()| out.flush())
-    .or_else(ignore_broken_pipe)
-}
-
-/// One frame's arm joints: BVH joint name and `[x, y, z, w]`.
-type BonePoses = Vec<(String, [f32; 4])>;
-
-#[allow(clippy::too_many_arguments)]
-fn synth(
-    input: &PathBuf,
-    model: &Model,
-    structure: Structure,
-    lag_ms: u64,
-    offline: bool,
-    affect: Option<[f32; 3]>,
-    out: &PathBuf,
-    frames_path: Option<PathBuf>,
-    labels_path: Option<PathBuf>,
-) -> Result<()> {
-    let mut source = WavSource::open(input)?;
-    let total_frames = gestus::clock::frames_in(source.duration_s()) as usize;
-    let lag_frames = if offline {
-        total_frames + 1
-    } else {
-        (lag_ms as usize).div_ceil(25)
-    };
-    let config = PipelineConfig {
-        sample_rate_hz: source.sample_rate_hz(),
-        channels: source.channels(),
-        structure,
-        lag_frames,
-        affect,
-    };
-    let mut pipeline = Pipeline::new(model, &config)?;
-    let mut jsonl = Vec::new();
-    let mut poses: Vec<(usize, BonePoses)> = Vec::with_capacity(total_frames);
-    let mut on_frame = |f: &Frame| {
-        if frames_path.is_some() {
-            jsonl.push(serde_json::to_string(f).unwrap_or_default());
-        }
-        poses.push((
-            f.class,
-            f.bones
-                .iter()
-                .map(|b| (b.joint.clone(), b.rotation_xyzw))
-                .collect(),
-        ));
-    };
-    let mut failure = None;
-    source.stream_pcm(&mut |pcm| {
-        if failure.is_none() {
-            failure = pipeline.push_f32(pcm, &mut on_frame).err();
-        }
-    })?;
-    if let Some(e) = failure {
-        return Err(e).with_context(|| input.display().to_string());
-    }
-    pipeline
-        .finish(&mut on_frame)
-        .with_context(|| input.display().to_string())?;
-    if poses.is_empty() {
-        anyhow::bail!(
-            "{}: too short: less than one 25 ms frame of audio",
-            input.display()
-        );
-    }
-    let skeleton = model.skeleton.to_skeleton()?;
-    let mut bvh = Bvh::rest(skeleton, 1.0 / gestus::clock::FPS as f64, poses.len())?;
-    for (k, (_, bones)) in poses.iter().enumerate() {
-        for (joint, [x, y, z, w]) in bones {
-            if let Some(j) = bvh.skeleton().index_of(joint) {
-                let q = nalgebra::Quaternion::new(*w as f64, *x as f64, *y as f64, *z as f64);
-                bvh.rotations_mut(k)[j] = nalgebra::UnitQuaternion::from_quaternion(q);
-            }
-        }
-    }
-    bvh.write_file(out)
-        .with_context(|| format!("{}: cannot write", out.display()))?;
-    if let Some(path) = &frames_path {
-        std::fs::write(path, jsonl.join("\n") + "\n")
-            .with_context(|| format!("{}: cannot write", path.display()))?;
-    }
-    if let Some(path) = &labels_path {
-        let mut csv = String::from("frame,t,class\n");
-        for (k, (class, _)) in poses.iter().enumerate() {
-            csv.push_str(&format!(
-                "{k},{:.3},{class}\n",
-                gestus::clock::frame_centre_s(k as u64)
-            ));
-        }
-        std::fs::write(path, csv).with_context(|| format!("{}: cannot write", path.display()))?;
-    }
-    eprintln!(
-        "gestus: {} frames ({:.2} s), structure {structure}, lag {} frames{}; wrote {}",
-        poses.len(),
-        poses.len() as f64 / 40.0,
-        lag_frames,
-        if offline { " (offline)" } else { "" },
-        out.display()
-    );
-    Ok(())
-}
-
-fn affect_csv(input: &PathBuf, model: &Model) -> Result<()> {
-    let mut extractor = ProsodyExtractor::new(model.prosody_params()?);
-    let mut estimator = AffectEstimator::new(model.affect.clone())?;
-    let mut source = WavSource::open(input)?;
-    let mut audio = source.audio_input()?;
-    let mut rows: Vec<(f64, [f32; 3])> = Vec::new();
-    let mut failure = None;
-    let mut on_frame = |f: &ProsodyFrame| match estimator.process(f) {
-        Ok(avd) => rows.push((f.t_s(), avd)),
-        Err(e) => failure = Some(e),
-    };
-    source.stream_into(&mut audio, &mut |s| extractor.process(s, &mut on_frame))?;
-    extractor.finish(&mut on_frame);
-    if let Some(e) = failure {
-        return Err(e).with_context(|| format!("{}: affect", input.display()));
-    }
-    if rows.is_empty() {
-        anyhow::bail!(
-            "{}: too short: less than one 25 ms frame of audio",
-            input.display()
-        );
-    }
-    let stdout = std::io::stdout();
-    let mut out = BufWriter::new(stdout.lock());
-    let mut write = || -> std::io::Result<()> {
-        writeln!(out, "t,activation,valence,dominance")?;
-        for (t, [a, v, d]) in &rows {
-            writeln!(out, "{t:.3},{a:.4},{v:.4},{d:.4}")?;
-        }
-        out.flush()
-    };
-    write().or_else(ignore_broken_pipe)
-}
-
-/// Peak resident memory of this process (Linux), for people.
-fn peak_memory() -> String {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .map(|l| l[6..].trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown".into())
-}
-
-fn corpus_import(layout: Layout, dir: &std::path::Path, out: Option<PathBuf>) -> Result<()> {
-    let out = out.unwrap_or_else(|| dir.join(gestus::corpus::load::MANIFEST_FILE));
-    let out_dir = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let result = import(layout, dir, &out_dir)?;
-    for note in &result.notes {
-        eprintln!("gestus: note: {note}");
-    }
-    std::fs::write(&out, result.manifest.to_toml())
-        .with_context(|| format!("{}: cannot write", out.display()))?;
-    eprintln!(
-        "gestus: wrote {} sessions to {}",
-        result.manifest.sessions.len(),
-        out.display()
-    );
-    Ok(())
-}
-
-/// The `[prosody]` table of a configuration file, or the defaults.
-fn prosody_config(path: Option<&Path>) -> Result<ProsodyConfig> {
-    Ok(match path {
-        Some(path) => Config::load(path)?.prosody,
-        None => Config::default().prosody,
-    })
-}
-
-fn prosody_csv(input: &PathBuf, mut extractor: ProsodyExtractor) -> Result<()> {
-    let mut source = WavSource::open(input)?;
-    let mut audio = source.audio_input()?;
-    let mut frames: Vec<ProsodyFrame> =
-        Vec::with_capacity((source.duration_s() * 40.0) as usize + 1);
-    source.stream_into(&mut audio, &mut |s| {
-        extractor.process(s, &mut |f| frames.push(*f))
-    })?;
-    extractor.finish(&mut |f| frames.push(*f));
-    if frames.is_empty() {
-        anyhow::bail!(
-            "{}: too short: less than one 25 ms frame of audio",
-            input.display()
-        );
-    }
-    let stdout = std::io::stdout();
-    let mut out = BufWriter::new(stdout.lock());
-    write_rows(&mut out, &frames).or_else(ignore_broken_pipe)
-}
-
-fn write_rows(out: &mut impl Write, frames: &[ProsodyFrame]) -> std::io::Result<()> {
-    writeln!(
-        out,
-        "t,f0_hz,confidence,intensity_db,{}",
-        FEATURE_NAMES.join(",")
-    )?;
-    for f in frames {
-        write!(
-            out,
-            "{:.3},{:.2},{:.4},{:.2}",
-            f.t_s(),
-            f.f0_hz,
-            f.confidence,
-            f.intensity_db
-        )?;
-        for v in f.features {
-            write!(out, ",{v:.4}")?;
-        }
-        writeln!(out)?;
-    }
-    out.flush()
-}
-
-/// `gestus prosody x.wav | head` is not an error.
-fn ignore_broken_pipe(e: std::io::Error) -> Result<()> {
-    if e.kind() == std::io::ErrorKind::BrokenPipe {
-        Ok(())
-    } else {
-        Err(e).context("writing stdout")
+        } => commands::serve::run(ServeOptions {
+            config,
+            model,
+            listen,
+            print_config,
+            mic_device: mic.then_some(device),
+        }),
     }
 }

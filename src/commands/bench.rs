@@ -1,0 +1,513 @@
+//! `gestus bench load`: N concurrent `realtime` sessions, each with one
+//! subscriber, over real loopback sockets against a `gestus serve` child
+//! process. For each run of N sessions: frame lateness (arrival after
+//! `T0 + t_k + latency_ms`, T0 when the first chunk was sent, at the
+//! streaming client and at the subscriber), the server's CPU and resident
+//! memory per session (from `/proc`; memory above the idle server's before
+//! the first run), the load generator's own CPU, and the p99 of how late the
+//! generator sent its chunks: the generator shares the cores, and audio it
+//! sends late makes frames late, so this tells lateness that began at the
+//! client from the server's.
+//!
+//! The clients send 20 ms of 16 kHz s16le speech every 20 ms, starting at
+//! random phases over the first second, and find a frame's `seq` without
+//! parsing the JSON, so that the generator costs far less than the server.
+//! They all run on one thread: more threads cost the generator CPU (parking
+//! and waking its own threads) that the server then lacks.
+//!
+//! Each session count runs several times in a row (`--repeats`), each run a
+//! fresh set of sessions. A run *passes* when its p99 lateness is under
+//! [`LATENESS_TARGET_MS`] with every frame delivered; a count is
+//! *sustained* when a majority of its runs pass, and the largest sustained
+//! N is the largest count up to which every count tried is sustained
+//! ([`largest_sustained`]), so the bench stops after the first count that
+//! is not. A majority, because a machine-wide stall of some tens of
+//! milliseconds fails one run's p99 at any N, where saturation fails every
+//! run; every count up to it, because a count that passes above counts
+//! that fail is luck, not capacity.
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::Context;
+use axum::body::Bytes;
+use futures_util::{SinkExt, StreamExt};
+use tokio::time::Instant;
+use tokio_tungstenite::tungstenite::Message;
+
+use crate::clock::{frame_centre_s, frames_in};
+use crate::corpus::speech::{synthesise, Voice};
+use crate::procfs::{cpu_ticks, rss_kib, TICKS_PER_S};
+
+/// The lateness a run must stay under at the 99th percentile.
+pub const LATENESS_TARGET_MS: f64 = 10.0;
+const CHUNK_MS: u64 = 20;
+const RATE_HZ: usize = 16_000;
+
+/// One run's figures: `sessions` sessions for the run's seconds.
+#[derive(Clone, Debug)]
+pub struct LoadRun {
+    pub sessions: usize,
+    /// Which run of this session count, from 1.
+    pub run: usize,
+    pub frames_expected: u64,
+    pub frames_received: u64,
+    pub lateness_p50_ms: f64,
+    pub lateness_p99_ms: f64,
+    pub lateness_max_ms: f64,
+    /// Server CPU per session, percent of one core.
+    pub server_cpu_pct_per_session: f64,
+    /// Server resident memory during the run above the idle server's
+    /// (before the first run), per session, KiB.
+    pub server_rss_kib_per_session: f64,
+    /// The load generator's CPU, percent of one core.
+    pub client_cpu_pct: f64,
+    /// How long after its time the generator's 99th-percentile chunk had
+    /// been sent, ms: when this is large, the frames' lateness began at the
+    /// client (audio that arrives late makes frames late), not in the
+    /// server.
+    pub client_send_late_p99_ms: f64,
+    pub errors: usize,
+}
+
+impl LoadRun {
+    /// Whether this run met the target: p99 lateness under
+    /// [`LATENESS_TARGET_MS`], every frame delivered, no error.
+    pub fn passed(&self) -> bool {
+        self.errors == 0
+            && self.frames_received == self.frames_expected
+            && self.lateness_p99_ms < LATENESS_TARGET_MS
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum BenchError {
+    #[error("cannot start the server {exe}: {source}")]
+    Spawn { exe: String, source: std::io::Error },
+    #[error("the server did not say where it listens")]
+    NoAddress,
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+}
+
+struct ServerProcess {
+    child: Child,
+    addr: String,
+}
+
+impl Drop for ServerProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn spawn_server(exe: &Path, max_sessions: usize) -> Result<ServerProcess, BenchError> {
+    use std::io::BufRead;
+    let mut child = Command::new(exe)
+        .args(["serve", "--listen", "127.0.0.1:0"])
+        .env("GESTUS_MAX_SESSIONS", max_sessions.to_string())
+        .env_remove("GESTUS_TOKEN")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|source| BenchError::Spawn {
+            exe: exe.display().to_string(),
+            source,
+        })?;
+    let stderr = child.stderr.take().ok_or(BenchError::NoAddress)?;
+    let mut lines = std::io::BufReader::new(stderr).lines();
+    let addr = loop {
+        match lines.next() {
+            Some(Ok(l)) => {
+                if let Some(rest) = l.strip_prefix("gestus: listening on ") {
+                    break rest.split_whitespace().next().unwrap_or("").to_string();
+                }
+            }
+            _ => return Err(BenchError::NoAddress),
+        }
+    };
+    // Keep reading so the server never blocks on a full stderr pipe.
+    std::thread::spawn(move || for _ in lines {});
+    Ok(ServerProcess { child, addr })
+}
+
+/// Finds `"seq":N` at the start of a frame message without parsing JSON.
+fn frame_seq(text: &str) -> Option<u64> {
+    let rest = text.strip_prefix(r#"{"type":"frame","seq":"#)?;
+    let end = rest.find(',')?;
+    rest[..end].parse().ok()
+}
+
+#[derive(Default)]
+struct Tally {
+    lateness_ms: Vec<f64>,
+    send_late_ms: Vec<f64>,
+    frames: u64,
+    errors: usize,
+}
+
+/// Reads a session's messages until the close, recording frame lateness.
+async fn receive<S>(mut ws: S, t0: Instant, latency_s: f64, tally: Arc<Mutex<Tally>>)
+where
+    S: futures_util::Stream<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
+{
+    let mut lateness = Vec::new();
+    let mut errors = 0;
+    while let Some(m) = ws.next().await {
+        match m {
+            Ok(Message::Text(t)) => {
+                if let Some(seq) = frame_seq(&t) {
+                    let due = frame_centre_s(seq) + latency_s;
+                    lateness.push(((t0.elapsed().as_secs_f64() - due) * 1e3).max(0.0));
+                } else if t.starts_with(r#"{"type":"error""#)
+                    || t.starts_with(r#"{"type":"dropped""#)
+                {
+                    errors += 1;
+                }
+            }
+            Ok(Message::Close(_)) | Err(_) => break,
+            Ok(_) => {}
+        }
+    }
+    let mut t = tally.lock().unwrap_or_else(|p| p.into_inner());
+    t.frames += lateness.len() as u64;
+    t.lateness_ms.extend(lateness);
+    t.errors += errors;
+}
+
+/// A WebSocket client with Nagle's algorithm off, as a real-time client
+/// would have it, and a read buffer of 4 KiB (tungstenite's 128 KiB
+/// default is zero-filled before every read: the generator would cost more
+/// than the server).
+async fn connect(
+    url: String,
+) -> tokio_tungstenite::tungstenite::Result<(
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>,
+    tokio_tungstenite::tungstenite::handshake::client::Response,
+)> {
+    let config = tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
+        .read_buffer_size(4 * 1024);
+    tokio_tungstenite::connect_async_with_config(url, Some(config), true).await
+}
+
+/// One streaming client and its subscriber.
+async fn session(
+    addr: String,
+    audio: Bytes,
+    phase: Duration,
+    offset_bytes: usize,
+    seconds: f64,
+    tally: Arc<Mutex<Tally>>,
+) {
+    let fail =
+        |tally: &Arc<Mutex<Tally>>| tally.lock().unwrap_or_else(|p| p.into_inner()).errors += 1;
+    tokio::time::sleep(phase).await;
+    let Ok((mut ws, _)) = connect(format!("ws://{addr}/v1/stream")).await else {
+        return fail(&tally);
+    };
+    let start = r#"{"type":"start","sample_rate":16000,"format":"s16le","channels":1,"pace":"realtime","lag_ms":250}"#;
+    if ws.send(Message::Text(start.into())).await.is_err() {
+        return fail(&tally);
+    }
+    let session: serde_json::Value = match ws.next().await {
+        Some(Ok(Message::Text(t))) => serde_json::from_str(&t).unwrap_or_default(),
+        _ => return fail(&tally),
+    };
+    let (Some(id), Some(latency_ms)) = (session["id"].as_str(), session["latency_ms"].as_f64())
+    else {
+        return fail(&tally);
+    };
+    let Ok((mut sub, _)) = connect(format!("ws://{addr}/v1/sessions/{id}/frames")).await else {
+        return fail(&tally);
+    };
+    if !matches!(sub.next().await, Some(Ok(Message::Text(_)))) {
+        return fail(&tally);
+    }
+    let chunk_bytes = RATE_HZ * 2 * CHUNK_MS as usize / 1000;
+    let chunks = (seconds * 1000.0 / CHUNK_MS as f64) as usize;
+    let (mut sink, stream) = ws.split();
+    let mut at = offset_bytes - offset_bytes % chunk_bytes;
+    let mut next_chunk = || {
+        if at + chunk_bytes > audio.len() {
+            at = 0;
+        }
+        at += chunk_bytes;
+        Message::Binary(audio.slice(at - chunk_bytes..at))
+    };
+    if sink.send(next_chunk()).await.is_err() {
+        return fail(&tally);
+    }
+    // T0 is when the first chunk has left, as the server's clock starts
+    // when it arrives: a clock read before the send also counted this
+    // thread's own delay in sending it, as lateness of every frame.
+    let t0 = Instant::now();
+    let latency_s = latency_ms / 1000.0;
+    let owner = tokio::spawn(receive(stream, t0, latency_s, tally.clone()));
+    let subscriber = tokio::spawn(receive(sub, t0, latency_s, tally.clone()));
+    let period = Duration::from_millis(CHUNK_MS);
+    let mut tick = tokio::time::interval_at(t0 + period, period);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    let mut send_late_ms = Vec::with_capacity(chunks);
+    for _ in 1..chunks {
+        let due = tick.tick().await;
+        if sink.send(next_chunk()).await.is_err() {
+            return fail(&tally);
+        }
+        send_late_ms.push(due.elapsed().as_secs_f64() * 1e3);
+    }
+    tally
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .send_late_ms
+        .extend(send_late_ms);
+    let _ = sink.send(Message::Text(r#"{"type":"stop"}"#.into())).await;
+    let _ = owner.await;
+    let _ = subscriber.await;
+}
+
+/// The `p` quantile (0 to 1) of ascending `sorted`, nearest rank; NaN if
+/// empty.
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Whether a majority of `runs` passed.
+fn majority_passed(runs: &[&LoadRun]) -> bool {
+    2 * runs.iter().filter(|s| s.passed()).count() > runs.len()
+}
+
+/// The largest session count up to which every count in `runs` is
+/// sustained (a majority of its runs passed); `None` if the smallest is not.
+pub fn largest_sustained(runs: &[LoadRun]) -> Option<usize> {
+    let mut counts: Vec<usize> = runs.iter().map(|s| s.sessions).collect();
+    counts.sort_unstable();
+    counts.dedup();
+    counts
+        .into_iter()
+        .map_while(|n| {
+            let this_count: Vec<&LoadRun> = runs.iter().filter(|s| s.sessions == n).collect();
+            majority_passed(&this_count).then_some(n)
+        })
+        .last()
+}
+
+/// Runs `n` sessions for `seconds` against `server`: run number `run` of
+/// this count.
+async fn run_sessions(
+    server: &ServerProcess,
+    rss_idle_kib: u64,
+    audio: &Bytes,
+    n: usize,
+    run: usize,
+    seconds: f64,
+) -> LoadRun {
+    let pid = server.child.id().to_string();
+    let tally = Arc::new(Mutex::new(Tally::default()));
+    // Each run its own phases and offsets.
+    let mut rng_state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64 ^ ((run as u64) << 32);
+    let mut next = || {
+        rng_state ^= rng_state << 13;
+        rng_state ^= rng_state >> 7;
+        rng_state ^= rng_state << 17;
+        rng_state
+    };
+    let tasks: Vec<_> = (0..n)
+        .map(|_| {
+            let phase = Duration::from_micros(next() % 1_000_000);
+            let offset = (next() as usize) % audio.len();
+            tokio::spawn(session(
+                server.addr.clone(),
+                audio.clone(),
+                phase,
+                offset,
+                seconds,
+                tally.clone(),
+            ))
+        })
+        .collect();
+    // Steady state: from when every session has started to before any stops.
+    tokio::time::sleep(Duration::from_secs_f64(1.5)).await;
+    let (cpu0, self0, t0) = (
+        cpu_ticks(&pid),
+        cpu_ticks("self"),
+        std::time::Instant::now(),
+    );
+    let window = (seconds - 1.0).max(0.5);
+    tokio::time::sleep(Duration::from_secs_f64(window)).await;
+    let (cpu1, self1, wall) = (
+        cpu_ticks(&pid),
+        cpu_ticks("self"),
+        t0.elapsed().as_secs_f64(),
+    );
+    let rss_load = rss_kib(&pid);
+    for t in tasks {
+        let _ = t.await;
+    }
+    let mut tally = std::mem::take(&mut *tally.lock().unwrap_or_else(|p| p.into_inner()));
+    tally.lateness_ms.sort_by(f64::total_cmp);
+    tally.send_late_ms.sort_by(f64::total_cmp);
+    let frames_per_session = frames_in(seconds);
+    LoadRun {
+        sessions: n,
+        run,
+        frames_expected: 2 * n as u64 * frames_per_session,
+        frames_received: tally.frames,
+        lateness_p50_ms: percentile(&tally.lateness_ms, 0.5),
+        lateness_p99_ms: percentile(&tally.lateness_ms, 0.99),
+        lateness_max_ms: tally.lateness_ms.last().copied().unwrap_or(f64::NAN),
+        server_cpu_pct_per_session: 100.0 * (cpu1 - cpu0) as f64 / TICKS_PER_S / wall / n as f64,
+        server_rss_kib_per_session: rss_load.saturating_sub(rss_idle_kib) as f64 / n as f64,
+        client_cpu_pct: 100.0 * (self1 - self0) as f64 / TICKS_PER_S / wall,
+        client_send_late_p99_ms: percentile(&tally.send_late_ms, 0.99),
+        errors: tally.errors,
+    }
+}
+
+/// `gestus bench load`: checks the flags and runs [`run_load`] against this
+/// executable.
+pub fn load(sessions: &[usize], seconds: f64, repeats: usize) -> anyhow::Result<()> {
+    if sessions.is_empty()
+        || sessions.contains(&0)
+        || seconds.is_nan()
+        || seconds < 2.0
+        || repeats == 0
+    {
+        anyhow::bail!(
+            "bench load: --sessions takes counts ≥ 1, --seconds at least 2, --repeats at least 1"
+        );
+    }
+    let exe = std::env::current_exe().context("cannot find the gestus executable")?;
+    run_load(&exe, sessions, seconds, repeats)?;
+    Ok(())
+}
+
+/// Runs each session count `repeats` times, in order, printing each run,
+/// until a count is not sustained (no larger count can then be the
+/// answer); returns every run.
+pub fn run_load(
+    exe: &Path,
+    sessions: &[usize],
+    seconds: f64,
+    repeats: usize,
+) -> Result<Vec<LoadRun>, BenchError> {
+    let repeats = repeats.max(1);
+    let max = sessions.iter().copied().max().unwrap_or(1);
+    let server = spawn_server(exe, max.max(1))?;
+    let speech = synthesise(10.0, &Voice::default(), &[], 1).samples;
+    let audio = Bytes::from(
+        speech
+            .iter()
+            .flat_map(|&s| ((s.clamp(-1.0, 1.0) * 32767.0).round() as i16).to_le_bytes())
+            .collect::<Vec<u8>>(),
+    );
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    println!(
+        "load: realtime sessions of 16 kHz speech in {CHUNK_MS} ms chunks, lag 250 ms, one subscriber each, {seconds} s per run, {repeats} runs per session count; server {}",
+        server.addr
+    );
+    println!("sessions | run | frames received/expected | lateness p50 / p99 / max (ms) | server CPU per session (% of a core) | server RSS per session (KiB) | load generator CPU (%) | generator send lateness p99 (ms) | errors | passed");
+    // Before any session: the allocator keeps what a run frees, so a
+    // baseline taken between runs would hide the memory of the sessions.
+    let rss_idle_kib = rss_kib(&server.child.id().to_string());
+    let mut runs = Vec::new();
+    for &n in sessions {
+        for run in 1..=repeats {
+            let s = runtime.block_on(run_sessions(&server, rss_idle_kib, &audio, n, run, seconds));
+            println!(
+                "{:>8} | {:>3} | {:>10}/{:<10} | {:>6.2} / {:>7.2} / {:>8.2} | {:>6.2} | {:>8.0} | {:>6.1} | {:>6.2} | {} | {}",
+                s.sessions,
+                s.run,
+                s.frames_received,
+                s.frames_expected,
+                s.lateness_p50_ms,
+                s.lateness_p99_ms,
+                s.lateness_max_ms,
+                s.server_cpu_pct_per_session,
+                s.server_rss_kib_per_session,
+                s.client_cpu_pct,
+                s.client_send_late_p99_ms,
+                s.errors,
+                if s.passed() { "yes" } else { "no" }
+            );
+            runs.push(s);
+        }
+        let this_count: Vec<&LoadRun> = runs.iter().filter(|s| s.sessions == n).collect();
+        if !majority_passed(&this_count) {
+            break;
+        }
+    }
+    let majority = repeats / 2 + 1;
+    match largest_sustained(&runs) {
+        Some(n) => println!("largest sustained: {n} sessions (every count up to it passed in at least {majority} of its {repeats} runs: p99 lateness < {LATENESS_TARGET_MS} ms, every frame delivered)"),
+        None => println!("no session count sustained (passed in at least {majority} of {repeats} runs: p99 lateness < {LATENESS_TARGET_MS} ms, every frame delivered)"),
+    }
+    Ok(runs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(sessions: usize, run: usize, p99_ms: f64) -> LoadRun {
+        LoadRun {
+            sessions,
+            run,
+            frames_expected: 80,
+            frames_received: 80,
+            lateness_p50_ms: 1.0,
+            lateness_p99_ms: p99_ms,
+            lateness_max_ms: p99_ms,
+            server_cpu_pct_per_session: 0.2,
+            server_rss_kib_per_session: 20.0,
+            client_cpu_pct: 30.0,
+            client_send_late_p99_ms: 2.0,
+            errors: 0,
+        }
+    }
+
+    #[test]
+    fn a_count_is_sustained_when_most_of_its_runs_pass() {
+        let runs = [
+            run(100, 1, 3.0),
+            run(100, 2, 80.0),
+            run(100, 3, 3.0),
+            run(200, 1, 4.0),
+            run(200, 2, 12.0),
+            run(200, 3, 11.0),
+        ];
+        assert_eq!(largest_sustained(&runs), Some(100));
+    }
+
+    #[test]
+    fn a_count_that_passes_above_one_that_fails_does_not_count() {
+        let runs = [run(100, 1, 3.0), run(200, 1, 30.0), run(300, 1, 4.0)];
+        assert_eq!(largest_sustained(&runs), Some(100));
+        assert_eq!(largest_sustained(&runs[1..]), None);
+    }
+
+    #[test]
+    fn a_lost_frame_or_an_error_fails_a_run() {
+        let mut lost = run(100, 1, 3.0);
+        lost.frames_received -= 1;
+        let mut error = run(100, 2, 3.0);
+        error.errors = 1;
+        assert!(run(100, 3, 3.0).passed());
+        assert!(!lost.passed() && !error.passed());
+        assert_eq!(largest_sustained(&[lost, error, run(100, 3, 3.0)]), None);
+        // An even split is not a majority.
+        assert_eq!(
+            largest_sustained(&[run(100, 1, 3.0), run(100, 2, 20.0)]),
+            None
+        );
+    }
+}

@@ -1,0 +1,62 @@
+//! `gestus serve`: the streaming server, its `[server]` settings merged
+//! from the defaults, a configuration file, the environment and the flags
+//! (in that order, the later winning).
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+
+use crate::config::{Config, ServerParams};
+use crate::server::{shutdown_signal, Server};
+
+/// The flags of `gestus serve`.
+pub struct ServeOptions {
+    pub config: Option<PathBuf>,
+    pub model: Option<PathBuf>,
+    pub listen: Option<String>,
+    /// Print the merged configuration as TOML instead of serving.
+    pub print_config: bool,
+    /// `Some(device)` also runs the `mic` session (`device` `None`: the
+    /// default input).
+    pub mic_device: Option<Option<String>>,
+}
+
+/// Serves until SIGINT or SIGTERM (or prints the configuration).
+pub fn run(options: ServeOptions) -> Result<()> {
+    let mut config = match &options.config {
+        Some(path) => Config::load(path)?,
+        None => Config::default(),
+    };
+    config.server.apply_env(|k| std::env::var(k).ok())?;
+    if let Some(m) = options.model {
+        config.server.model = m.display().to_string();
+    }
+    if let Some(l) = options.listen {
+        config.server.listen = l;
+    }
+    if options.print_config {
+        print!("{}", config.to_toml());
+        return Ok(());
+    }
+    serve(config.server.check()?, options.mic_device)
+}
+
+fn serve(params: ServerParams, mic_device: Option<Option<String>>) -> Result<()> {
+    let model = super::model::load(params.model.as_deref())?;
+    let listen = params.listen;
+    let mut server = Server::new(params, Arc::new(model))?;
+    if let Some(device) = &mic_device {
+        server.start_mic(device.as_deref())?;
+    }
+    let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(listen)
+            .await
+            .with_context(|| format!("cannot listen on {listen}"))?;
+        let addr = listener.local_addr()?;
+        eprintln!("gestus: listening on {addr} (http://{addr}/)");
+        server.run(listener, shutdown_signal()).await?;
+        Ok(())
+    })
+}

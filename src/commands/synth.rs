@@ -1,0 +1,181 @@
+//! `gestus synth`: a speech file through the streaming pipeline the server
+//! runs (or, `offline`, decoded whole), written as BVH, optionally with
+//! every frame as JSON lines and the gesture class per frame as CSV.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+use super::output::too_short;
+use crate::animation::Frame;
+use crate::audio::wav::WavSource;
+use crate::clock::{frame_centre_s, frames_for_ms, frames_in, FPS};
+use crate::config::MAX_LAG_MS;
+use crate::hsmm::emission::Structure;
+use crate::mocap::bvh::{Bvh, Skeleton};
+use crate::model::Model;
+use crate::pipeline::{Pipeline, PipelineConfig};
+
+/// What `gestus synth` makes.
+pub struct SynthOptions {
+    pub input: PathBuf,
+    /// The BVH to write.
+    pub out: PathBuf,
+    /// Where to write every frame as JSON lines.
+    pub frames: Option<PathBuf>,
+    /// Where to write the class per frame as CSV.
+    pub labels: Option<PathBuf>,
+    pub structure: Structure,
+    pub lag_ms: u64,
+    /// Decode the whole file at once.
+    pub offline: bool,
+    /// Affect to use instead of the estimate.
+    pub affect: Option<[f32; 3]>,
+}
+
+/// A `--lag-ms` value that is not a whole number of milliseconds from 0 to
+/// [`MAX_LAG_MS`].
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum LagError {
+    #[error("want a whole number of milliseconds from 0 to {MAX_LAG_MS}")]
+    OutOfRange,
+}
+
+/// Parses a decoder lag in milliseconds, 0 to [`MAX_LAG_MS`].
+pub fn parse_lag_ms(text: &str) -> Result<u64, LagError> {
+    text.parse::<u64>()
+        .ok()
+        .filter(|&ms| ms <= MAX_LAG_MS)
+        .ok_or(LagError::OutOfRange)
+}
+
+/// The `--affect` values, three in [-1, 1].
+pub fn check_affect(values: Option<&[f32]>) -> Result<Option<[f32; 3]>> {
+    match values {
+        None => Ok(None),
+        Some(&[a, v, d]) if [a, v, d].iter().all(|x| (-1.0..=1.0).contains(x)) => {
+            Ok(Some([a, v, d]))
+        }
+        Some(_) => anyhow::bail!("--affect takes three values in [-1, 1]"),
+    }
+}
+
+/// One frame's arm joints: BVH joint name and `[x, y, z, w]`.
+type BonePoses = Vec<(String, [f32; 4])>;
+
+/// Runs the synthesis and writes its files; a one-line summary goes to
+/// stderr.
+pub fn run(model: &Model, options: &SynthOptions) -> Result<()> {
+    let SynthOptions {
+        input,
+        out,
+        frames: frames_path,
+        labels: labels_path,
+        structure,
+        lag_ms,
+        offline,
+        affect,
+    } = options;
+    let mut source = WavSource::open(input)?;
+    let total_frames = frames_in(source.duration_s()) as usize;
+    let lag_frames = if *offline {
+        total_frames + 1
+    } else {
+        frames_for_ms(*lag_ms) as usize
+    };
+    let config = PipelineConfig {
+        sample_rate_hz: source.sample_rate_hz(),
+        channels: source.channels(),
+        structure: *structure,
+        lag_frames,
+        affect: *affect,
+    };
+    let mut pipeline = Pipeline::new(model, &config)?;
+    let mut jsonl = Vec::new();
+    let mut poses: Vec<(usize, BonePoses)> = Vec::with_capacity(total_frames);
+    let mut on_frame = |f: &Frame| {
+        if frames_path.is_some() {
+            jsonl.push(serde_json::to_string(f).unwrap_or_default());
+        }
+        poses.push((
+            f.class,
+            f.bones
+                .iter()
+                .map(|b| (b.joint.clone(), b.rotation_xyzw))
+                .collect(),
+        ));
+    };
+    let mut failure = None;
+    source.stream_pcm(&mut |pcm| {
+        if failure.is_none() {
+            failure = pipeline.push_f32(pcm, &mut on_frame).err();
+        }
+    })?;
+    if let Some(e) = failure {
+        return Err(e).with_context(|| input.display().to_string());
+    }
+    pipeline
+        .finish(&mut on_frame)
+        .with_context(|| input.display().to_string())?;
+    if poses.is_empty() {
+        return Err(too_short(input));
+    }
+    let bvh = arm_poses_to_bvh(model.skeleton.to_skeleton()?, &poses)?;
+    bvh.write_file(out)
+        .with_context(|| format!("{}: cannot write", out.display()))?;
+    if let Some(path) = frames_path {
+        std::fs::write(path, jsonl.join("\n") + "\n")
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+    }
+    if let Some(path) = labels_path {
+        write_labels(path, &poses)?;
+    }
+    eprintln!(
+        "gestus: {} frames ({:.2} s), structure {structure}, lag {} frames{}; wrote {}",
+        poses.len(),
+        poses.len() as f64 / FPS as f64,
+        lag_frames,
+        if *offline { " (offline)" } else { "" },
+        out.display()
+    );
+    Ok(())
+}
+
+/// A BVH of `skeleton` at the frame rate, at rest but for the arm joints
+/// each frame names (joints the skeleton lacks are skipped).
+fn arm_poses_to_bvh(skeleton: Skeleton, poses: &[(usize, BonePoses)]) -> Result<Bvh> {
+    let mut bvh = Bvh::rest(skeleton, 1.0 / FPS as f64, poses.len())?;
+    for (k, (_, bones)) in poses.iter().enumerate() {
+        for (joint, [x, y, z, w]) in bones {
+            if let Some(j) = bvh.skeleton().index_of(joint) {
+                let q = nalgebra::Quaternion::new(*w as f64, *x as f64, *y as f64, *z as f64);
+                bvh.rotations_mut(k)[j] = nalgebra::UnitQuaternion::from_quaternion(q);
+            }
+        }
+    }
+    Ok(bvh)
+}
+
+/// `frame,t,class`, one row per frame.
+fn write_labels(path: &Path, poses: &[(usize, BonePoses)]) -> Result<()> {
+    let mut csv = String::from("frame,t,class\n");
+    for (k, (class, _)) in poses.iter().enumerate() {
+        csv.push_str(&format!("{k},{:.3},{class}\n", frame_centre_s(k as u64)));
+    }
+    std::fs::write(path, csv).with_context(|| format!("{}: cannot write", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_lag_is_checked_against_its_range() {
+        assert_eq!(parse_lag_ms("0").unwrap(), 0);
+        assert_eq!(parse_lag_ms("10000").unwrap(), MAX_LAG_MS);
+        for bad in ["-5", "10001", "1.5", "x", ""] {
+            assert!(parse_lag_ms(bad).is_err(), "{bad}");
+        }
+    }
+}
