@@ -259,7 +259,7 @@ class Session {
         skeleton = new Skeleton(m.skeleton);
         pose = new Map();
         ui.latency.textContent = `${m.latency_ms} ms`;
-        setStatus(`session ${m.id}: ${m.structure}, lag ${m.lag_ms} ms, ${m.sample_rate} Hz`);
+        setStatus(`session ${m.id}: ${m.structure}, lag ${m.lag_ms} ms, audio sent at ${m.sample_rate} Hz`);
         this.onSession?.(m);
         break;
       case "frame":
@@ -360,7 +360,7 @@ async function startMic() {
   ui.mic.textContent = "Stop microphone";
   ui.mic.classList.add("live");
   ui.mic.disabled = false;
-  setStatus(`microphone at ${ctx.sampleRate} Hz…`);
+  setStatus(`microphone: captured at ${ctx.sampleRate} Hz (the browser's rate)…`);
 }
 
 function stopMic() {
@@ -384,9 +384,12 @@ async function playFile(file) {
   stopMic();
   let ctx;
   let audio;
+  let fileRate;
   try {
     ctx = new AudioContext();
-    audio = await ctx.decodeAudioData(await file.arrayBuffer());
+    const bytes = await file.arrayBuffer();
+    fileRate = wavSampleRate(bytes);
+    audio = await ctx.decodeAudioData(bytes);
   } catch (e) {
     ctx?.close();
     showError(`${file.name}: cannot decode (${e.message ?? e})`);
@@ -406,7 +409,9 @@ async function playFile(file) {
     pace: "realtime",
   });
   begin(session);
-  setStatus(`${file.name}: ${audio.duration.toFixed(1)} s at ${rate} Hz`);
+  // The browser decodes to its own rate; the file's is in its header.
+  const own = fileRate ? `a ${fileRate} Hz file` : "a file";
+  setStatus(`${file.name}: ${audio.duration.toFixed(1)} s, ${own}, decoded by the browser to ${rate} Hz`);
   session.onSession = (s) => {
     // Play it `latency_ms` late, so the gestures meet their syllables.
     const player = ctx.createBufferSource();
@@ -416,6 +421,19 @@ async function playFile(file) {
     paceOut(session, mono, rate, () => session.stop());
   };
   session.onClose = () => ctx.close();
+}
+
+// The sample rate in a WAV file's `fmt ` chunk (undefined if not a WAV).
+function wavSampleRate(bytes) {
+  const view = new DataView(bytes);
+  const tag = (at) => String.fromCharCode(...new Uint8Array(bytes, at, 4));
+  if (bytes.byteLength < 12 || tag(0) !== "RIFF" || tag(8) !== "WAVE") return undefined;
+  for (let at = 12; at + 8 <= bytes.byteLength; ) {
+    const size = view.getUint32(at + 4, true);
+    if (tag(at) === "fmt " && at + 16 <= bytes.byteLength) return view.getUint32(at + 12, true);
+    at += 8 + size + (size % 2);
+  }
+  return undefined;
 }
 
 // Sends `samples` in CHUNK_S messages, no faster than real time.
