@@ -7,7 +7,7 @@
 use gestus::corpus::speech::{synthesise, Voice};
 use gestus::model::Model;
 use gestus::pipeline::{Pipeline, PipelineConfig, SharedModel};
-use gestus::server::bench::rss_kib;
+use gestus::procfs::rss_kib;
 
 #[path = "common/cpu.rs"]
 mod cpu;

@@ -11,30 +11,21 @@ use super::*;
 use crate::hsmm::decode::{Committed, Provisional, Segment};
 use crate::mocap::ArmBone;
 use crate::model::{JointSpec, PoolSegment, SkeletonSpec};
+use crate::rng::SeededRng;
 
-/// A small deterministic generator (xorshift64*).
-struct Rng(u64);
+/// Uniform in `0..n`.
+fn below(rng: &mut SeededRng, n: usize) -> usize {
+    below(rng, n as u64) as usize
+}
 
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        (self.uniform() * n as f64) as usize % n
-    }
-
-    fn quaternion(&mut self) -> UnitQuaternion<f64> {
-        let axis = Vector3::new(
-            self.uniform() - 0.5,
-            self.uniform() - 0.5,
-            self.uniform() - 0.5,
-        );
-        UnitQuaternion::from_scaled_axis(axis.normalize() * (self.uniform() * 3.0))
-    }
+/// A rotation about a random axis by up to 3 rad.
+fn random_quaternion(rng: &mut SeededRng) -> UnitQuaternion<f64> {
+    let axis = Vector3::new(
+        rng.uniform() - 0.5,
+        rng.uniform() - 0.5,
+        rng.uniform() - 0.5,
+    );
+    UnitQuaternion::from_scaled_axis(axis.normalize() * (rng.uniform() * 3.0))
 }
 
 const BONES: usize = 4;
@@ -77,28 +68,28 @@ fn moving_segment(
     }
 }
 
-fn random_segment(rng: &mut Rng, class: usize, frames: usize) -> PoolSegment {
-    let start = [(); BONES].map(|_| rng.quaternion());
+fn random_segment(rng: &mut SeededRng, class: usize, frames: usize) -> PoolSegment {
+    let start = [(); BONES].map(|_| random_quaternion(rng));
     let axis = Vector3::new(rng.uniform(), rng.uniform(), rng.uniform() + 0.1).normalize();
     let affect = [(); 3].map(|_| (rng.uniform() * 2.0 - 1.0) as f32);
     moving_segment(class, frames, &start, axis, rng.uniform() * 0.1, affect)
 }
 
 /// `n` random segments of 2–21 frames, cycling through `classes` classes.
-fn random_segments(rng: &mut Rng, n: usize, classes: usize) -> Vec<PoolSegment> {
+fn random_segments(rng: &mut SeededRng, n: usize, classes: usize) -> Vec<PoolSegment> {
     (0..n)
         .map(|i| {
-            let frames = 2 + rng.below(20);
+            let frames = 2 + below(rng, 20);
             random_segment(rng, i % classes, frames)
         })
         .collect()
 }
 
 /// A random label of one of `classes` classes, 1–40 frames.
-fn random_label(rng: &mut Rng, classes: usize) -> LabelTarget {
+fn random_label(rng: &mut SeededRng, classes: usize) -> LabelTarget {
     LabelTarget {
-        class: rng.below(classes),
-        duration_frames: 1 + rng.below(40),
+        class: below(rng, classes),
+        duration_frames: 1 + below(rng, 40),
         affect: [(); 3].map(|_| rng.uniform() * 2.0 - 1.0),
     }
 }
@@ -123,18 +114,18 @@ fn as_pose(q: &[UnitQuaternion<f64>]) -> Pose {
 
 #[test]
 fn dp_equals_brute_force_on_tiny_pools() {
-    let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+    let mut rng = SeededRng::new(0x9e37_79b9_7f4a_7c15);
     for trial in 0..60 {
         let classes = 3;
         let mut segments = Vec::new();
         for c in 0..classes {
-            for _ in 0..2 + rng.below(3) {
-                let frames = 1 + rng.below(30);
+            for _ in 0..2 + below(rng, 3) {
+                let frames = 1 + below(rng, 30);
                 segments.push(random_segment(&mut rng, c, frames));
             }
         }
         let pool = pool_of(&segments);
-        let labels: Vec<LabelTarget> = (0..2 + rng.below(3))
+        let labels: Vec<LabelTarget> = (0..2 + below(rng, 3))
             .map(|_| random_label(&mut rng, classes))
             .collect();
         let dp = select_units(&pool, &labels);
@@ -168,12 +159,12 @@ fn dp_equals_brute_force_on_tiny_pools() {
 
 #[test]
 fn bounds_filled_up_front_select_what_lazy_bounds_select() {
-    let mut rng = Rng(11);
+    let mut rng = SeededRng::new(11);
     let segments = random_segments(&mut rng, 12, 4);
     let (lazy, filled) = (pool_of(&segments), pool_of(&segments));
     super::fill_transition_bounds(&filled);
     for _ in 0..20 {
-        let labels: Vec<LabelTarget> = (0..2 + rng.below(5))
+        let labels: Vec<LabelTarget> = (0..2 + below(rng, 5))
             .map(|_| random_label(&mut rng, 4))
             .collect();
         let (a, b) = (select_units(&lazy, &labels), select_units(&filled, &labels));
@@ -184,7 +175,7 @@ fn bounds_filled_up_front_select_what_lazy_bounds_select() {
 
 #[test]
 fn streaming_step_is_the_dp_step_with_the_previous_unit_fixed() {
-    let mut rng = Rng(7);
+    let mut rng = SeededRng::new(7);
     let segments = random_segments(&mut rng, 8, 2);
     let pool = pool_of(&segments);
     let first = LabelTarget {
@@ -233,10 +224,10 @@ fn duration_and_affect_pick_the_matching_unit() {
 
 #[test]
 fn resampling_hits_first_and_last_poses_and_stays_unit() {
-    let mut rng = Rng(11);
+    let mut rng = SeededRng::new(11);
     let segments: Vec<PoolSegment> = (0..4)
         .map(|_| {
-            let frames = 1 + rng.below(25);
+            let frames = 1 + below(rng, 25);
             random_segment(&mut rng, 0, frames)
         })
         .collect();
@@ -260,8 +251,8 @@ fn resampling_hits_first_and_last_poses_and_stays_unit() {
 
 #[test]
 fn constant_rate_rotation_resampled_to_twice_its_length_keeps_constant_speed() {
-    let mut rng = Rng(3);
-    let start = [(); BONES].map(|_| rng.quaternion());
+    let mut rng = SeededRng::new(3);
+    let start = [(); BONES].map(|_| random_quaternion(rng));
     let rate_rad = 6f64.to_radians();
     let n = 11;
     let pool = pool_of(&[moving_segment(
@@ -432,10 +423,10 @@ fn rest_pose_is_the_mean_start_pose_of_the_calmest_class() {
 
 #[test]
 fn streaming_with_exact_predictions_equals_offline() {
-    let mut rng = Rng(5);
+    let mut rng = SeededRng::new(5);
     let segments: Vec<PoolSegment> = (0..3)
         .map(|c| {
-            let frames = 5 + rng.below(30);
+            let frames = 5 + below(rng, 30);
             random_segment(&mut rng, c, frames)
         })
         .collect();
@@ -566,19 +557,19 @@ fn bad_pools_are_errors_not_panics() {
         UnitPool::new(&[], &sk, 8).unwrap_err(),
         AnimationError::EmptyPool
     );
-    let mut empty = random_segment(&mut Rng(1), 0, 3);
+    let mut empty = random_segment(&mut SeededRng(1), 0, 3);
     empty.rotations.clear();
     assert_eq!(
         UnitPool::new(std::slice::from_ref(&empty), &sk, 8).unwrap_err(),
         AnimationError::EmptyPool
     );
-    let mut short = random_segment(&mut Rng(1), 0, 3);
+    let mut short = random_segment(&mut SeededRng(1), 0, 3);
     short.rotations[1].pop();
     assert!(matches!(
         UnitPool::new(&[short], &sk, 8),
         Err(AnimationError::BoneCount { frame: 1, .. })
     ));
-    let mut nan = random_segment(&mut Rng(1), 0, 3);
+    let mut nan = random_segment(&mut SeededRng(1), 0, 3);
     nan.rotations[2][0] = [f32::NAN, 0.0, 0.0, 1.0];
     assert!(matches!(
         UnitPool::new(&[nan], &sk, 8),
@@ -591,14 +582,14 @@ fn bad_pools_are_errors_not_panics() {
     let mut no_bones = sk.clone();
     no_bones.arm_bones.clear();
     assert_eq!(
-        UnitPool::new(&[random_segment(&mut Rng(1), 0, 3)], &no_bones, 8).unwrap_err(),
+        UnitPool::new(&[random_segment(&mut SeededRng(1), 0, 3)], &no_bones, 8).unwrap_err(),
         AnimationError::NoBones
     );
 }
 
 #[test]
 fn unknown_and_empty_classes_fall_back_to_the_nearest_class_with_units() {
-    let mut rng = Rng(9);
+    let mut rng = SeededRng::new(9);
     let pool = pool_of(&[
         random_segment(&mut rng, 1, 5),
         random_segment(&mut rng, 4, 5),

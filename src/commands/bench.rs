@@ -40,6 +40,7 @@ use tokio_tungstenite::tungstenite::Message;
 use crate::clock::{frame_centre_s, frames_in};
 use crate::corpus::speech::{synthesise, Voice};
 use crate::procfs::{cpu_ticks, rss_kib, TICKS_PER_S};
+use crate::rng::SeededRng;
 
 /// The lateness a run must stay under at the 99th percentile.
 pub const LATENESS_TARGET_MS: f64 = 10.0;
@@ -312,13 +313,8 @@ async fn run_sessions(
     let pid = server.child.id().to_string();
     let tally = Arc::new(Mutex::new(Tally::default()));
     // Each run its own phases and offsets.
-    let mut rng_state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64 ^ ((run as u64) << 32);
-    let mut next = || {
-        rng_state ^= rng_state << 13;
-        rng_state ^= rng_state >> 7;
-        rng_state ^= rng_state << 17;
-        rng_state
-    };
+    let mut rng = SeededRng::new(n as u64 ^ ((run as u64) << 32));
+    let mut next = || rng.next_u64();
     let tasks: Vec<_> = (0..n)
         .map(|_| {
             let phase = Duration::from_micros(next() % 1_000_000);

@@ -158,15 +158,8 @@ mod tests {
 
     /// Random frames of 1 + up to 3 candidates.
     fn random_frames(seed: u64, n: usize) -> Vec<FrameAnalysis> {
-        let mut s = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        let mut next = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 33) as f32 / (1u64 << 31) as f32
-        };
+        let mut rng = crate::rng::SeededRng::new(seed);
+        let mut next = move || rng.uniform() as f32;
         (0..n)
             .map(|_| {
                 let mut a = FrameAnalysis {

@@ -31,7 +31,6 @@
 //!
 //! [`Pipeline`]: crate::pipeline::Pipeline
 
-pub mod bench;
 mod engine;
 mod error;
 pub mod metrics;

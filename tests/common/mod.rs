@@ -10,30 +10,7 @@ pub const SR: f64 = 16_000.0;
 /// The repository's sample speech (16 kHz mono 16-bit, 6 s).
 pub const SPEECH_WAV: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
 
-/// A small deterministic generator (xorshift64*), so tests need no RNG crate.
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Standard normal (Box–Muller).
-    pub fn normal(&mut self) -> f64 {
-        let u = self.uniform().max(1e-300);
-        let v = self.uniform();
-        (-2.0 * u.ln()).sqrt() * (2.0 * PI * v).cos()
-    }
-}
+pub use gestus::rng::SeededRng;
 
 /// `seconds` of a sum of harmonics `k·f0` with amplitudes `amps[k-1]`.
 pub fn harmonics(f0_hz: f64, amps: &[f64], seconds: f64, rate: f64) -> Vec<f32> {
@@ -54,7 +31,7 @@ pub fn tone(f0_hz: f64, amplitude: f64, seconds: f64, rate: f64) -> Vec<f32> {
 }
 
 pub fn white_noise(amplitude: f64, seconds: f64, seed: u64) -> Vec<f32> {
-    let mut rng = Rng::new(seed);
+    let mut rng = SeededRng::new(seed);
     (0..(seconds * SR) as usize)
         .map(|_| (amplitude * (2.0 * rng.uniform() - 1.0)) as f32)
         .collect()

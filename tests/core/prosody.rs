@@ -2,7 +2,7 @@
 //! missing fundamental, a glide, noise, silence, DC, the intensity of a sine,
 //! and invariance to chunking.
 
-use crate::common::{harmonics, interior, prosody, tone, white_noise, Rng, SR};
+use crate::common::{harmonics, interior, prosody, tone, white_noise, SeededRng, SR};
 use gestus::audio::AudioInput;
 use gestus::prosody::{ProsodyExtractor, ProsodyFrame, ProsodyParams};
 use proptest::prelude::*;
@@ -167,7 +167,7 @@ fn the_normalised_features_settle_on_a_steady_voice() {
 
 /// Speech-like test audio: voiced stretches of varying pitch, noise, silence.
 fn mixed_audio(seconds: f64, seed: u64) -> Vec<f32> {
-    let mut rng = Rng::new(seed);
+    let mut rng = SeededRng::new(seed);
     let mut x = Vec::new();
     while (x.len() as f64) < seconds * SR {
         let len = 0.1 + 0.4 * rng.uniform();

@@ -57,7 +57,7 @@ fn repository_files() -> Vec<(String, String)> {
 /// Paths outside the repository, as they would be written.
 fn outside_references(rel: &str, text: &str) -> Vec<String> {
     // This file spells the patterns out.
-    if rel == "tests/repository.rs" {
+    if rel == file!() {
         return Vec::new();
     }
     let mut found = Vec::new();
@@ -81,6 +81,7 @@ fn missing_paths(rel: &str, text: &str) -> Vec<String> {
     let mut found = Vec::new();
     for (n, line) in text.lines().enumerate() {
         // Markdown links, relative to the file.
+        let mut links = Vec::new();
         if rel.ends_with(".md") {
             let mut rest = line;
             while let Some(p) = rest.find("](") {
@@ -91,6 +92,7 @@ fn missing_paths(rel: &str, text: &str) -> Vec<String> {
                 if !target.is_empty() && !external && !dir.join(target).exists() {
                     found.push(format!("{rel}:{}: link {target}", n + 1));
                 }
+                links.push(target);
                 rest = &tail[end..];
             }
         }
@@ -103,9 +105,12 @@ fn missing_paths(rel: &str, text: &str) -> Vec<String> {
             let Some(top) = TOP.iter().find(|t| token.starts_with(**t)) else {
                 continue;
             };
+            // Placeholders, what `npm ci` installs, and links already checked.
             let placeholder = token.contains(['<', '*', '{', '…', '$', '|'])
                 || token.contains("NAME")
-                || token.len() == top.len();
+                || token.contains("node_modules")
+                || token.len() == top.len()
+                || links.contains(&token);
             if !placeholder && !Path::new(ROOT).join(token).exists() {
                 found.push(format!("{rel}:{}: {token}", n + 1));
             }
@@ -132,7 +137,7 @@ fn every_repository_path_named_exists() {
         // This file's own examples are not references; generated reports and
         // JSON data are not prose.
         .filter(|(rel, _)| {
-            rel != "tests/repository.rs" && !rel.starts_with("docs/eval/") && !rel.ends_with(".json")
+            rel != file!() && !rel.starts_with("docs/eval/") && !rel.ends_with(".json")
         })
         .flat_map(|(rel, text)| missing_paths(rel, text))
         .collect();

@@ -8,6 +8,7 @@ mod common;
 mod server_common;
 
 mod cli;
+mod cli_edges;
 mod default_model;
 mod demo_browser;
 mod server;

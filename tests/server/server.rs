@@ -7,9 +7,10 @@
 
 use crate::common;
 
-use crate::common::Rng;
+use crate::common::SeededRng;
 use crate::server_common::*;
 use gestus::clock::frames_in;
+use gestus::commands::bench::percentile;
 use gestus::config::ServerParams;
 use gestus::server::Server;
 use serde_json::{json, Value};
@@ -31,7 +32,7 @@ fn synth_frames(samples: &[f32], lag_ms: u64) -> Vec<String> {
 
 /// Sends `bytes` in random chunk sizes (whole samples), then `stop`.
 async fn send_in_random_chunks(ws: &mut Ws, bytes: &[u8], seed: u64) {
-    let mut rng = Rng::new(seed);
+    let mut rng = SeededRng::new(seed);
     let mut rest = bytes;
     while !rest.is_empty() {
         let n = (2 * (1 + (rng.uniform() * 3000.0) as usize)).min(rest.len());
@@ -141,10 +142,6 @@ async fn a_stalled_subscriber_loses_messages_and_is_told_and_slows_nothing() {
     );
     assert_eq!(received + dropped, texts.len() as u64);
     server.shutdown().await;
-}
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
 }
 
 /// Streams `samples` as a `realtime` session in 20 ms chunks, one chunk

@@ -1,14 +1,12 @@
-//! The rough edges a newcomer met (issue 19, item 8), each held to its fix:
+//! The rough edges a newcomer met, each held to its fix:
 //! errors name the file and the cause once; `--lag-ms` states its range;
 //! `serve --help` shows the defaults; the server logs sessions and its
 //! shutdown, and exits 0 on SIGTERM; the README's outputs are ignored.
 
-mod common;
-
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 
-use common::gestus;
+use crate::common::gestus;
 
 #[test]
 fn a_missing_input_names_the_file_and_the_cause_once() {
