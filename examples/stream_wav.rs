@@ -57,12 +57,16 @@ fn parse_args() -> Result<Args> {
 
 /// The WAV's samples as the bytes of one `start` format, and that format.
 fn pcm_bytes(path: &str) -> Result<(hound::WavSpec, &'static str, Vec<u8>)> {
-    let mut reader = hound::WavReader::open(path).with_context(|| format!("{path}: cannot open"))?;
+    let mut reader =
+        hound::WavReader::open(path).with_context(|| format!("{path}: cannot open"))?;
     let spec = reader.spec();
     if spec.sample_format == hound::SampleFormat::Int && spec.bits_per_sample == 16 {
         let mut bytes = Vec::new();
         for s in reader.samples::<i16>() {
-            bytes.extend_from_slice(&s.with_context(|| format!("{path}: bad sample"))?.to_le_bytes());
+            bytes.extend_from_slice(
+                &s.with_context(|| format!("{path}: bad sample"))?
+                    .to_le_bytes(),
+            );
         }
         return Ok((spec, "s16le", bytes));
     }
@@ -73,7 +77,10 @@ fn pcm_bytes(path: &str) -> Result<(hound::WavSpec, &'static str, Vec<u8>)> {
     let mut bytes = Vec::new();
     if spec.sample_format == hound::SampleFormat::Float {
         for s in reader.samples::<f32>() {
-            bytes.extend_from_slice(&s.with_context(|| format!("{path}: bad sample"))?.to_le_bytes());
+            bytes.extend_from_slice(
+                &s.with_context(|| format!("{path}: bad sample"))?
+                    .to_le_bytes(),
+            );
         }
     } else {
         for s in reader.samples::<i32>() {

@@ -15,7 +15,7 @@ use crate::rng::SeededRng;
 
 /// Uniform in `0..n`.
 fn below(rng: &mut SeededRng, n: usize) -> usize {
-    below(rng, n as u64) as usize
+    rng.below(n as u64) as usize
 }
 
 /// A rotation about a random axis by up to 3 rad.
@@ -119,13 +119,13 @@ fn dp_equals_brute_force_on_tiny_pools() {
         let classes = 3;
         let mut segments = Vec::new();
         for c in 0..classes {
-            for _ in 0..2 + below(rng, 3) {
-                let frames = 1 + below(rng, 30);
+            for _ in 0..2 + below(&mut rng, 3) {
+                let frames = 1 + below(&mut rng, 30);
                 segments.push(random_segment(&mut rng, c, frames));
             }
         }
         let pool = pool_of(&segments);
-        let labels: Vec<LabelTarget> = (0..2 + below(rng, 3))
+        let labels: Vec<LabelTarget> = (0..2 + below(&mut rng, 3))
             .map(|_| random_label(&mut rng, classes))
             .collect();
         let dp = select_units(&pool, &labels);
@@ -164,7 +164,7 @@ fn bounds_filled_up_front_select_what_lazy_bounds_select() {
     let (lazy, filled) = (pool_of(&segments), pool_of(&segments));
     super::fill_transition_bounds(&filled);
     for _ in 0..20 {
-        let labels: Vec<LabelTarget> = (0..2 + below(rng, 5))
+        let labels: Vec<LabelTarget> = (0..2 + below(&mut rng, 5))
             .map(|_| random_label(&mut rng, 4))
             .collect();
         let (a, b) = (select_units(&lazy, &labels), select_units(&filled, &labels));
@@ -227,7 +227,7 @@ fn resampling_hits_first_and_last_poses_and_stays_unit() {
     let mut rng = SeededRng::new(11);
     let segments: Vec<PoolSegment> = (0..4)
         .map(|_| {
-            let frames = 1 + below(rng, 25);
+            let frames = 1 + below(&mut rng, 25);
             random_segment(&mut rng, 0, frames)
         })
         .collect();
@@ -252,7 +252,7 @@ fn resampling_hits_first_and_last_poses_and_stays_unit() {
 #[test]
 fn constant_rate_rotation_resampled_to_twice_its_length_keeps_constant_speed() {
     let mut rng = SeededRng::new(3);
-    let start = [(); BONES].map(|_| random_quaternion(rng));
+    let start = [(); BONES].map(|_| random_quaternion(&mut rng));
     let rate_rad = 6f64.to_radians();
     let n = 11;
     let pool = pool_of(&[moving_segment(
@@ -426,7 +426,7 @@ fn streaming_with_exact_predictions_equals_offline() {
     let mut rng = SeededRng::new(5);
     let segments: Vec<PoolSegment> = (0..3)
         .map(|c| {
-            let frames = 5 + below(rng, 30);
+            let frames = 5 + below(&mut rng, 30);
             random_segment(&mut rng, c, frames)
         })
         .collect();
@@ -557,19 +557,19 @@ fn bad_pools_are_errors_not_panics() {
         UnitPool::new(&[], &sk, 8).unwrap_err(),
         AnimationError::EmptyPool
     );
-    let mut empty = random_segment(&mut SeededRng(1), 0, 3);
+    let mut empty = random_segment(&mut SeededRng::new(1), 0, 3);
     empty.rotations.clear();
     assert_eq!(
         UnitPool::new(std::slice::from_ref(&empty), &sk, 8).unwrap_err(),
         AnimationError::EmptyPool
     );
-    let mut short = random_segment(&mut SeededRng(1), 0, 3);
+    let mut short = random_segment(&mut SeededRng::new(1), 0, 3);
     short.rotations[1].pop();
     assert!(matches!(
         UnitPool::new(&[short], &sk, 8),
         Err(AnimationError::BoneCount { frame: 1, .. })
     ));
-    let mut nan = random_segment(&mut SeededRng(1), 0, 3);
+    let mut nan = random_segment(&mut SeededRng::new(1), 0, 3);
     nan.rotations[2][0] = [f32::NAN, 0.0, 0.0, 1.0];
     assert!(matches!(
         UnitPool::new(&[nan], &sk, 8),
@@ -582,7 +582,12 @@ fn bad_pools_are_errors_not_panics() {
     let mut no_bones = sk.clone();
     no_bones.arm_bones.clear();
     assert_eq!(
-        UnitPool::new(&[random_segment(&mut SeededRng(1), 0, 3)], &no_bones, 8).unwrap_err(),
+        UnitPool::new(
+            &[random_segment(&mut SeededRng::new(1), 0, 3)],
+            &no_bones,
+            8
+        )
+        .unwrap_err(),
         AnimationError::NoBones
     );
 }

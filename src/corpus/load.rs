@@ -40,11 +40,11 @@ use rayon::prelude::*;
 
 use super::affect::{self, AffectCsvError, AffectTrack};
 use super::manifest::{Manifest, SessionEntry, MANIFEST_VERSION};
-use crate::config::TomlError;
 use super::truth::{self, TruthCsvError};
 use crate::audio::wav::{WavError, WavSource};
 use crate::audio::ANALYSIS_RATE_HZ;
 use crate::clock;
+use crate::config::TomlError;
 use crate::mocap::{ArmFeatures, Bvh, JointMap, JointMapSpec, Skeleton};
 use crate::prosody::{ProsodyExtractor, ProsodyFrame, ProsodyParams, HOP_SAMPLES};
 

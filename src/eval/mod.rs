@@ -65,13 +65,13 @@ use crate::affect::reference::relative_affect;
 use crate::animation::pool::DEFAULT_MAX_CANDIDATES_PER_CLASS;
 use crate::animation::{animate_offline, identity_pose, AnimationError, Pose, UnitPool};
 use crate::clock::FPS;
-use crate::kmeans::kmeans;
-use crate::progress;
 use crate::cluster::{ClusterError, GestureSegment};
 use crate::corpus::{Corpus, CorpusError};
 use crate::hsmm::decode::{viterbi, DecodeError, Segment};
 use crate::hsmm::emission::{AffectSource, Structure, AFFECT_DIMS, PROSODY_DIMS};
+use crate::kmeans::kmeans;
 use crate::model::{Model, ModelError};
+use crate::progress;
 use crate::train::{prepare, train_prepared, Prepared, TrainConfig, TrainError};
 
 use metrics::{duration_kld, gesture_prosody_kld, DurationHistograms, DurationKld, JointCounts};

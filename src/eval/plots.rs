@@ -62,14 +62,12 @@ fn fig4(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(50)
-        .build_cartesian_2d((min_m - 5.0)..(max_m + 5.0), 0.0..1.0)
-        ?;
+        .build_cartesian_2d((min_m - 5.0)..(max_m + 5.0), 0.0..1.0)?;
     chart
         .configure_mesh()
         .x_desc("M (gesture classes)")
         .y_desc("ρ̄_M")
-        .draw()
-        ?;
+        .draw()?;
     for (d, name) in ["A (activation)", "V (valence)", "D (dominance)"]
         .iter()
         .enumerate()
@@ -81,21 +79,17 @@ fn fig4(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
             .map(|(m, r)| (*m as f64, r[d]))
             .collect();
         chart
-            .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
-            ?
+            .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))?
             .label(*name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
-        chart
-            .draw_series(points.iter().map(|&p| Circle::new(p, 3, colour.filled())))
-            ?;
+        chart.draw_series(points.iter().map(|&p| Circle::new(p, 3, colour.filled())))?;
     }
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.9))
         .border_style(BLACK)
         .position(SeriesLabelPosition::LowerRight)
-        .draw()
-        ?;
+        .draw()?;
     root.present()?;
     Ok(())
 }
@@ -134,12 +128,10 @@ fn durations(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
     let root = SVGBackend::new(path, (1280, 640)).into_drawing_area();
     root.fill(&WHITE)?;
     let (title, body) = root.split_vertically(36);
-    title
-        .titled(
-            "Gesture durations of the held-out groups: original (black) against synthesised",
-            ("sans-serif", 18),
-        )
-        ?;
+    title.titled(
+        "Gesture durations of the held-out groups: original (black) against synthesised",
+        ("sans-serif", 18),
+    )?;
     for (panel, &class) in body.split_evenly((2, 4)).iter().zip(&classes) {
         let series: Vec<(String, Vec<f64>)> = std::iter::once((
             "original".to_string(),
@@ -165,15 +157,13 @@ fn durations(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
             .margin(6)
             .x_label_area_size(28)
             .y_label_area_size(40)
-            .build_cartesian_2d(0.0..(D_MAX_FRAMES as f64 / 40.0), 0.0..top * 1.1)
-            ?;
+            .build_cartesian_2d(0.0..(D_MAX_FRAMES as f64 / 40.0), 0.0..top * 1.1)?;
         chart
             .configure_mesh()
             .x_desc("duration (s)")
             .x_labels(6)
             .y_labels(4)
-            .draw()
-            ?;
+            .draw()?;
         for (k, (name, pmf)) in series.iter().enumerate() {
             let colour = COLOURS[k % COLOURS.len()];
             let points = pmf
@@ -184,8 +174,7 @@ fn durations(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
                 .draw_series(LineSeries::new(
                     points,
                     colour.stroke_width(if k == 0 { 2 } else { 1 }),
-                ))
-                ?
+                ))?
                 .label(name.as_str())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
         }
@@ -194,8 +183,7 @@ fn durations(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
             .background_style(WHITE.mix(0.9))
             .border_style(BLACK)
             .label_font(("sans-serif", 11))
-            .draw()
-            ?;
+            .draw()?;
     }
     root.present()?;
     Ok(())
@@ -215,14 +203,10 @@ fn joint(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
     root.fill(&WHITE)?;
     let q = report.original_joint.clusters;
     let (title, body) = root.split_vertically(36);
-    title
-        .titled(
-            &format!(
-                "Joint histogram of gesture class and prosody cluster (Q = {q}), held-out groups"
-            ),
-            ("sans-serif", 18),
-        )
-        ?;
+    title.titled(
+        &format!("Joint histogram of gesture class and prosody cluster (Q = {q}), held-out groups"),
+        ("sans-serif", 18),
+    )?;
     let top = panels
         .iter()
         .flat_map(|(_, j)| j.pmf())
@@ -235,8 +219,7 @@ fn joint(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
             .margin(6)
             .x_label_area_size(28)
             .y_label_area_size(32)
-            .build_cartesian_2d(0..q, 0..m)
-            ?;
+            .build_cartesian_2d(0..q, 0..m)?;
         chart
             .configure_mesh()
             .disable_mesh()
@@ -244,23 +227,20 @@ fn joint(report: &EvalReport, path: &Path) -> Result<(), PlotError> {
             .y_desc("class")
             .x_labels(4)
             .y_labels(5)
-            .draw()
-            ?;
+            .draw()?;
         let pmf = counts.pmf();
-        chart
-            .draw_series((0..m).flat_map(|i| {
-                let pmf = &pmf;
-                (0..q).map(move |j| {
-                    // Square-root scale: the histograms are sparse.
-                    let v = (pmf[i * q + j] / top).sqrt();
-                    let shade = (255.0 * (1.0 - v)) as u8;
-                    Rectangle::new(
-                        [(j, i), (j + 1, i + 1)],
-                        RGBColor(shade, shade, 255).filled(),
-                    )
-                })
-            }))
-            ?;
+        chart.draw_series((0..m).flat_map(|i| {
+            let pmf = &pmf;
+            (0..q).map(move |j| {
+                // Square-root scale: the histograms are sparse.
+                let v = (pmf[i * q + j] / top).sqrt();
+                let shade = (255.0 * (1.0 - v)) as u8;
+                Rectangle::new(
+                    [(j, i), (j + 1, i + 1)],
+                    RGBColor(shade, shade, 255).filled(),
+                )
+            })
+        }))?;
     }
     root.present()?;
     Ok(())

@@ -58,7 +58,6 @@ use rayon::prelude::*;
 use crate::affect::reference::relative_affect;
 use crate::affect::{AffectConfig, AffectError, AffectModel, AffectParams};
 use crate::cluster::{ClusterConfig, ClusterError, ClusterFit, GestureSegment};
-use crate::progress;
 use crate::corpus::{Corpus, CorpusError, SessionData};
 use crate::hsmm::emission::{
     frames_by_class, AffectSource, EmissionError, EmissionModel, EmissionParameters, Structure,
@@ -67,6 +66,7 @@ use crate::hsmm::{HsmmError, D_MAX_FRAMES};
 use crate::mocap::bvh::Skeleton;
 use crate::mocap::joints::{ArmBone, JointMap};
 use crate::model::{HsmmParameters, Model, PoolSegment, SkeletonSpec, MODEL_VERSION};
+use crate::progress;
 use crate::prosody::ProsodyConfig;
 
 /// What to train.
@@ -259,11 +259,7 @@ impl TrainConfig {
 /// motion into `config.classes` classes.
 pub fn prepare(corpus: &Corpus, config: &TrainConfig) -> Result<Prepared, TrainError> {
     let start = Instant::now();
-    let prosody_params = config
-        .prosody
-        .clone()
-        .check()
-        ?;
+    let prosody_params = config.prosody.clone().check()?;
     let bars = Bars::new(config.progress);
     let loading = bars.bar("loading", corpus.sessions().len(), "sessions");
     let data = corpus.load_with_progress(&prosody_params, &|| loading.inc(1))?;
@@ -309,11 +305,7 @@ pub fn train_prepared(
 ) -> Result<(Model, TrainReport), TrainError> {
     let start = Instant::now();
     let affect_params = config.affect.clone().check()?;
-    let prosody_params = config
-        .prosody
-        .clone()
-        .check()
-        ?;
+    let prosody_params = config.prosody.clone().check()?;
     if config.structures.is_empty() {
         return Err(TrainError::Invalid("no structures to train".into()));
     }

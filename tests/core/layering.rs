@@ -106,7 +106,8 @@ fn blank_comments_and_strings(text: &str) -> String {
                     i += 1;
                 }
             }
-        } else if b[i] == b'r' && (b[i + 1..].starts_with(b"\"") || b[i + 1..].starts_with(b"#"))
+        } else if b[i] == b'r'
+            && (b[i + 1..].starts_with(b"\"") || b[i + 1..].starts_with(b"#"))
             && (i == 0 || !(b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_'))
         {
             // A raw string r"…" or r#"…"#.
@@ -534,13 +535,21 @@ fn the_core_imports_nothing_from_training_or_the_shells() {
         );
     }
     let found = forbidden_edges(&tree);
-    assert!(found.is_empty(), "forbidden imports:\n  {}", found.join("\n  "));
+    assert!(
+        found.is_empty(),
+        "forbidden imports:\n  {}",
+        found.join("\n  ")
+    );
 }
 
 #[test]
 fn no_import_cycle_between_files() {
     let tree = load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src"));
-    assert!(tree.files.len() > 40, "only {} files read", tree.files.len());
+    assert!(
+        tree.files.len() > 40,
+        "only {} files read",
+        tree.files.len()
+    );
     let found = cycles(&tree);
     assert!(
         found.is_empty(),
@@ -568,7 +577,10 @@ fn tree_of(files: &[(&str, &str)]) -> (tempfile::TempDir, Tree) {
 #[test]
 fn the_checker_finds_a_forbidden_import_and_ignores_tests_comments_and_strings() {
     let (_dir, tree) = tree_of(&[
-        ("lib.rs", "pub mod hsmm;\npub mod cluster;\npub mod audio;\n"),
+        (
+            "lib.rs",
+            "pub mod hsmm;\npub mod cluster;\npub mod audio;\n",
+        ),
         (
             "hsmm/mod.rs",
             "pub mod gmm;\npub use gmm::Gmm;\n// crate::cluster::X in a comment\n\
@@ -601,7 +613,10 @@ fn the_checker_finds_a_cycle_through_a_parent_module() {
             "prosody/mod.rs",
             "mod pitch;\n#[cfg(test)]\nmod tests;\npub struct Config;\npub use pitch::Pitch;\n",
         ),
-        ("prosody/pitch.rs", "use super::Config;\npub struct Pitch;\n"),
+        (
+            "prosody/pitch.rs",
+            "use super::Config;\npub struct Pitch;\n",
+        ),
         ("prosody/tests.rs", "use super::pitch::Pitch;\n"),
         ("prosody/frame.rs", "pub struct Frame;\n"),
     ]);
@@ -610,7 +625,9 @@ fn the_checker_finds_a_cycle_through_a_parent_module() {
         vec![vec!["prosody".to_string(), "prosody::pitch".to_string()]]
     );
     assert!(
-        !tree.files.contains_key(&vec!["prosody".to_string(), "tests".to_string()]),
+        !tree
+            .files
+            .contains_key(&vec!["prosody".to_string(), "tests".to_string()]),
         "a test-only child is not a node"
     );
     // Import the sibling instead, and the cycle is gone.
@@ -621,7 +638,10 @@ fn the_checker_finds_a_cycle_through_a_parent_module() {
             "mod config;\nmod pitch;\npub use config::Config;\npub use pitch::Pitch;\n",
         ),
         ("prosody/config.rs", "pub struct Config;\n"),
-        ("prosody/pitch.rs", "use super::config::Config;\npub struct Pitch;\n"),
+        (
+            "prosody/pitch.rs",
+            "use super::config::Config;\npub struct Pitch;\n",
+        ),
     ]);
     assert!(cycles(&tree).is_empty(), "{:?}", tree.edges);
 }

@@ -11,8 +11,17 @@ const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 const SKIP_DIRS: &[&str] = &["target", ".git", "node_modules"];
 /// Top-level folders whose paths the check follows.
 const TOP: &[&str] = &[
-    "src/", "tests/", "benches/", "examples/", "tools/", "docs/", "proto/", "web/", "config/",
-    "models/", ".ci/",
+    "src/",
+    "tests/",
+    "benches/",
+    "examples/",
+    "tools/",
+    "docs/",
+    "proto/",
+    "web/",
+    "config/",
+    "models/",
+    ".ci/",
 ];
 const TEXT_EXTENSIONS: &[&str] = &[
     "rs", "md", "toml", "sh", "py", "js", "mjs", "html", "css", "json", "yml", "yaml", "txt",
@@ -33,7 +42,10 @@ fn text_files(dir: &Path, out: &mut Vec<PathBuf>) {
         } else {
             let ext = path.extension().map(|e| e.to_string_lossy().into_owned());
             let is_text = ext.is_some_and(|e| TEXT_EXTENSIONS.contains(&e.as_str()))
-                || matches!(name.as_str(), "Dockerfile" | "run" | ".gitignore" | ".dockerignore");
+                || matches!(
+                    name.as_str(),
+                    "Dockerfile" | "run" | ".gitignore" | ".dockerignore"
+                );
             if is_text {
                 out.push(path);
             }
@@ -63,9 +75,7 @@ fn outside_references(rel: &str, text: &str) -> Vec<String> {
     let mut found = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let shared = line.contains(concat!("..", "/shared")) && rel != ".ci/run";
-        if shared
-            || line.contains(concat!("/work", "/"))
-            || line.contains(concat!("DESIGN", ".md"))
+        if shared || line.contains(concat!("/work", "/")) || line.contains(concat!("DESIGN", ".md"))
         {
             found.push(format!("{rel}:{}: {}", n + 1, line.trim()));
         }
@@ -127,7 +137,11 @@ fn no_file_points_outside_the_repository() {
         .iter()
         .flat_map(|(rel, text)| outside_references(rel, text))
         .collect();
-    assert!(found.is_empty(), "references outside the repository:\n  {}", found.join("\n  "));
+    assert!(
+        found.is_empty(),
+        "references outside the repository:\n  {}",
+        found.join("\n  ")
+    );
 }
 
 #[test]
@@ -141,17 +155,28 @@ fn every_repository_path_named_exists() {
         })
         .flat_map(|(rel, text)| missing_paths(rel, text))
         .collect();
-    assert!(found.is_empty(), "paths that do not exist:\n  {}", found.join("\n  "));
+    assert!(
+        found.is_empty(),
+        "paths that do not exist:\n  {}",
+        found.join("\n  ")
+    );
 }
 
 #[test]
 fn the_checks_catch_what_they_look_for() {
     let outside = outside_references(
         "docs/x.md",
-        concat!("see ../", "shared/tools\nand /work", "/main\nDESIGN", ".md\nfine\n"),
+        concat!(
+            "see ../",
+            "shared/tools\nand /work",
+            "/main\nDESIGN",
+            ".md\nfine\n"
+        ),
     );
     assert_eq!(outside.len(), 3, "{outside:?}");
-    assert!(outside_references(".ci/run", concat!("GESTUS_DATA_DIR=../", "shared/data")).is_empty());
+    assert!(
+        outside_references(".ci/run", concat!("GESTUS_DATA_DIR=../", "shared/data")).is_empty()
+    );
     let missing = missing_paths(
         "README.md",
         "[a](docs/nope.md) [b](https://x.org/y) `src/lib.rs` `src/gone.rs` `tests/<bin>/main.rs`",
