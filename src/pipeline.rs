@@ -130,7 +130,7 @@ struct Stages {
 /// sessions ([`Pipeline::with_shared`]), so a session holds only its own state
 /// (about 0.3 MiB, against 1.3 MiB with copies of its own) and the model's
 /// tables stay in the caches however many sessions take turns on a core
-/// (`examples/interleaved.rs` measures it).
+/// (`benches/interleaved.rs` measures it).
 pub struct SharedModel {
     prosody: Arc<PitchPlan>,
     pool: Arc<UnitPool>,

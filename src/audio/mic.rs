@@ -4,7 +4,7 @@
 //! session, which runs the same [`AudioInput`](super::AudioInput) mixing and
 //! resampling as every other source).
 //!
-//! Not from the paper: this is the live audio source of DESIGN.md's pipeline.
+//! Not from the paper: this is the live audio source of the pipeline of `docs/design.md`.
 //! Nothing here is written by hand that cpal or ringbuf does; what is ours is
 //! the real-time discipline and the configuration choice:
 //!

@@ -1,4 +1,4 @@
-//! `corpus.toml`, the corpus manifest (DESIGN.md): a list of sessions, each a
+//! `corpus.toml`, the corpus manifest (`proto/corpus.md`): a list of sessions, each a
 //! BVH take, its WAV, the group it belongs to (for leave-one-group-out) and
 //! its affect — a CSV of `t,activation,valence,dominance` or a categorical
 //! emotion label. Paths are relative to the manifest's folder.

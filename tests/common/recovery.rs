@@ -1,7 +1,7 @@
 //! How well a clustering recovers planted gesture classes: per-frame labels,
 //! the best one-to-one matching of planted to found classes, and the
 //! duration distributions of matched classes. Shared by the clustering
-//! tests and `examples/cluster_seeds.rs`.
+//! tests and `benches/cluster_seeds.rs`.
 // Each user takes part of it.
 #![allow(dead_code)]
 
