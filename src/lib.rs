@@ -9,24 +9,39 @@
 //! |---|---|---|---|
 //! | audio input | [`audio`] | PCM, any rate/channels → 16 kHz mono | 0 frames (one resampler chunk of buffering) |
 //! | prosody | [`prosody`] | 16 kHz → intensity, F0, confidence, `f^p` (§3.1, §4.1) | 1 + tracker lag (default 4 frames, 100 ms) |
-//! | corpus | [`corpus`] | `corpus.toml` → checked sessions; per session T frames of gesture, prosody, affect (§3.1, §4.1) | offline (training, evaluation) |
-//! | motion capture | [`mocap`] | BVH (any skeleton, any rate) ↔ quaternions; arm joint map; 24-D arm angle + velocity features at 40 fps (§3.1) | offline (training corpus, BVH output) |
 //! | affect | [`affect`] | `f^p` → [A, V, D] in [−1, 1]: one ε-SVR per attribute, RBF, C = 10, ε = 0.1 (§4.1, §5.1) | 120.5 frames by default (5 s causal window's centre 99.5 + SVR hold 1.5 + smoother 19.5) |
-//! | gesture clustering (training) | [`cluster`] | per-session arm features (T × 24: rotations, velocities) → gesture segments with M classes, parallel-branch HMM (§3.1) | offline |
-//! | HSMM | [`hsmm`] | Λ = (A, B, D, Π) over M gesture classes (§3.1–3.2, §4.2) | — |
+//! | HSMM | [`hsmm`] | Λ = (A, B, D, Π) over M gesture classes; the emission structures' densities (§3.1–3.2, §4.2) | — |
 //! | HSMM decoding | [`hsmm::decode`] | per-frame log emission scores (M) → committed gesture class of frame t − L, provisional class + expected remaining duration; offline: eq. (2) Viterbi segments (§3.2) | L frames (configurable); offline: whole sequence |
-//! | training | [`train`] | corpus → clustering → Π, A, D (eq. 1), emissions, SVRs, gesture pool | offline |
-//! | evaluation (offline) | [`eval`] | corpus → leave-one-group-out: a model per fold, Viterbi on the held-out group, the metrics of eq. 11–15, resampled t-tests, Tables 1–4, Fig. 4 (§4.3, §5) | offline |
-//! | model bundle | [`model`] | everything `synth`/`serve` need, one versioned gzip-JSON file; a default built in | — |
 //! | animation | [`animation`] | committed class + predicted remaining duration, affect, speech flag → one arm pose per frame: unit selection (eq. 16–17), slerp resampling, exponential boundary blend, rest pose (§3.3, §4.4) | 0 frames (causal blend); offline: whole sequence (DP) |
+//! | the chain | [`pipeline`] | PCM → frames: the stages above, one session's state | the sum of the above |
 //!
-//! The shell around it: [`server`] (axum + tokio) serves the WebSocket
-//! protocol v1 (`proto/stream-v1.md`): each stream's [`pipeline`] runs on
-//! a pool of worker threads, one per core, in turns of at most 0.1 s of
-//! audio (off the async threads, so no stream holds up another), all
-//! sharing one [`pipeline::SharedModel`]; frames go to the client (paced to `latency_ms` after
-//! audio time in `realtime`) and to any number of subscribers; config in
-//! [`config`] (`[server]`), `gestus bench load` in [`commands::bench`].
+//! Beside the stages, still in the streaming core: [`model`] (everything
+//! `synth`/`serve` need, one versioned gzip-JSON file; a default built in),
+//! [`mocap`] (BVH in any skeleton ↔ quaternions, the arm joint map, the 24-D
+//! arm features of §3.1) and [`clock`].
+//!
+//! The training side, offline: [`corpus`] (`corpus.toml` → checked sessions,
+//! the synthetic corpus, dataset import), [`cluster`] (arm features →
+//! gesture segments in M classes, a parallel-branch HMM, §3.1), [`train`]
+//! (corpus → Π, A, D of eq. 1, the emissions, SVRs and gesture pool → a
+//! model) and [`eval`] (leave-one-group-out, the metrics of eq. 11–15,
+//! Tables 1–4, Fig. 4; §4.3, §5). Both sides share [`segment`] (a gesture's
+//! span and class), [`rng`] (the seeded generator) and the crate's k-means.
+//!
+//! The shells: [`server`] (axum + tokio) serves the WebSocket protocol v1
+//! (`proto/stream-v1.md`): each stream's [`pipeline`] runs on a pool of
+//! worker threads, one per core, in turns of at most 0.1 s of audio (off
+//! the async threads, so no stream holds up another), all sharing one
+//! [`pipeline::SharedModel`]; frames go to the client (paced to
+//! `latency_ms` after audio time in `realtime`) and to any number of
+//! subscribers. [`commands`] holds the CLI's command bodies (`gestus bench
+//! load` in [`commands::bench`]); [`config`] the settings; [`procfs`] the
+//! process figures the benches print.
+//!
+//! Layering: the streaming core and the shared modules import nothing from
+//! the training side or the shells, the server nothing from the training
+//! side, and no file imports from a file that imports from it; the test
+//! `tests/core/layering.rs` holds the tree to this.
 //!
 //! Latency budget of a live stream, audio time to frame out: the audio
 //! stage's chunk (10 ms; 20 ms at 22.05 kHz and 40 ms at 11.025 kHz, where

@@ -112,6 +112,8 @@ fn missing_paths(rel: &str, text: &str) -> Vec<String> {
         }) {
             // `src/x.rs:108` names a line of src/x.rs.
             let token = token.split(':').next().unwrap_or("").trim_end_matches('.');
+            // `docs/x.md#section` names docs/x.md.
+            let token = token.split('#').next().unwrap_or("");
             let Some(top) = TOP.iter().find(|t| token.starts_with(**t)) else {
                 continue;
             };
