@@ -5,13 +5,18 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-/// The error and its causes on one line, `: `-separated. A cause whose
-/// text the line already holds (an error whose message includes its
+/// The error and its causes on one line, `: `-separated, each cause's
+/// whitespace (line breaks included) collapsed to single spaces. A cause
+/// whose text the line already holds (an error whose message includes its
 /// source) is not repeated.
 pub fn one_line(error: &anyhow::Error) -> String {
     let mut line = String::new();
     for cause in error.chain() {
-        let text = cause.to_string();
+        let text = cause
+            .to_string()
+            .split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" ");
         if line.contains(&text) {
             continue;
         }
@@ -49,6 +54,21 @@ mod tests {
     #[error("x.wav: cannot open: {source}")]
     struct Open {
         source: std::io::Error,
+    }
+
+    #[test]
+    fn a_multi_line_cause_is_one_line_and_not_repeated_when_flattened_above_it() {
+        let toml_error = toml::from_str::<crate::config::Config>("[prosody]\nf0_mx_hz = 1\n")
+            .map_err(crate::config::TomlError)
+            .unwrap_err();
+        let e = anyhow::Error::new(toml_error).context("a.toml");
+        let line = one_line(&e);
+        assert!(!line.contains('\n'), "{line}");
+        assert_eq!(
+            line.matches("f0_mx_hz").count(),
+            2,
+            "the excerpt and the message, once each: {line}"
+        );
     }
 
     #[test]

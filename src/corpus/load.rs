@@ -1,4 +1,4 @@
-//! Opening a corpus for training and evaluation (issue 3): [`Corpus::open`]
+//! Opening a corpus for training and evaluation: [`Corpus::open`]
 //! reads `corpus.toml` ([`super::manifest`]), checks every session and
 //! reports **every** problem at once ([`CorpusError::Invalid`], one
 //! [`Problem`] per line), then [`Corpus::load`] gives each session's streams

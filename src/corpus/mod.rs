@@ -1,11 +1,12 @@
-//! The corpus side of training (issue 3): the manifest ([`manifest`]);
-//! opening, checking and loading a corpus ([`load`]: [`Corpus`],
-//! [`Session`]); affect per frame and the emotion table ([`affect`]);
-//! optional ground truth ([`truth`]); manifests for public datasets
-//! ([`import`]); the synthetic corpus ([`synth`]) and its speech
-//! ([`speech`]); [`SeededRng`] re-exported from [`crate::rng`].
+//! The corpus side of training: the manifest ([`manifest`]); opening,
+//! checking and loading a corpus ([`load`]: [`Corpus`], [`Session`]);
+//! affect per frame and the emotion table ([`affect`]); optional ground
+//! truth ([`truth`]); manifests for public datasets ([`import`]); the
+//! synthetic corpus ([`synth`]), its planted gestures ([`gestures`]) and its
+//! speech ([`speech`]); [`SeededRng`] re-exported from [`crate::rng`].
 
 pub mod affect;
+pub mod gestures;
 pub mod import;
 pub mod load;
 pub mod manifest;

@@ -1,5 +1,5 @@
 //! A source–filter speech synthesiser whose F0 is known exactly: the speech
-//! half of the synthetic corpus (issue 3), and the sample the README runs.
+//! half of the synthetic corpus, and the sample the README runs.
 //!
 //! Not from the paper; it exists so every later stage can be tested against
 //! planted truth. Syllables are planned first ([`plan_syllables`]): an

@@ -24,27 +24,18 @@
 //! `eval` trains one model per leave-one-group-out fold without reloading
 //! or re-clustering.
 //!
-//! # The `p|…hat` structures' training affect (issue 4)
+//! # The `p|…hat` structures' training affect
 //! Their joint mixture can learn from the annotated affect (as `ap` and
 //! `p|a` do; the paper's reading) or from the affect the SVRs estimate —
 //! what synthesis will feed them ([`HatAffect`]). The estimate is
 //! cross-fitted: each training group's from SVRs trained on the other
 //! groups, so the mixture sees the errors the SVRs make on an unseen
 //! speaker, not their near-perfect fit on frames they were trained on; it
-//! costs one SVR training per group. Measured by `gestus eval` on the
-//! default synthetic corpus (M = 40, seed 1; lower is better; README):
-//!
-//! | `p\|ahat` trained on | D_KL^d | S_KL^d | D_KL^gp(16) | (32) | (64) |
-//! |---|---|---|---|---|---|
-//! | annotated affect | 3.604 | 1.005 | 0.660 | 0.885 | 1.151 |
-//! | estimated affect (cross-fitted) | **3.558** | **0.904** | **0.612** | **0.842** | **1.073** |
-//!
-//! The estimate wins on every figure of the structure a live stream uses,
-//! so [`HatAffect::Estimated`] is the default (the 1-D/2-D `p|…hat` subsets
-//! derived from it are better on D_KL^gp(64), 1.08–1.23 against 1.16–1.29,
-//! and worse on D_KL^d, 3.53–3.66 against 3.39–3.56). It costs one extra
-//! SVR training per training group. `--hat-affect annotated` (`gestus
-//! train`, `gestus eval`) gives the paper's reading: every `p|…` from `ap`.
+//! costs one SVR training per group. It wins on every figure of the
+//! structure a live stream uses (`docs/evaluation.md` has the measurement),
+//! so [`HatAffect::Estimated`] is the default; `--hat-affect annotated`
+//! (`gestus train`, `gestus eval`) gives the paper's reading: every `p|…`
+//! from `ap`.
 
 pub mod affect;
 pub mod hsmm;
@@ -89,7 +80,7 @@ pub struct TrainConfig {
 }
 
 /// The affect stream the joint mixture behind the `p|…hat` structures is
-/// trained on (issue 4; the module doc has the measurement).
+/// trained on (the module doc says why the estimate is the default).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum HatAffect {
     /// The annotated affect, as in the paper: `p|…hat` share `ap`'s mixture.
