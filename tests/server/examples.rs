@@ -9,17 +9,32 @@ use gestus::config::ServerParams;
 use crate::common::{gestus, synth_frames, SPEECH_WAV};
 use crate::server_common::TestServer;
 
-/// The example binary `name`, which `cargo test` builds beside the test
-/// binaries (`target/<profile>/examples/`).
+/// The example binary `name`, built as `cargo test` builds the examples
+/// (a no-op after a whole-suite build; needed after `--test server`, which
+/// builds none), beside the test binaries in `target/<profile>/examples/`.
 fn example(name: &str) -> PathBuf {
+    let mut build = Command::new(env!("CARGO"));
+    build
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["build", "--locked", "--example", name]);
+    build.args(if cfg!(debug_assertions) {
+        &["--profile", "test"][..]
+    } else {
+        &["--release"][..]
+    });
+    if cfg!(feature = "mic") {
+        build.args(["--features", "mic"]);
+    }
+    let built = build.output().unwrap();
+    assert!(
+        built.status.success(),
+        "building the example {name}: {}",
+        String::from_utf8_lossy(&built.stderr)
+    );
     let exe = std::env::current_exe().unwrap();
     let profile_dir = exe.parent().and_then(|deps| deps.parent()).unwrap();
     let path = profile_dir.join("examples").join(name);
-    assert!(
-        path.is_file(),
-        "{} is not built: run the whole suite (`tests/run` or `cargo test`), which builds the examples",
-        path.display()
-    );
+    assert!(path.is_file(), "{} was not built", path.display());
     path
 }
 
