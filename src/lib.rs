@@ -25,7 +25,8 @@
 //! gesture segments in M classes, a parallel-branch HMM, §3.1), [`train`]
 //! (corpus → Π, A, D of eq. 1, the emissions, SVRs and gesture pool → a
 //! model) and [`eval`] (leave-one-group-out, the metrics of eq. 11–15,
-//! Tables 1–4, Fig. 4; §4.3, §5). Both sides share [`segment`] (a gesture's
+//! Tables 1–4, Fig. 4; §4.3, §5; and the arm-motion figures motion capture
+//! is held to, [`eval::motion`]). Both sides share [`segment`] (a gesture's
 //! span and class), [`rng`] (the seeded generator) and the crate's k-means.
 //!
 //! The shells: [`server`] (axum + tokio) serves the WebSocket protocol v1

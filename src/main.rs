@@ -7,10 +7,14 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use gestus::commands::{self, output::one_line, serve::ServeOptions, synth::SynthOptions};
+use gestus::commands::{
+    self, motion_stats::MotionStatsOptions, output::one_line, serve::ServeOptions,
+    synth::SynthOptions,
+};
 use gestus::config::{ServerConfig, MAX_LAG_MS};
 use gestus::corpus::import::Layout;
 use gestus::corpus::synth::SynthConfig;
+use gestus::eval::motion::Units;
 use gestus::eval::EvalConfig;
 use gestus::hsmm::emission::Structure;
 use gestus::train::{HatAffect, TrainConfig};
@@ -148,6 +152,23 @@ enum Command {
         hat_affect: HatAffect,
         #[arg(long, default_value_t = TrainConfig::default().seed)]
         seed: u64,
+    },
+    /// Arm-motion figures of a BVH (angular and hand speeds, movement peaks), as a
+    /// Markdown table; with --against, a second BVH and the ratios.
+    MotionStats {
+        /// The motion (BVH; the arm joints are found by name).
+        input: PathBuf,
+        /// A second motion to compare with: adds its column and the ratios A/B.
+        #[arg(long)]
+        against: Option<PathBuf>,
+        /// Also write an SVG: the speed distributions side by side and the
+        /// wrists' height and forward position over the first 10 s.
+        #[arg(long)]
+        svg: Option<PathBuf>,
+        /// The BVH's length unit, cm or m [default: inferred from each skeleton:
+        /// an upper arm plus forearm longer than 5 units is in cm]
+        #[arg(long)]
+        units: Option<Units>,
     },
     /// Corpus tools: write a synthetic corpus, import a public dataset.
     Corpus {
@@ -384,6 +405,17 @@ fn run(cli: Cli) -> Result<()> {
             };
             commands::eval::run(&corpus, &out, config.as_deref(), eval)
         }
+        Command::MotionStats {
+            input,
+            against,
+            svg,
+            units,
+        } => commands::motion_stats::run(&MotionStatsOptions {
+            input,
+            against,
+            svg,
+            units,
+        }),
         Command::Corpus {
             command:
                 CorpusCommand::Synth {

@@ -7,6 +7,7 @@ pub mod bench;
 pub mod corpus;
 pub mod eval;
 pub mod model;
+pub mod motion_stats;
 pub mod output;
 pub mod prosody;
 pub mod serve;

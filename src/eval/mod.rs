@@ -6,6 +6,8 @@
 //! - [`cca`]: the weighted gesture–affect canonical correlation (eq. 11,
 //!   Fig. 4).
 //! - [`stats`]: the resampling and the t-test of §5.3.
+//! - [`motion`]: how arms move (angular and hand speeds, movement peaks),
+//!   for `gestus motion-stats` and comparisons with real motion capture.
 //! - [`proxies`]: animator proxies beyond the paper (jerk, boundary jumps,
 //!   stroke–intensity alignment).
 //! - [`report`]: Tables 1–4 and the rest as Markdown and CSV; [`plots`]: the
@@ -48,6 +50,7 @@
 
 pub mod cca;
 pub mod metrics;
+pub mod motion;
 pub mod plots;
 pub mod proxies;
 pub mod report;

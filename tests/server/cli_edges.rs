@@ -18,6 +18,7 @@ fn a_missing_input_names_the_file_and_the_cause_once() {
         vec!["prosody", missing],
         vec!["affect", missing],
         vec!["synth", missing, "--out", out.to_str().unwrap()],
+        vec!["motion-stats", missing],
     ] {
         let (code, _, stderr) = gestus(&args);
         assert_eq!(code, 1, "{args:?}: {stderr}");

@@ -1,6 +1,6 @@
 //! The `gestus` binary and its server end to end, in one binary: the
-//! commands, the WebSocket server, its errors and timeouts, the default
-//! model, the browser demo and the usage examples.
+//! commands (`motion-stats` among them), the WebSocket server, its errors
+//! and timeouts, the default model, the browser demo and the usage examples.
 
 #[path = "../common/mod.rs"]
 mod common;
@@ -12,6 +12,7 @@ mod cli_edges;
 mod default_model;
 mod demo_browser;
 mod examples;
+mod motion_stats;
 mod server;
 mod server_errors;
 mod server_timeouts;

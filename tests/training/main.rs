@@ -1,5 +1,6 @@
 //! The training side's integration tests, in one binary: corpus import and
-//! synthesis, clustering, training and evaluation.
+//! synthesis, clustering, training and evaluation (arm-motion figures
+//! included).
 
 #[path = "../common/mod.rs"]
 mod common;
@@ -12,5 +13,6 @@ mod cluster_planted;
 mod corpus;
 mod corpus_synth;
 mod eval;
+mod motion;
 mod speech_synth;
 mod train;

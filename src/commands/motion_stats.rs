@@ -1,0 +1,79 @@
+//! `gestus motion-stats A.bvh [--against B.bvh] [--svg OUT.svg] [--units
+//! cm|m]`: the arm-motion figures of [`crate::eval::motion`] for one motion,
+//! or two and their ratios, as a Markdown table on stdout; with `--svg`,
+//! the speed distributions and a strip of the wrists over the first 10 s.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+use super::output::ignore_broken_pipe;
+use crate::eval::motion::{markdown, write_svg, ArmTracks, MotionStats, Plotted, Speeds, Units};
+use crate::mocap::{Bvh, JointMap};
+
+/// What `gestus motion-stats` was asked.
+#[derive(Clone, Debug)]
+pub struct MotionStatsOptions {
+    pub input: PathBuf,
+    pub against: Option<PathBuf>,
+    pub svg: Option<PathBuf>,
+    /// The BVH's length unit; `None` infers it from each skeleton.
+    pub units: Option<Units>,
+}
+
+/// One motion read and measured.
+struct Measured {
+    name: String,
+    tracks: ArmTracks,
+    speeds: Speeds,
+    stats: MotionStats,
+}
+
+/// Reads the BVH at `path` and takes its figures; errors name the file.
+fn measure(path: &Path, units: Option<Units>) -> Result<Measured> {
+    let bvh = Bvh::from_file(path)?;
+    let map = JointMap::detect(bvh.skeleton())
+        .map_err(crate::eval::motion::MotionError::from)
+        .with_context(|| path.display().to_string())?;
+    let tracks =
+        ArmTracks::from_bvh(&bvh, &map, units).with_context(|| path.display().to_string())?;
+    let speeds = Speeds::from_tracks(&tracks);
+    let stats = MotionStats::from_speeds(&speeds);
+    Ok(Measured {
+        name: path.display().to_string(),
+        tracks,
+        speeds,
+        stats,
+    })
+}
+
+/// Prints the table for `options`, and writes the SVG if asked.
+pub fn run(options: &MotionStatsOptions) -> Result<()> {
+    let mut motions = vec![measure(&options.input, options.units)?];
+    if let Some(b) = &options.against {
+        motions.push(measure(b, options.units)?);
+    }
+    if let Some(svg) = &options.svg {
+        let plotted: Vec<Plotted<'_>> = motions
+            .iter()
+            .map(|m| Plotted {
+                name: &m.name,
+                tracks: &m.tracks,
+                speeds: &m.speeds,
+            })
+            .collect();
+        write_svg(svg, &plotted)
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .with_context(|| format!("{}: cannot write", svg.display()))?;
+    }
+    let table: Vec<(&str, &MotionStats)> = motions
+        .iter()
+        .map(|m| (m.name.as_str(), &m.stats))
+        .collect();
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    out.write_all(markdown(&table).as_bytes())
+        .and_then(|()| out.flush())
+        .or_else(ignore_broken_pipe)
+}
