@@ -104,20 +104,25 @@ fn zeggs_067_moves_at_the_speeds_the_issue_measured() {
     eprintln!("{s:#?}");
     assert_eq!(s.frames, 2065);
     assert_eq!(s.fps, 30.0);
-    // The issue's figures (its own analysis of the restored take), to
-    // within the differences of smoothing and peak edges.
-    let near = |got: f64, want: f64, tol: f64, what: &str| {
+    // The issue's figures for the restored take, which its rounding holds
+    // to 1 % (this port of the restore and the reference one give the same
+    // figures to the last digit printed).
+    let near = |got: f64, want: f64, what: &str| {
         assert!(
-            (got - want).abs() <= tol * want,
+            (got - want).abs() <= 0.01 * want,
             "{what}: {got:.3}, the issue has {want}"
         );
     };
-    near(s.hand_m_s.p50, 0.32, 0.05, "hand p50");
-    near(s.hand_m_s.p90, 1.36, 0.05, "hand p90");
-    near(s.hand_m_s.p99, 2.82, 0.05, "hand p99");
-    near(s.upper_arm_deg_s.p90, 224.0, 0.05, "upper arm p90");
-    near(s.upper_arm_deg_s.p99, 714.0, 0.05, "upper arm p99");
-    near(s.forearm_deg_s.p90, 185.0, 0.05, "forearm p90");
-    near(s.forearm_deg_s.p99, 724.0, 0.05, "forearm p99");
-    near(s.peaks_per_minute, 78.0, 0.1, "peaks per minute");
+    near(s.hand_m_s.p50, 0.32, "hand p50");
+    near(s.hand_m_s.p90, 1.36, "hand p90");
+    near(s.hand_m_s.p99, 2.82, "hand p99");
+    near(s.upper_arm_deg_s.p90, 224.0, "upper arm p90");
+    near(s.upper_arm_deg_s.p99, 714.0, "upper arm p99");
+    near(s.forearm_deg_s.p90, 185.0, "forearm p90");
+    near(s.forearm_deg_s.p99, 724.0, "forearm p99");
+    assert!(
+        (s.peaks_per_minute - 78.0).abs() < 1.0,
+        "peaks per minute: {:.1}, the issue has 78",
+        s.peaks_per_minute
+    );
 }
