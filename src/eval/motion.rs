@@ -1029,6 +1029,36 @@ mod tests {
     }
 
     #[test]
+    fn arms_without_a_chest_or_a_wrist_are_refused() {
+        let s = skeleton();
+        let without = |removed: &dyn Fn(&Joint) -> bool, root: Option<&str>| {
+            // Without the joints `removed` picks; `root` becomes a second root.
+            let keep: Vec<usize> = (0..s.len()).filter(|&j| !removed(&s.joints()[j])).collect();
+            let joints: Vec<Joint> = keep
+                .iter()
+                .map(|&j| {
+                    let mut joint = s.joints()[j].clone();
+                    joint.parent = match joint.parent {
+                        _ if Some(joint.name.as_str()) == root => None,
+                        p => p.and_then(|p| keep.iter().position(|&k| k == p)),
+                    };
+                    joint
+                })
+                .collect();
+            let skeleton = Skeleton::new(joints, Vec::new()).unwrap();
+            let bvh = Bvh::rest(skeleton, 0.025, 3).unwrap();
+            let map = JointMap::detect(bvh.skeleton()).unwrap();
+            ArmTracks::from_bvh(&bvh, &map, None)
+                .unwrap_err()
+                .to_string()
+        };
+        let e = without(&|_| false, Some("RightShoulder"));
+        assert!(e.contains("share no ancestor"), "{e}");
+        let e = without(&|j| j.name.ends_with("Hand"), None);
+        assert!(e.contains("`LeftForeArm` has no hand joint"), "{e}");
+    }
+
+    #[test]
     fn one_frame_is_too_short() {
         let bvh = motion(|_, _| UnitQuaternion::identity());
         let map = JointMap::detect(bvh.skeleton()).unwrap();
