@@ -71,7 +71,7 @@ pub mod corpus;
 pub mod eval;
 pub(crate) mod exp;
 pub mod hsmm;
-pub(crate) mod kmeans;
+pub mod kmeans;
 pub mod mocap;
 pub mod model;
 pub mod pipeline;

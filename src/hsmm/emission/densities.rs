@@ -190,7 +190,7 @@ impl EmissionModel {
     }
 
     /// Trains `structure` with `components` (K) per class from each class's
-    /// frames (see [`frames_by_class`]), seeded with `seed`. `ap` and every
+    /// frames (see [`frames_by_class`](super::frames::frames_by_class)), seeded with `seed`. `ap` and every
     /// `p|…` train the same joint mixtures: train one and [`derive`] the
     /// others.
     ///

@@ -7,7 +7,7 @@ pub enum GmmError {
     /// A fitting parameter is out of range.
     #[error("invalid GMM parameter `{name}`: {reason}")]
     InvalidParameter {
-        /// The field of [`GmmConfig`].
+        /// The field of [`GmmConfig`](super::fit::GmmConfig).
         name: &'static str,
         /// What is wrong with its value.
         reason: String,

@@ -31,7 +31,7 @@ pub enum Covariance {
 
 /// The parameters of a Gaussian mixture in plain form, as stored in model
 /// files: K = `weights.len()` components in `dims` dimensions. Check one
-/// read from outside with [`Mixture::validate`] (or build a [`Gmm`], which
+/// read from outside with [`Mixture::validate`] (or build a [`Gmm`](super::density::Gmm), which
 /// does).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
