@@ -39,6 +39,7 @@ use tokio_tungstenite::tungstenite::Message;
 
 use crate::clock::{frame_centre_s, frames_in};
 use crate::corpus::speech::{synthesise, Voice};
+use crate::eval::stats::percentile;
 use crate::procfs::{cpu_ticks, rss_kib, TICKS_PER_S};
 use crate::rng::SeededRng;
 
@@ -271,15 +272,6 @@ async fn session(
     let _ = subscriber.await;
 }
 
-/// The `p` quantile (0 to 1) of ascending `sorted`, nearest rank; NaN if
-/// empty.
-pub fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
-}
-
 /// Whether a majority of `runs` passed.
 fn majority_passed(runs: &[&LoadRun]) -> bool {
     2 * runs.iter().filter(|s| s.passed()).count() > runs.len()
@@ -356,13 +348,13 @@ async fn run_sessions(
         run,
         frames_expected: 2 * n as u64 * frames_per_session,
         frames_received: tally.frames,
-        lateness_p50_ms: percentile(&tally.lateness_ms, 0.5),
-        lateness_p99_ms: percentile(&tally.lateness_ms, 0.99),
+        lateness_p50_ms: percentile(&tally.lateness_ms, 50.0),
+        lateness_p99_ms: percentile(&tally.lateness_ms, 99.0),
         lateness_max_ms: tally.lateness_ms.last().copied().unwrap_or(f64::NAN),
         server_cpu_pct_per_session: 100.0 * (cpu1 - cpu0) as f64 / TICKS_PER_S / wall / n as f64,
         server_rss_kib_per_session: rss_load.saturating_sub(rss_idle_kib) as f64 / n as f64,
         client_cpu_pct: 100.0 * (self1 - self0) as f64 / TICKS_PER_S / wall,
-        client_send_late_p99_ms: percentile(&tally.send_late_ms, 0.99),
+        client_send_late_p99_ms: percentile(&tally.send_late_ms, 99.0),
         errors: tally.errors,
     }
 }

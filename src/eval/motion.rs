@@ -53,6 +53,7 @@ use std::str::FromStr;
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use plotters::prelude::*;
 
+use super::stats::percentile;
 use crate::mocap::{ArmBone, Bvh, JointMap, JointMapError, Skeleton};
 
 /// Peaks of the smoothed mean hand speed count from this prominence, m/s.
@@ -406,19 +407,6 @@ impl Percentiles {
             p99: percentile(&sorted, 99.0),
         }
     }
-}
-
-/// The `p`th percentile of ascending `sorted`, interpolating linearly at
-/// rank `p/100 · (n − 1)` (numpy's default); NaN if empty.
-pub fn percentile(sorted: &[f64], p: f64) -> f64 {
-    let Some(last) = sorted.len().checked_sub(1) else {
-        return f64::NAN;
-    };
-    let rank = (p / 100.0).clamp(0.0, 1.0) * last as f64;
-    let lo = rank.floor() as usize;
-    let hi = (lo + 1).min(last);
-    let t = rank - lo as f64;
-    sorted[lo] + (sorted[hi] - sorted[lo]) * t
 }
 
 /// The means of every whole window of `window` consecutive values

@@ -85,6 +85,19 @@ pub fn paired_t_test(a: &[f64], b: &[f64]) -> PairedTest {
     }
 }
 
+/// The `p`th percentile of ascending `sorted`, interpolating linearly at
+/// rank `p/100 · (n − 1)` (numpy's default); NaN if empty.
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    let Some(last) = sorted.len().checked_sub(1) else {
+        return f64::NAN;
+    };
+    let rank = (p / 100.0).clamp(0.0, 1.0) * last as f64;
+    let lo = rank.floor() as usize;
+    let hi = (lo + 1).min(last);
+    let t = rank - lo as f64;
+    sorted[lo] + (sorted[hi] - sorted[lo]) * t
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -10,8 +10,8 @@ use crate::common;
 use crate::common::SeededRng;
 use crate::server_common::*;
 use gestus::clock::frames_in;
-use gestus::commands::bench::percentile;
 use gestus::config::ServerParams;
+use gestus::eval::stats::percentile;
 use gestus::server::Server;
 use serde_json::{json, Value};
 
@@ -209,8 +209,9 @@ async fn realtime_pacing_is_measured() {
         .collect();
     lateness.sort_by(f64::total_cmp);
     let (median_interval, p99_interval) =
-        (percentile(&intervals, 0.5), percentile(&intervals, 0.99));
-    let (median_lateness, p99_lateness) = (percentile(&lateness, 0.5), percentile(&lateness, 0.99));
+        (percentile(&intervals, 50.0), percentile(&intervals, 99.0));
+    let (median_lateness, p99_lateness) =
+        (percentile(&lateness, 50.0), percentile(&lateness, 99.0));
     println!(
         "realtime pacing over {} frames: median interval {:.2} ms, p99 interval {:.2} ms, \
          lateness median {:.2} ms, p99 {:.2} ms (latency_ms {})",
