@@ -8,7 +8,7 @@
 //!   programming, streaming by the DP's last step with the previous unit
 //!   fixed.
 //! - [`resample`]: a unit stretched or compressed to a duration by quaternion
-//!   slerp.
+//!   slerp, and the animators' playback at near the unit's own speed.
 //! - [`smooth`]: the exponential blend across unit boundaries (§3.3, Fig. 1)
 //!   and into the rest pose.
 //! - [`animate_offline`] ([`offline`]): the whole chain over decoded segments.

@@ -1,6 +1,7 @@
 //! The whole animation of a decoded sequence, offline (paper §3.3, §4.4):
 //! unit selection by exact DP over all segments (eq. 17), each unit
-//! resampled to its segment's duration by slerp, boundaries smoothed by the
+//! played by slerp at near its own speed over its segment
+//! ([`super::resample::play_phase`]), boundaries smoothed by the
 //! causal exponential blend, silent frames settled to the rest pose. Delay:
 //! the whole sequence (the selection needs every label).
 //!
@@ -14,7 +15,7 @@
 use super::error::AnimationError;
 use super::pool::UnitPool;
 use super::pose::{identity_pose, Pose};
-use super::resample::{phase_at, sample_into};
+use super::resample::{play_phase, sample_into};
 use super::select::{select_units, LabelTarget, Selection};
 use super::smooth::{BlendWindow, Blender};
 use crate::hsmm::decode::Segment;
@@ -98,7 +99,7 @@ pub fn animate_offline(
                 None
             };
             if active {
-                sample_into(pool, unit, phase_at(k, s.duration_frames, n), &mut source);
+                sample_into(pool, unit, play_phase(k, s.duration_frames, n), &mut source);
             } else {
                 source = *pool.rest_pose();
             }

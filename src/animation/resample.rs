@@ -12,13 +12,42 @@
 //! Output frame k of d maps to the source position
 //! `phase = k·(n − 1)/(d − 1)` (frames, n the unit's length), so the first
 //! and last output frames are the unit's first and last poses exactly; a
-//! one-frame output is the first pose. Streaming plays the same positions
-//! through [`sample_into`] with a phase it advances itself.
+//! one-frame output is the first pose. That is the paper's resampling, and
+//! [`resample`] does it.
+//!
+//! **The animators play at near the unit's own speed** ([`play_phase`]):
+//! the rate `(n − 1)/(d − 1)` source frames per output frame is kept within
+//! [`MIN_PLAYBACK_RATE`]–[`MAX_PLAYBACK_RATE`] (0.8–1.25× the recorded
+//! speed). A unit longer than its segment is cut by the next boundary's
+//! blend rather than compressed (compressed up to 4×, short decoded segments
+//! made strokes 1.5–2.5× faster than people's); a shorter one plays out and
+//! holds its last pose, in gesture space, rather than crawl. Streaming plays
+//! the same positions through [`sample_into`] with a phase it advances
+//! itself.
 
 use nalgebra::UnitQuaternion;
 
 use super::pool::UnitPool;
 use super::pose::{identity_pose, Pose};
+
+/// The slowest playback, source frames per output frame.
+pub const MIN_PLAYBACK_RATE: f64 = 0.8;
+/// The fastest playback, source frames per output frame.
+pub const MAX_PLAYBACK_RATE: f64 = 1.25;
+
+/// The source position (frames) at which the animators play output frame
+/// `k` of a `duration_frames` segment from a unit of `unit_frames` frames:
+/// [`phase_at`]'s rate clamped to the playback range, held at the unit's
+/// last frame once reached.
+pub fn play_phase(k: usize, duration_frames: usize, unit_frames: usize) -> f64 {
+    let last = unit_frames.saturating_sub(1) as f64;
+    let rate = if duration_frames <= 1 {
+        MAX_PLAYBACK_RATE
+    } else {
+        last / (duration_frames - 1) as f64
+    };
+    (k as f64 * rate.clamp(MIN_PLAYBACK_RATE, MAX_PLAYBACK_RATE)).min(last)
+}
 
 /// The source position (frames) of output frame `k` of `duration_frames`
 /// for a unit of `unit_frames` frames.

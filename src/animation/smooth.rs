@@ -1,5 +1,5 @@
-//! Smoothing across unit boundaries (paper §3.3, Fig. 1: "an exponential
-//! smoothing function … over a temporal window at gesture segment transition
+//! Smoothing across unit boundaries (paper §3.3, Fig. 1: "a smoothing
+//! function … over a temporal window at gesture segment transition
 //! boundaries") and the settle into the rest pose. Delay: 0 frames — the
 //! blend is causal, it never looks ahead.
 //!
@@ -7,28 +7,34 @@
 //! again) the gap between the last pose sent, `p`, and the new source's first
 //! pose, `s₀`, is kept per bone as the offset `o = s₀⁻¹·p`, and frame k ≥ 1
 //! after the boundary (k = 1 is the boundary frame itself) is sent as
-//! `s_k · o^{w(k)}`: the new source's own motion, with the gap decaying by
+//! `s_k · o^{w(k)}`: the new source's own motion, with the gap closing by
+//! the minimum-jerk profile
 //!
-//! `w(k) = (e^{−kΔ/τ} − e^{−W/τ}) / (1 − e^{−W/τ})` for `kΔ < W`, else 0,
+//! `w(k) = 1 − (10x³ − 15x⁴ + 6x⁵)`, `x = kΔ/W`, for `kΔ < W`, else 0,
 //!
-//! Δ = 25 ms, an exponential truncated and shifted so that it reaches 0
-//! exactly at the window's end W (no step at the window's end). Defaults:
-//! between units W = 300 ms (12 frames), τ = 100 ms; into and out of rest
-//! W = 600 ms (24 frames), τ = 200 ms, so the arms settle rather than snap.
+//! Δ = 25 ms. Defaults: between units W = 400 ms (16 frames); into and out of
+//! rest W = 800 ms (32 frames), so the arms settle rather than snap.
+//!
+//! **The paper's exponential, replaced.** The paper names an exponential
+//! smoothing function; its weight falls fastest at the boundary itself (a
+//! quarter of the gap in the first 25 ms at τ = 100 ms), which against real
+//! co-speech motion capture made every transition a square-edged stroke, the
+//! fastest part of gestus's motion. A minimum-jerk profile (the velocity
+//! profile of human point-to-point arm movements, Flash & Hogan 1985) starts
+//! and ends at zero speed and closes the gap with a bell-shaped speed whose
+//! peak is 1.875·gap/W.
 //!
 //! **Bound.** The geodesic distance is bi-invariant, so between consecutive
 //! frames a bone of the blend moves at most `step(s) + |w(k) − w(k+1)|·gap`,
 //! with `gap = angle(p, s₀)` and `step(s)` the source's own largest step. The
-//! largest weight drop is the first, `1 − w(1)` ([`BlendWindow::max_weight_step`]:
-//! 0.233 between units, 0.124 into rest), so a boundary moves a joint at most
-//! `step(s) + (1 − w(1))·gap` per frame instead of `gap`. Into rest the
-//! source is still (`step = 0`), and the angle to rest is `w(k)·gap`:
+//! largest weight drop ([`BlendWindow::max_weight_step`]) is at mid-window:
+//! 0.117 between units, 0.059 into rest, so a boundary moves a joint at most
+//! `step(s) + max_k (w(k) − w(k+1))·gap` per frame instead of `gap`. Into rest
+//! the source is still (`step = 0`), and the angle to rest is `w(k)·gap`:
 //! decreasing, 0 after W, along the geodesic from the last pose to rest.
 //!
-//! **Speed limit.** That bound still lets a joint turn 0.233 × 140° = 33° in
-//! one frame at a boundary between far-apart units, and a unit compressed to
-//! a short predicted duration (up to [`super::streaming::MAX_PLAYBACK_RATE`]
-//! times its own speed) turns up to 4 × its own step. So after blending,
+//! **Speed limit.** That bound still lets a joint turn 0.117 × 160° = 19° in
+//! one frame at a boundary between far-apart units. So after blending,
 //! each bone turns from the last pose sent toward the blend's pose by at
 //! most [`MAX_JOINT_SPEED_DEG_PER_S`] × 25 ms (along the geodesic,
 //! `p·(p⁻¹q)^f` with the largest `f ≤ 1` that keeps to the limit). 720°/s
@@ -70,26 +76,18 @@ fn limit_step(
     }
 }
 
-/// An exponential blend window; see the module doc.
+/// A minimum-jerk blend window; see the module doc.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BlendWindow {
     /// W, seconds.
     pub window_s: f64,
-    /// τ, seconds.
-    pub tau_s: f64,
 }
 
 impl BlendWindow {
-    /// Between units: W = 300 ms, τ = 100 ms.
-    pub const BOUNDARY: BlendWindow = BlendWindow {
-        window_s: 0.3,
-        tau_s: 0.1,
-    };
-    /// Into and out of the rest pose: W = 600 ms, τ = 200 ms.
-    pub const REST: BlendWindow = BlendWindow {
-        window_s: 0.6,
-        tau_s: 0.2,
-    };
+    /// Between units: W = 400 ms.
+    pub const BOUNDARY: BlendWindow = BlendWindow { window_s: 0.4 };
+    /// Into and out of the rest pose: W = 800 ms.
+    pub const REST: BlendWindow = BlendWindow { window_s: 0.8 };
 
     /// w(k) for frame k after the boundary (k = 0 is the last pose before
     /// it, weight 1).
@@ -98,9 +96,8 @@ impl BlendWindow {
         if t_s >= self.window_s || self.window_s <= 0.0 {
             return if k == 0 { 1.0 } else { 0.0 };
         }
-        let tau_s = self.tau_s.max(1e-9);
-        let floor = (-self.window_s / tau_s).exp();
-        ((-t_s / tau_s).exp() - floor) / (1.0 - floor)
+        let x = t_s / self.window_s;
+        1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
     }
 
     /// Frames after the boundary until the weight is 0.

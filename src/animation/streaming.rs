@@ -12,15 +12,14 @@
 //!   yet; the affect estimator is already smoothed over seconds).
 //! - **Re-timing.** The unit's playback position (phase, source frames)
 //!   advances each frame by the rest of the unit over the frames predicted to
-//!   remain, `Δphase = (n − 1 − phase)/(remaining_frames + 1)`, so a change
-//!   of prediction changes the playback speed from the current phase on and
-//!   never the pose already reached: no jump. With an exact prediction this
-//!   is the offline resampling's `k·(n − 1)/(d − 1)`. The speed is capped at
-//!   [`MAX_PLAYBACK_RATE`] source frames per frame, so a prediction that
-//!   collapses (remaining 0 mid-unit) speeds the unit up instead of jumping
-//!   to its end; what is left when the segment ends is cut by the next
-//!   boundary's blend. A segment that outlasts its prediction holds the
-//!   unit's last pose until the next segment.
+//!   remain, `Δphase = (n − 1 − phase)/(remaining_frames + 1)`, kept within
+//!   [`MIN_PLAYBACK_RATE`]–[`MAX_PLAYBACK_RATE`] (0.8–1.25× the recorded
+//!   speed, [`super::resample`] says why), so a change of prediction changes
+//!   the playback speed from the current phase on and never the pose already
+//!   reached: no jump. With an exact prediction this is the offline
+//!   animator's [`super::resample::play_phase`]. A prediction that collapses
+//!   (remaining 0 mid-unit) plays on at 1.25× until the next boundary's blend
+//!   takes over; a unit that ends before its segment holds its last pose.
 //! - **Smoothing and rest** as in [`super::smooth`]: a new unit blends in
 //!   from the last pose sent with [`BlendWindow::BOUNDARY`]; silence
 //!   (`speech_active == false`) blends to the rest pose with
@@ -35,14 +34,10 @@ use std::sync::Arc;
 use super::error::AnimationError;
 use super::pool::UnitPool;
 use super::pose::{identity_pose, Pose};
-use super::resample::sample_into;
+use super::resample::{sample_into, MAX_PLAYBACK_RATE, MIN_PLAYBACK_RATE};
 use super::select::{select_next, LabelTarget};
 use super::smooth::{BlendWindow, Blender};
 use crate::hsmm::decode::{Committed, Provisional};
-
-/// The fastest playback, source frames per output frame (4× the unit's
-/// own speed).
-pub const MAX_PLAYBACK_RATE: f64 = 4.0;
 
 /// What the animator needs for one frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -145,8 +140,10 @@ impl StreamingAnimator {
                 let end = (self.pool.duration_frames(p.unit) - 1) as f64;
                 Playing {
                     unit: p.unit,
-                    phase_frames: p.phase_frames
-                        + ((end - p.phase_frames) / (remaining + 1.0)).min(MAX_PLAYBACK_RATE),
+                    phase_frames: (p.phase_frames
+                        + ((end - p.phase_frames) / (remaining + 1.0))
+                            .clamp(MIN_PLAYBACK_RATE, MAX_PLAYBACK_RATE))
+                    .min(end),
                 }
             }
             _ => {

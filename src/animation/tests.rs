@@ -5,7 +5,9 @@ use std::sync::Arc;
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::pool::DEFAULT_MAX_CANDIDATES_PER_CLASS;
-use super::resample::{phase_at, resample};
+use super::resample::{
+    phase_at, play_phase, resample, sample_into, MAX_PLAYBACK_RATE, MIN_PLAYBACK_RATE,
+};
 use super::select::{select_next, sequence_cost};
 use super::*;
 use crate::hsmm::decode::{Committed, Provisional, Segment};
@@ -274,6 +276,32 @@ fn constant_rate_rotation_resampled_to_twice_its_length_keeps_constant_speed() {
     assert_eq!(phase_at(2 * n - 1, 2 * n, n), (n - 1) as f64);
 }
 
+/// What the animators play of `unit` over a `d`-frame segment.
+fn played(pool: &UnitPool, unit: usize, d: usize) -> Vec<Pose> {
+    let n = pool.duration_frames(unit);
+    (0..d)
+        .map(|k| {
+            let mut pose = identity_pose();
+            sample_into(pool, unit, play_phase(k, d, n), &mut pose);
+            pose
+        })
+        .collect()
+}
+
+#[test]
+fn playback_keeps_near_the_recorded_speed_and_holds_the_end() {
+    // (segment frames, unit frames) → phase per frame and where it ends.
+    for (d, n, rate) in [(20, 20, 1.0), (10, 40, 1.25), (40, 10, 0.8), (30, 25, 24.0 / 29.0)] {
+        let last = (n - 1) as f64;
+        for k in 0..d {
+            let want = (k as f64 * rate).min(last);
+            assert!((play_phase(k, d, n) - want).abs() < 1e-12, "{d} {n} {k}");
+        }
+    }
+    assert_eq!(play_phase(0, 1, 5), 0.0);
+    assert_eq!(play_phase(39, 40, 10), 9.0);
+}
+
 // ---- smoothing and rest -------------------------------------------------------
 
 /// Two units far apart: class 0 near the identity (and the calmer, so the
@@ -311,13 +339,14 @@ fn boundary_blend_bounds_the_jump_that_the_raw_sequence_has() {
     )
     .unwrap();
     assert_eq!(anim.poses.len(), frames);
-    let raw: Vec<Pose> = resample(&pool, 0, 40)
+    let raw: Vec<Pose> = played(&pool, 0, 40)
         .into_iter()
-        .chain(resample(&pool, 1, 40))
+        .chain(played(&pool, 1, 40))
         .collect();
     let raw_jump = pose_angle(&raw[39], &raw[40]);
     assert!(raw_jump > 140f64.to_radians(), "raw jump {raw_jump}");
-    // Bound (smooth.rs): the source's own step + (1 − w(1)) · gap.
+    // Bound (smooth.rs): the source's own step + the largest weight drop ·
+    // gap.
     let source_step = (0..frames - 1)
         .map(|k| pose_angle(&raw[k], &raw[k + 1]))
         .filter(|&s| s < 1.0)
@@ -329,9 +358,8 @@ fn boundary_blend_bounds_the_jump_that_the_raw_sequence_has() {
         .fold(0.0, f64::max);
     assert!(max_jump <= bound, "jump {max_jump} > bound {bound}");
     assert!(max_jump < 0.3 * raw_jump);
-    // And the speed limit: 150° apart, the blend alone would turn 35°.
+    // And the speed limit.
     let max_step = (MAX_JOINT_SPEED_DEG_PER_S * 0.025).to_radians();
-    assert!(BlendWindow::BOUNDARY.max_weight_step() * gap > 1.5 * max_step);
     assert!(max_jump <= max_step + 1e-9, "jump {max_jump} > {max_step}");
     // After the window the output is the unit itself.
     let settled = 40 + BlendWindow::BOUNDARY.frames();
@@ -341,8 +369,8 @@ fn boundary_blend_bounds_the_jump_that_the_raw_sequence_has() {
 #[test]
 fn window_weights_fall_from_one_to_zero_and_match_the_documented_numbers() {
     for (w, frames, step) in [
-        (BlendWindow::BOUNDARY, 12, 0.233),
-        (BlendWindow::REST, 24, 0.124),
+        (BlendWindow::BOUNDARY, 16, 0.116),
+        (BlendWindow::REST, 32, 0.058),
     ] {
         assert_eq!(w.weight(0), 1.0);
         assert_eq!(w.frames(), frames);
@@ -486,7 +514,8 @@ fn retiming_changes_speed_not_pose() {
         affect: [0.0; 3],
     };
     // Predicted 40 frames for 10 frames, then 20 in all (10 remaining at
-    // frame 10): the unit speeds up from where it is and ends on time.
+    // frame 10): the unit speeds up from where it is, to at most 1.25× its
+    // own speed, and so does not reach its end by frame 19.
     let mut poses = Vec::new();
     for k in 0..10 {
         poses.push(*anim.push(&input(39.0 - k as f64)).unwrap());
@@ -495,19 +524,27 @@ fn retiming_changes_speed_not_pose() {
         poses.push(*anim.push(&input(19.0 - k as f64)).unwrap());
     }
     // The rest pose is the unit's start, so there is no blend: every step is
-    // a steady source speed, (n−1)/39 frames per frame before, then
-    // (n−1−phase)/10 after (to f32 precision of the pool's quaternions).
+    // a steady source speed, (n−1)/39 frames per frame before, then the
+    // capped rate after (to f32 precision of the pool's quaternions).
     let before = pose_angle(&poses[8], &poses[9]);
     let across = pose_angle(&poses[9], &poses[10]);
-    let phase_9 = 9.0 * (n - 1) as f64 / 39.0;
-    let want_after = ((n - 1) as f64 - phase_9) / 10.0 * rate_rad;
+    let want_after = MAX_PLAYBACK_RATE * rate_rad;
     assert!((before - rate_rad * (n - 1) as f64 / 39.0).abs() < 1e-6);
     assert!(
         (across - want_after).abs() < 1e-6,
         "{across} vs {want_after}"
     );
-    assert!(across <= streaming::MAX_PLAYBACK_RATE * rate_rad + 1e-6);
-    assert!(pose_angle(&poses[19], &as_pose(pool.end_pose(0))) < 1e-12);
+    let phase_19 = 9.0 * (n - 1) as f64 / 39.0 + 10.0 * MAX_PLAYBACK_RATE;
+    let mut want = identity_pose();
+    sample_into(&pool, 0, phase_19, &mut want);
+    assert!(pose_angle(&poses[19], &want) < 1e-9);
+    // A long prediction slows the unit to no less than 0.8× its speed.
+    let mut anim = StreamingAnimator::new(Arc::clone(&pool));
+    let slow: Vec<Pose> = (0..5)
+        .map(|k| *anim.push(&input(400.0 - k as f64)).unwrap())
+        .collect();
+    let step = pose_angle(&slow[3], &slow[4]);
+    assert!((step - MIN_PLAYBACK_RATE * rate_rad).abs() < 1e-6, "{step}");
     // A prediction that collapses to 0 mid-unit speeds up, capped; no leap.
     let mut anim = StreamingAnimator::new(Arc::clone(&pool));
     let mut last = *anim.pose();
@@ -517,7 +554,7 @@ fn retiming_changes_speed_not_pose() {
         if k > 12 {
             let step = pose_angle(&last, &pose);
             assert!(
-                step <= streaming::MAX_PLAYBACK_RATE * rate_rad + 1e-6,
+                step <= MAX_PLAYBACK_RATE * rate_rad + 1e-6,
                 "frame {k}: {step}"
             );
         }
