@@ -23,6 +23,7 @@ fn main() {
         structure: "p|ahat".parse().unwrap(),
         lag_frames: 10,
         affect: None,
+        emission_weight: None,
     };
     for arg in std::env::args().skip(1).filter(|a| a != "--bench") {
         let n: usize = arg.parse().expect("a session count");

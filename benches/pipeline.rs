@@ -149,6 +149,7 @@ impl Data {
             structure: self.structure,
             lag_frames: LAG_FRAMES,
             affect: None,
+            emission_weight: None,
         };
         match shared {
             Some(shared) => Pipeline::with_shared(&self.model, shared, &config),

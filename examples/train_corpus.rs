@@ -72,6 +72,7 @@ fn main() -> Result<()> {
         structure: "p|ahat".parse()?,
         lag_frames: 40,
         affect: None,
+        emission_weight: None,
     };
     let mut pipeline = Pipeline::new(&model, &pipeline_config)?;
     let mut per_class: BTreeMap<usize, usize> = BTreeMap::new();

@@ -76,6 +76,10 @@ enum Command {
         /// Affect to use instead of the estimate, as A,V,D in [-1, 1].
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         affect: Option<Vec<f32>>,
+        /// The decoder's emission weight in (0, 1]: 1 is the paper's eq. (2)
+        /// (default: the model's calibrated weight for the structure).
+        #[arg(long, value_parser = commands::synth::parse_emission_weight)]
+        emission_weight: Option<f64>,
         /// A model bundle (default: the built-in model).
         #[arg(long)]
         model: Option<PathBuf>,
@@ -332,6 +336,7 @@ fn run(cli: Cli) -> Result<()> {
             lag_ms,
             offline,
             affect,
+            emission_weight,
             model,
         } => {
             let model = commands::model::load(model.as_deref())?;
@@ -345,6 +350,7 @@ fn run(cli: Cli) -> Result<()> {
                 lag_ms,
                 offline,
                 affect,
+                emission_weight,
             };
             commands::synth::run(&model, &options)
         }

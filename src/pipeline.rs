@@ -12,8 +12,17 @@
 //!
 //! Speech activity for the animator (silence settles the arms to rest): a
 //! frame is speech if a voiced frame came within the last
-//! `SPEECH_HANGOVER_FRAMES` (0.5 s), so the pauses between syllables do not
-//! count as silence.
+//! `SPEECH_HANGOVER_FRAMES` (1 s), so the pauses between syllables and
+//! words do not count as silence: people hold their hands in gesture space
+//! through them and rest only in longer pauses.
+//!
+//! Decoding for serving: the emission scores are weighted by the model's
+//! calibrated emission weight for the structure
+//! ([`Model::emission_weight`]; [`PipelineConfig::emission_weight`] = 1 is
+//! the paper's eq. 2), and the committed labels pass through
+//! [`MinimumRun`] so that they do not flicker between classes; `finish`
+//! commits the rest of the stream along the decoder's final path as it is,
+//! so `synth --offline` is the offline Viterbi path of the weighted scores.
 //!
 //! Allocation: everything is allocated in `new`; `finish` collects the
 //! frames still in the decoder's window.
@@ -33,14 +42,16 @@ use crate::animation::{
     predicted_remaining_frames, AnimationError, AnimatorInput, Frame, StreamingAnimator, UnitPool,
 };
 use crate::audio::{AudioError, AudioInput};
-use crate::hsmm::decode::{Committed, DecodeError, DecoderTables, FixedLagDecoder};
+use crate::hsmm::decode::{
+    Committed, DecodeError, DecoderTables, FixedLagDecoder, MinimumRun, MIN_RUN_FRAMES,
+};
 use crate::hsmm::emission::{EmissionModel, Structure};
 use crate::model::{Model, ModelError};
 use crate::prosody::pitch::PitchPlan;
 use crate::prosody::{ProsodyExtractor, ProsodyFrame};
 
-/// Frames after the last voiced frame that still count as speech (0.5 s).
-const SPEECH_HANGOVER_FRAMES: usize = 20;
+/// Frames after the last voiced frame that still count as speech (1 s).
+const SPEECH_HANGOVER_FRAMES: usize = 40;
 /// Candidates per class for streaming unit selection.
 const CANDIDATES_PER_CLASS: usize = 64;
 
@@ -70,6 +81,10 @@ pub struct PipelineConfig {
     pub lag_frames: usize,
     /// The client's [A, V, D], replacing the estimate.
     pub affect: Option<[f32; 3]>,
+    /// The decoder's emission weight (1: the paper's eq. 2); None: the
+    /// model's calibrated weight for the structure
+    /// ([`Model::emission_weight`]).
+    pub emission_weight: Option<f64>,
 }
 
 /// Affect a client supplies: `avd` weighted by `weight` against the
@@ -113,7 +128,9 @@ struct Stages {
     /// The running mean a model trained on relative affect wants removed.
     affect_reference: AffectReference,
     emission: Arc<EmissionModel>,
+    emission_weight: f64,
     decoder: FixedLagDecoder,
+    run: MinimumRun,
     animator: StreamingAnimator,
     frame: Frame,
     scores: Vec<f64>,
@@ -199,6 +216,10 @@ impl Pipeline {
                 affect: AffectEstimator::with_shared(shared.affect.clone()),
                 affect_override: config.affect.map(|avd| ClientAffect { avd, weight: 1.0 }),
                 scores: vec![0.0; model.classes()],
+                emission_weight: config
+                    .emission_weight
+                    .unwrap_or_else(|| model.emission_weight(config.structure)),
+                run: MinimumRun::new(MIN_RUN_FRAMES),
                 decoder: FixedLagDecoder::with_tables(shared.decoder.clone(), config.lag_frames),
                 animator: StreamingAnimator::new(shared.pool.clone()),
                 frame: Frame::new(&model.skeleton)?,
@@ -314,7 +335,13 @@ impl Stages {
         };
         self.emission
             .log_likelihoods(&f.features, &given, &mut self.scores);
+        if self.emission_weight != 1.0 {
+            self.scores
+                .iter_mut()
+                .for_each(|s| *s *= self.emission_weight);
+        }
         if let Some(c) = self.decoder.push(&self.scores)? {
+            let c = self.run.filter(c);
             let remaining = predicted_remaining_frames(c, &self.decoder.provisional(), k);
             self.animate(c, remaining, emit)?;
         }

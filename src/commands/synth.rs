@@ -31,6 +31,24 @@ pub struct SynthOptions {
     pub offline: bool,
     /// Affect to use instead of the estimate.
     pub affect: Option<[f32; 3]>,
+    /// The decoder's emission weight (None: the model's).
+    pub emission_weight: Option<f64>,
+}
+
+/// An `--emission-weight` outside (0, 1].
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum EmissionWeightError {
+    #[error("want a number in (0, 1] (1 is the paper's eq. 2)")]
+    OutOfRange,
+}
+
+/// Parses an emission weight in (0, 1].
+pub fn parse_emission_weight(text: &str) -> Result<f64, EmissionWeightError> {
+    text.parse::<f64>()
+        .ok()
+        .filter(|&w| w > 0.0 && w <= 1.0)
+        .ok_or(EmissionWeightError::OutOfRange)
 }
 
 /// A `--lag-ms` value that is not a whole number of milliseconds from 0 to
@@ -76,6 +94,7 @@ pub fn run(model: &Model, options: &SynthOptions) -> Result<()> {
         lag_ms,
         offline,
         affect,
+        emission_weight,
     } = options;
     let mut source = WavSource::open(input)?;
     let total_frames = frames_in(source.duration_s()) as usize;
@@ -90,6 +109,7 @@ pub fn run(model: &Model, options: &SynthOptions) -> Result<()> {
         structure: *structure,
         lag_frames,
         affect: *affect,
+        emission_weight: *emission_weight,
     };
     let mut pipeline = Pipeline::new(model, &config)?;
     let mut jsonl = Vec::new();

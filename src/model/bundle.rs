@@ -42,6 +42,22 @@ pub struct Model {
     pub pool: Vec<PoolSegment>,
     /// The skeleton the pool's rotations belong to, and the output's.
     pub skeleton: SkeletonSpec,
+    /// The emission weight each structure decodes with when served
+    /// ([`Model::emission_weight`]), calibrated by `gestus train` on a
+    /// held-out group. Absent (older bundles, or not calibrated): 1 for
+    /// every structure, the paper's eq. (2).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub emission_weights: Vec<EmissionWeight>,
+}
+
+/// A structure's calibrated emission weight `w`: the decoders see
+/// `w · log b_i(f_t)` (see [`crate::hsmm::decode`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EmissionWeight {
+    pub structure: Structure,
+    /// In (0, 1]; 1 is eq. (2).
+    pub weight: f64,
 }
 
 /// Π, A and D as probabilities.
@@ -171,8 +187,50 @@ impl Model {
                 ));
             }
         }
+        for (i, w) in self.emission_weights.iter().enumerate() {
+            let part = || format!("emission_weights[{i}] (`{}`)", w.structure);
+            if !(w.weight > 0.0 && w.weight <= 1.0) {
+                return Err(invalid(
+                    part(),
+                    format!("weight {}: must be in (0, 1]", w.weight),
+                ));
+            }
+            if self.emission_weights[..i]
+                .iter()
+                .any(|o| o.structure == w.structure)
+            {
+                return Err(invalid(part(), "the structure is weighted twice"));
+            }
+        }
         self.skeleton.to_skeleton()?;
         self.validate_pool(m)
+    }
+
+    /// The emission weight `structure` is served with: its calibrated one;
+    /// for a structure without one, that of the calibrated `p|…` structure
+    /// on the same affect stream (`p|A` takes `p|a`'s, `p|Ahat` takes
+    /// `p|ahat`'s: the same joint mixtures, conditioned on less); else 1,
+    /// eq. (2).
+    pub fn emission_weight(&self, structure: Structure) -> f64 {
+        let stored = |s: Structure| {
+            self.emission_weights
+                .iter()
+                .find(|w| w.structure == s)
+                .map(|w| w.weight)
+        };
+        stored(structure)
+            .or_else(|| match structure {
+                Structure::ProsodyGivenAffect { .. } => self
+                    .emission_weights
+                    .iter()
+                    .find(|w| {
+                        matches!(w.structure, Structure::ProsodyGivenAffect { .. })
+                            && w.structure.affect_source() == structure.affect_source()
+                    })
+                    .map(|w| w.weight),
+                _ => None,
+            })
+            .unwrap_or(1.0)
     }
 
     fn validate_pool(&self, m: usize) -> Result<(), ModelError> {
@@ -326,6 +384,16 @@ impl Model {
         let served: Vec<String> = self.structures().iter().map(|s| s.to_string()).collect();
         let _ = writeln!(out, "structures trained: {}", trained.join(", "));
         let _ = writeln!(out, "structures served: {}", served.join(", "));
+        if self.emission_weights.is_empty() {
+            let _ = writeln!(out, "emission weights: none stored (eq. 2 for every structure)");
+        } else {
+            let weights: Vec<String> = self
+                .emission_weights
+                .iter()
+                .map(|w| format!("{} {}", w.structure, w.weight))
+                .collect();
+            let _ = writeln!(out, "emission weights: {}", weights.join(", "));
+        }
         for e in &self.emissions {
             let k: Vec<usize> = e.classes.iter().map(|c| c.components()).collect();
             let (lo, hi) = (k.iter().min().unwrap_or(&0), k.iter().max().unwrap_or(&0));

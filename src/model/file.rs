@@ -29,7 +29,9 @@ use flate2::write::GzEncoder;
 use flate2::Compression;
 use serde::{Deserialize, Serialize};
 
-use super::bundle::{check_version, HsmmParameters, Model, PoolSegment, SkeletonSpec};
+use super::bundle::{
+    check_version, EmissionWeight, HsmmParameters, Model, PoolSegment, SkeletonSpec,
+};
 use super::error::ModelError;
 use crate::affect::AffectModel;
 use crate::hsmm::emission::EmissionParameters;
@@ -81,6 +83,8 @@ struct Stored {
     emissions: Vec<EmissionParameters>,
     pool: Vec<PoolSegment>,
     skeleton: SkeletonSpec,
+    #[serde(default)]
+    emission_weights: Vec<EmissionWeight>,
 }
 
 impl Stored {
@@ -96,6 +100,7 @@ impl Stored {
             emissions,
             pool,
             skeleton,
+            emission_weights,
         } = self;
         let model = Model {
             version,
@@ -107,6 +112,7 @@ impl Stored {
             emissions,
             pool,
             skeleton,
+            emission_weights,
         };
         (format, model)
     }

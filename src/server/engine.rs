@@ -77,6 +77,7 @@ impl Engine {
             structure: settings.structure,
             lag_frames,
             affect: settings.affect,
+            emission_weight: None,
         };
         let pipeline = Pipeline::with_shared(model, shared, &config).map_err(|e| match e {
             PipelineError::Audio(_) | PipelineError::Model(_) => {

@@ -433,6 +433,7 @@ pub fn train_prepared(
         emissions,
         pool,
         skeleton,
+        emission_weights: Vec::new(),
     };
     Ok((model, report))
 }

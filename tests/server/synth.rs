@@ -27,6 +27,7 @@ fn run(samples: &[f32], chunks: &[usize], structure: &str) -> Vec<String> {
         structure: structure.parse::<Structure>().unwrap(),
         lag_frames: 20,
         affect: None,
+        emission_weight: None,
     };
     let mut p = Pipeline::new(&model, &config).unwrap();
     let mut out = Vec::new();

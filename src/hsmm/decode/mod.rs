@@ -40,23 +40,29 @@
 //! covers the whole stream gives the offline path bit for bit. Ties are broken
 //! the same way in both: the longest duration, then the lowest state index.
 //!
-//! **Emission weight 1.** Eq. (2) multiplies d_i(τ) by the τ per-frame
+//! **Emission weight.** Eq. (2) multiplies d_i(τ) by the τ per-frame
 //! emissions as if the frames were independent; prosody is strongly
 //! correlated from frame to frame, so a segment's summed log b outweighs
-//! log d_i(τ) and decoded segments come out shorter than the corpus's. A
-//! single weight w < 1 on the emissions for every structure lengthens them
-//! but breaks the paper's ordering of the structures, so the decoders
-//! implement eq. (2) as the paper writes it, weight 1.
+//! log d_i(τ) and decoded segments come out shorter than the corpus's
+//! (median 0.4 s on real speech, against gestures of 0.4–3 s). The decoders
+//! implement eq. (2) as the paper writes it; a caller that wants the
+//! durations to count lets them see `w · log b_i(f_t)` with `w < 1`, one
+//! weight per structure calibrated on held-out data
+//! ([`crate::model::Model::emission_weight`]; `gestus eval` reports both).
+//! - [`MinimumRun`] ([`min_run`]): for serving, committed labels that do not
+//!   flicker between classes. Delay: 0 frames.
 //!
 //! Written by hand: no crate does explicit-duration HSMM decoding.
 
 mod error;
 mod fixed_lag;
 mod lattice;
+pub mod min_run;
 mod offline;
 mod tables;
 mod tiles;
 
 pub use error::DecodeError;
 pub use fixed_lag::{Committed, DecoderTables, FixedLagDecoder, Provisional};
+pub use min_run::{MinimumRun, MIN_RUN_FRAMES};
 pub use offline::{viterbi, Segment, ViterbiPath};
