@@ -1,7 +1,10 @@
-//! `gestus train`: a model bundle from a corpus; a one-line report of the
-//! time each step took goes to stderr.
+//! `gestus train`: a model bundle from a corpus, with each structure's
+//! emission weight calibrated on the corpus's last group (see
+//! [`crate::eval::calibrate`]); a report of the weights and of the time each
+//! step took goes to stderr.
 
 use std::path::Path;
+use std::time::Instant;
 
 use anyhow::Result;
 
@@ -9,7 +12,8 @@ use super::prosody::prosody_config;
 use crate::clock::FPS;
 use crate::corpus::Corpus;
 use crate::procfs::peak_memory;
-use crate::train::{train, TrainConfig};
+use crate::eval::calibrate::calibrate_emission_weights;
+use crate::train::{prepare, train_prepared, TrainConfig};
 
 /// Trains on the corpus at `corpus` (its folder or manifest) with
 /// `config`, whose prosody is replaced by the `[prosody]` table of
@@ -23,19 +27,40 @@ pub fn run(
     let prosody = prosody_config(config_file)?;
     let corpus = Corpus::open(corpus)?;
     let config = TrainConfig { prosody, ..config };
-    let (model, report) = train(&corpus, &config)?;
+    let start = Instant::now();
+    let prepared = prepare(&corpus, &config)?;
+    let all: Vec<usize> = (0..prepared.data.len()).collect();
+    let (mut model, report) = train_prepared(&corpus, &prepared, &all, &config)?;
+    let calibration = Instant::now();
+    if corpus.groups().len() >= 2 {
+        model.emission_weights = calibrate_emission_weights(&corpus, &prepared, &config)?;
+        let weights: Vec<String> = model
+            .emission_weights
+            .iter()
+            .map(|w| format!("{} {}", w.structure, w.weight))
+            .collect();
+        eprintln!(
+            "emission weights (calibrated on group {}): {}",
+            corpus.groups().last().map_or("", |g| *g),
+            weights.join(", ")
+        );
+    } else {
+        eprintln!("one group only: no held-out speaker to calibrate on, so every structure decodes with eq. (2)");
+    }
+    let calibration = calibration.elapsed();
     model.save(out)?;
     eprintln!(
         "trained on {} sessions ({:.1} min, {} gestures) in {:.1} s \
-         (load {:.1} s, clustering {:.1} s, emissions + SVRs {:.1} s); \
-         peak memory {}; wrote {}",
+         (load {:.1} s, clustering {:.1} s, emissions + SVRs {:.1} s, \
+         emission weights {:.1} s); peak memory {}; wrote {}",
         report.sessions,
         report.frames as f64 / (FPS as f64 * 60.0),
         report.gestures,
-        report.total.as_secs_f64(),
+        start.elapsed().as_secs_f64(),
         report.load.as_secs_f64(),
         report.cluster.as_secs_f64(),
         report.emissions_and_affect.as_secs_f64(),
+        calibration.as_secs_f64(),
         peak_memory(),
         out.display()
     );

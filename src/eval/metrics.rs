@@ -104,6 +104,23 @@ impl DurationHistograms {
         self.frames[class] += duration_frames as f64;
     }
 
+    /// The median segment length over all classes, in frames (0 if empty).
+    pub fn median_frames(&self) -> usize {
+        let mut by_length = vec![0.0; D_MAX_FRAMES];
+        for class in &self.counts {
+            by_length.iter_mut().zip(class).for_each(|(x, y)| *x += y);
+        }
+        let half = by_length.iter().sum::<f64>() / 2.0;
+        let mut seen = 0.0;
+        for (bin, &n) in by_length.iter().enumerate() {
+            seen += n;
+            if n > 0.0 && seen >= half {
+                return bin + 1;
+            }
+        }
+        0
+    }
+
     /// Adds another set of histograms of the same classes.
     pub fn merge(&mut self, other: &DurationHistograms) {
         for (a, b) in self.counts.iter_mut().zip(&other.counts) {

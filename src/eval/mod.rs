@@ -3,6 +3,8 @@
 //!
 //! - [`metrics`]: duration KLD (eq. 12–13), gesture–prosody KLD (eq.
 //!   14–15), how zero bins are smoothed.
+//! - [`calibrate`]: the emission weight per structure that makes decoded
+//!   durations follow the duration pmfs, and eq. (2) beside it.
 //! - [`cca`]: the weighted gesture–affect canonical correlation (eq. 11,
 //!   Fig. 4).
 //! - [`stats`]: the resampling and the t-test of §5.3.
@@ -48,6 +50,7 @@
 //! Affect estimation is scored as in §5.1, leave-one-group-out, pooled over
 //! the held-out sessions (the fold's SVRs against the annotation).
 
+pub mod calibrate;
 pub mod cca;
 pub mod metrics;
 pub mod motion;
@@ -71,7 +74,7 @@ use crate::clock::FPS;
 use crate::cluster::{ClusterError, GestureSegment};
 use crate::corpus::{Corpus, CorpusError};
 use crate::hsmm::decode::{viterbi, DecodeError, Segment};
-use crate::hsmm::emission::{AffectSource, Structure, AFFECT_DIMS, PROSODY_DIMS};
+use crate::hsmm::emission::{AffectSource, Structure, PROSODY_DIMS};
 use crate::kmeans::kmeans;
 use crate::model::{Model, ModelError};
 use crate::progress;
@@ -178,6 +181,23 @@ pub struct StructureScores {
     pub joint: JointCounts,
 }
 
+/// D_KL^d of eq. (2) and of the calibrated emission weight (see
+/// [`calibrate`]), both over every held-out session.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CalibratedScores {
+    pub structure: Structure,
+    /// Eq. (2): the weight 1.
+    pub eq2: DurationKld,
+    pub calibrated: DurationKld,
+    /// Per fold: the weight chosen on the other folds' sessions.
+    pub weights: Vec<(String, f64)>,
+    /// Median decoded segment, in frames, under eq. (2) and calibrated.
+    pub eq2_median_frames: usize,
+    pub calibrated_median_frames: usize,
+    /// True when only one fold ran, so its weight was chosen on itself.
+    pub in_sample: bool,
+}
+
 /// Stage times.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct EvalTiming {
@@ -202,6 +222,9 @@ pub struct EvalReport {
     /// Fig. 4: (M, ρ̄_M^a for A, V, D).
     pub sweep: Vec<(usize, [f64; 3])>,
     pub scores: Vec<StructureScores>,
+    /// Eq. (2) beside the calibrated emission weight, for the structures of
+    /// [`calibrate::CALIBRATED`] that were evaluated.
+    pub calibrated: Vec<CalibratedScores>,
     /// §5.1 on the held-out sessions: MSE and Pearson per attribute.
     pub affect_mse: [f64; 3],
     pub affect_pearson: [f64; 3],
@@ -238,6 +261,11 @@ struct HeldOut {
     /// Per structure: class per frame and segments (start, class, duration).
     synthesised: Vec<(Vec<u16>, Spans)>,
     proxies: Vec<Proxies>,
+    /// Per structure: decoded durations at every [`calibrate::WEIGHT_GRID`]
+    /// weight (empty for a structure not in [`calibrate::CALIBRATED`]).
+    by_weight: Vec<Vec<DurationHistograms>>,
+    /// The held-out group.
+    fold: String,
     original_proxies: Proxies,
     estimated_affect: Array2<f32>,
     annotated_affect: Array2<f32>,
@@ -487,21 +515,23 @@ fn run_fold(
                 } else {
                     affect
                 };
-                let m = em.classes();
-                let mut scores = Array2::zeros((frames, m));
-                for (t, mut row) in scores.rows_mut().into_iter().enumerate() {
-                    let p: [f32; PROSODY_DIMS] = std::array::from_fn(|j| prosody[[t, j]]);
-                    let a: [f32; AFFECT_DIMS] = std::array::from_fn(|j| given[[t, j]]);
-                    let out = row
-                        .as_slice_mut()
-                        .expect("a fresh array's row is contiguous");
-                    em.log_likelihoods(&p, &a, out);
-                }
+                let scores = calibrate::emission_scores(em, prosody.view(), given.view());
                 let path = viterbi(&hsmm, scores.view()).map_err(|source| EvalError::Decode {
                     session: data.id.clone(),
                     structure,
                     source,
                 })?;
+                let by_weight = if calibrate::CALIBRATED.contains(&structure) {
+                    calibrate::histograms_by_weight(&hsmm, scores.view()).map_err(|source| {
+                        EvalError::Decode {
+                            session: data.id.clone(),
+                            structure,
+                            source,
+                        }
+                    })?
+                } else {
+                    Vec::new()
+                };
                 let rows: Vec<[f32; 3]> = (0..frames)
                     .map(|t| std::array::from_fn(|j| affect[[t, j]]))
                     .collect();
@@ -520,10 +550,11 @@ fn run_fold(
                          }| { (start_frame, class, duration_frames) },
                     )
                     .collect();
-                Ok(((labels, segments), proxies))
+                Ok(((labels, segments), (proxies, by_weight)))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let (synthesised, proxies): (Vec<_>, Vec<_>) = synthesised.into_iter().unzip();
+        let (synthesised, rest): (Vec<_>, Vec<_>) = synthesised.into_iter().unzip();
+        let (proxies, by_weight): (Vec<_>, Vec<_>) = rest.into_iter().unzip();
         let gestures: Spans = prepared
             .gestures
             .iter()
@@ -546,6 +577,8 @@ fn run_fold(
                 .collect(),
             synthesised,
             proxies,
+            by_weight,
+            fold: group.to_string(),
             original_proxies,
             estimated_affect: estimated,
             annotated_affect: data.affect.clone(),
@@ -740,6 +773,7 @@ fn score(
         affect_pearson[d] = pearson(&estimated, &annotated);
     }
     let originals: Vec<Proxies> = held_out.iter().map(|h| h.original_proxies).collect();
+    let calibrated = calibrated_scores(held_out, structures, classes);
     EvalReport {
         corpus: corpus.name().to_string(),
         classes,
@@ -751,6 +785,7 @@ fn score(
         quantisation_levels: levels.clone(),
         sweep,
         scores,
+        calibrated,
         affect_mse,
         affect_pearson,
         original_proxies: Proxies::combine(&originals),
@@ -758,4 +793,73 @@ fn score(
         original_joint: full.joint[0][0].clone(),
         timing: EvalTiming::default(),
     }
+}
+
+/// Eq. (2) against the calibrated weight: each fold's weight is the best on
+/// the other folds' held-out sessions, then that fold's sessions decoded at
+/// it are pooled (see [`calibrate`]).
+fn calibrated_scores(
+    held_out: &[HeldOut],
+    structures: &[Structure],
+    classes: usize,
+) -> Vec<CalibratedScores> {
+    let originals: Vec<DurationHistograms> = held_out
+        .iter()
+        .map(|h| {
+            let mut o = DurationHistograms::new(classes);
+            for &(_, class, duration) in &h.gestures {
+                o.add(class, duration);
+            }
+            o
+        })
+        .collect();
+    let mut folds: Vec<&str> = held_out.iter().map(|h| h.fold.as_str()).collect();
+    folds.dedup();
+    let in_sample = folds.len() < 2;
+    let mut original = DurationHistograms::new(classes);
+    originals.iter().for_each(|o| original.merge(o));
+    structures
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| calibrate::CALIBRATED.contains(s))
+        .map(|(k, &structure)| {
+            let mut eq2 = DurationHistograms::new(classes);
+            let mut chosen = DurationHistograms::new(classes);
+            let mut weights = Vec::new();
+            for &fold in &folds {
+                let others = |h: &&HeldOut| in_sample || h.fold != fold;
+                let mut o = DurationHistograms::new(classes);
+                let mut by_weight =
+                    vec![DurationHistograms::new(classes); calibrate::WEIGHT_GRID.len()];
+                for (h, oh) in held_out.iter().zip(&originals) {
+                    if others(&h) {
+                        o.merge(oh);
+                        by_weight
+                            .iter_mut()
+                            .zip(&h.by_weight[k])
+                            .for_each(|(b, x)| b.merge(x));
+                    }
+                }
+                let (w, _) = calibrate::best_weight(&o, &by_weight);
+                let at = calibrate::WEIGHT_GRID
+                    .iter()
+                    .position(|&g| g == w)
+                    .expect("the best weight is on the grid");
+                for h in held_out.iter().filter(|h| h.fold == fold) {
+                    eq2.merge(&h.by_weight[k][0]);
+                    chosen.merge(&h.by_weight[k][at]);
+                }
+                weights.push((fold.to_string(), w));
+            }
+            CalibratedScores {
+                structure,
+                eq2: duration_kld(&original, &eq2),
+                calibrated: duration_kld(&original, &chosen),
+                weights,
+                eq2_median_frames: eq2.median_frames(),
+                calibrated_median_frames: chosen.median_frames(),
+                in_sample,
+            }
+        })
+        .collect()
 }

@@ -8,6 +8,7 @@ use std::path::Path;
 
 use super::{EvalError, EvalReport, StructureScores};
 use crate::affect::ATTRIBUTES;
+use crate::clock::FPS;
 use crate::hsmm::emission::{AffectDims, AffectSource, Structure};
 
 /// One table: a title, a header row and rows of cells.
@@ -127,6 +128,48 @@ pub fn tables(report: &EvalReport, decimals: usize) -> Vec<Table> {
                     std::iter::once(level.to_string())
                         .chain(paper.iter().map(|c| f2(c.gesture_prosody[q].1)))
                         .collect()
+                })
+                .collect(),
+        });
+    }
+    if !report.calibrated.is_empty() {
+        let seconds = |frames: usize| format!("{:.2}", frames as f64 / f64::from(FPS));
+        out.push(Table {
+            name: "duration_calibration",
+            title: format!(
+                "Decoded durations: eq. (2) against the calibrated emission weight (D_KL^d over every held-out session; {})",
+                if report.calibrated.iter().any(|c| c.in_sample) {
+                    "one fold only, so its weight was chosen on itself"
+                } else {
+                    "each fold's weight chosen on the other folds"
+                }
+            ),
+            header: [
+                "structure",
+                "D_KL^d eq. (2)",
+                "D_KL^d calibrated",
+                "median eq. (2) (s)",
+                "median calibrated (s)",
+                "weight per fold",
+            ]
+            .map(String::from)
+            .to_vec(),
+            rows: report
+                .calibrated
+                .iter()
+                .map(|c| {
+                    vec![
+                        column_name(c.structure),
+                        f2(c.eq2.mean),
+                        f2(c.calibrated.mean),
+                        seconds(c.eq2_median_frames),
+                        seconds(c.calibrated_median_frames),
+                        c.weights
+                            .iter()
+                            .map(|(fold, w)| format!("{fold} {w}"))
+                            .collect::<Vec<_>>()
+                            .join("; "),
+                    ]
                 })
                 .collect(),
         });

@@ -1,0 +1,195 @@
+//! The emission weight of each structure, calibrated on held-out speech
+//! (see [`crate::hsmm::decode`]'s "Emission weight"). Offline; no delay.
+//!
+//! Eq. (2) sums τ frame log-likelihoods against one log d_i(τ); frames of
+//! prosody are far from independent, so the sum outweighs the duration pmf
+//! and decoded gestures come out shorter than the corpus's. Decoding
+//! `w · log b_i(f_t)` with `w < 1` gives the durations their say. `w` is
+//! chosen per structure from [`WEIGHT_GRID`] as the one whose held-out
+//! decoded durations are closest to the held-out original gestures' by
+//! D_KL^d (eq. 12): the figure the paper scores durations with.
+//!
+//! - [`histograms_by_weight`]: one session's decoded durations at every
+//!   grid weight.
+//! - [`best_weight`]: the grid weight with the lowest D_KL^d.
+//! - [`calibrate_emission_weights`]: what `gestus train` stores in a model:
+//!   one group of the corpus held out (the last in name order), a model
+//!   trained on the others decodes it.
+//!
+//! `gestus eval` reports eq. (2) and the calibrated weight side by side,
+//! each fold's weight chosen on the other folds' held-out sessions (so no
+//! fold's figure has seen its own data).
+//!
+//! Written by hand (this project's own).
+
+use ndarray::{Array2, ArrayView2};
+use rayon::prelude::*;
+
+use super::metrics::{duration_kld, DurationHistograms};
+use super::EvalError;
+use crate::affect::reference::relative_affect;
+use crate::clock::FPS;
+use crate::corpus::Corpus;
+use crate::hsmm::decode::viterbi;
+use crate::hsmm::emission::{AffectSource, EmissionModel, Structure, AFFECT_DIMS, PROSODY_DIMS};
+use crate::hsmm::Hsmm;
+use crate::model::EmissionWeight;
+use crate::train::{train_prepared, Prepared, TrainConfig};
+
+/// The structures `gestus eval` calibrates: the paper's five.
+pub const CALIBRATED: [Structure; 5] = [
+    Structure::Prosody,
+    Structure::Affect,
+    Structure::Joint,
+    Structure::PROSODY_GIVEN_AFFECT,
+    Structure::PROSODY_GIVEN_ESTIMATED_AFFECT,
+];
+
+/// The weights tried, from eq. (2)'s 1 down.
+pub const WEIGHT_GRID: [f64; 10] = [1.0, 0.7, 0.5, 0.35, 0.25, 0.18, 0.12, 0.08, 0.05, 0.03];
+
+/// The log emission scores of every frame (T × M) of a session for `em`,
+/// given its prosody and the affect the structure takes (already relative
+/// if the structure learnt relative affect).
+pub fn emission_scores(
+    em: &EmissionModel,
+    prosody: ArrayView2<'_, f32>,
+    given: ArrayView2<'_, f32>,
+) -> Array2<f64> {
+    let frames = prosody.nrows();
+    let mut scores = Array2::zeros((frames, em.classes()));
+    for (t, mut row) in scores.rows_mut().into_iter().enumerate() {
+        let p: [f32; PROSODY_DIMS] = std::array::from_fn(|j| prosody[[t, j]]);
+        let a: [f32; AFFECT_DIMS] = std::array::from_fn(|j| given[[t, j]]);
+        let out = row
+            .as_slice_mut()
+            .expect("a fresh array's row is contiguous");
+        em.log_likelihoods(&p, &a, out);
+    }
+    scores
+}
+
+/// The offline Viterbi path's segment durations for `scores` weighted by
+/// each of [`WEIGHT_GRID`], one histogram per weight.
+pub fn histograms_by_weight(
+    hsmm: &Hsmm,
+    scores: ArrayView2<'_, f64>,
+) -> Result<Vec<DurationHistograms>, crate::hsmm::decode::DecodeError> {
+    WEIGHT_GRID
+        .iter()
+        .map(|&w| {
+            let weighted = scores.mapv(|s| s * w);
+            let path = viterbi(hsmm, weighted.view())?;
+            let mut h = DurationHistograms::new(hsmm.states());
+            for s in &path.segments {
+                h.add(s.class, s.duration_frames);
+            }
+            Ok(h)
+        })
+        .collect()
+}
+
+/// The grid weight whose histograms are closest to `original` by D_KL^d,
+/// and that D_KL^d (ties: the larger weight, nearer eq. 2).
+pub fn best_weight(original: &DurationHistograms, by_weight: &[DurationHistograms]) -> (f64, f64) {
+    WEIGHT_GRID
+        .iter()
+        .zip(by_weight)
+        .map(|(&w, h)| (w, duration_kld(original, h).mean))
+        .fold((1.0, f64::INFINITY), |best, (w, kld)| {
+            if kld < best.1 {
+                (w, kld)
+            } else {
+                best
+            }
+        })
+}
+
+/// The weights `gestus train` stores: for each of `config.structures`, the
+/// best grid weight on the corpus's last group, decoded by a model trained
+/// on the other groups. A corpus of one group has no held-out speaker: no
+/// weights (every structure decodes with eq. 2), and says so in the error.
+pub fn calibrate_emission_weights(
+    corpus: &Corpus,
+    prepared: &Prepared,
+    config: &TrainConfig,
+) -> Result<Vec<EmissionWeight>, EvalError> {
+    let groups = corpus.groups();
+    let Some(held) = groups.last().filter(|_| groups.len() >= 2) else {
+        return Err(EvalError::Invalid(
+            "calibrating the emission weights needs at least two groups".into(),
+        ));
+    };
+    let (test, training): (Vec<usize>, Vec<usize>) =
+        (0..prepared.data.len()).partition(|&s| prepared.data[s].group == *held);
+    let (model, _) = train_prepared(corpus, prepared, &training, config)?;
+    let hsmm = model.hsmm()?;
+    let prosody_params = model.prosody_params()?;
+    let mut original = DurationHistograms::new(config.classes);
+    for g in prepared.gestures.iter().filter(|g| test.contains(&g.session)) {
+        original.add(g.class, g.duration_frames());
+    }
+    config
+        .structures
+        .par_iter()
+        .map(|&structure| {
+            let em = model.emission_model(structure)?;
+            let mut pooled = vec![DurationHistograms::new(config.classes); WEIGHT_GRID.len()];
+            for &s in &test {
+                let data = &prepared.data[s];
+                let affect = match structure.affect_source() {
+                    Some(AffectSource::Estimated) => model.affect.predict(&data.prosody)?,
+                    _ => data.affect.clone(),
+                };
+                let given = if em.relative_affect() {
+                    relative_affect(affect.view(), &prosody_params, FPS as f32)
+                } else {
+                    affect
+                };
+                let scores = emission_scores(&em, prepared.prosody[s].view(), given.view());
+                let by_weight = histograms_by_weight(&hsmm, scores.view()).map_err(|source| {
+                    EvalError::Decode {
+                        session: data.id.clone(),
+                        structure,
+                        source,
+                    }
+                })?;
+                for (p, h) in pooled.iter_mut().zip(&by_weight) {
+                    p.merge(h);
+                }
+            }
+            let (weight, _) = best_weight(&original, &pooled);
+            Ok(EmissionWeight { structure, weight })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_best_weight_is_the_one_whose_durations_match() {
+        let mut original = DurationHistograms::new(2);
+        for _ in 0..20 {
+            original.add(0, 30);
+            original.add(1, 50);
+        }
+        let by_weight: Vec<DurationHistograms> = WEIGHT_GRID
+            .iter()
+            .enumerate()
+            .map(|(i, _)| {
+                let mut h = DurationHistograms::new(2);
+                for _ in 0..20 {
+                    // Durations that grow as the weight falls; index 4 hits.
+                    h.add(0, 30 + 6 * i - 24);
+                    h.add(1, 50 + 6 * i - 24);
+                }
+                h
+            })
+            .collect();
+        let (w, kld) = best_weight(&original, &by_weight);
+        assert_eq!(w, WEIGHT_GRID[4]);
+        assert!(kld < 1e-9, "{kld}");
+    }
+}
