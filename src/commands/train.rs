@@ -1,5 +1,5 @@
 //! `gestus train`: a model bundle from a corpus, with each structure's
-//! emission weight calibrated on the corpus's last group (see
+//! emission weight calibrated on each group held out in turn (see
 //! [`crate::eval::calibrate`]); a report of the weights and of the time each
 //! step took goes to stderr.
 
@@ -11,8 +11,8 @@ use anyhow::Result;
 use super::prosody::prosody_config;
 use crate::clock::FPS;
 use crate::corpus::Corpus;
-use crate::procfs::peak_memory;
 use crate::eval::calibrate::calibrate_emission_weights;
+use crate::procfs::peak_memory;
 use crate::train::{prepare, train_prepared, TrainConfig};
 
 /// Trains on the corpus at `corpus` (its folder or manifest) with
@@ -40,8 +40,8 @@ pub fn run(
             .map(|w| format!("{} {}", w.structure, w.weight))
             .collect();
         eprintln!(
-            "emission weights (calibrated on group {}): {}",
-            corpus.groups().last().map_or("", |g| *g),
+            "emission weights (calibrated on each of the {} groups held out): {}",
+            corpus.groups().len(),
             weights.join(", ")
         );
     } else {

@@ -13,8 +13,10 @@
 //!   grid weight.
 //! - [`best_weight`]: the grid weight with the lowest D_KL^d.
 //! - [`calibrate_emission_weights`]: what `gestus train` stores in a model:
-//!   one group of the corpus held out (the last in name order), a model
-//!   trained on the others decodes it.
+//!   each group of the corpus held out in turn, a model trained on the
+//!   others decodes it, and the weight is the best over them all pooled
+//!   (one held-out group alone jumped between grid steps with small changes
+//!   to the corpus).
 //!
 //! `gestus eval` reports eq. (2) and the calibrated weight side by side,
 //! each fold's weight chosen on the other folds' held-out sessions (so no
@@ -25,8 +27,8 @@
 use ndarray::{Array2, ArrayView2};
 use rayon::prelude::*;
 
+use super::error::EvalError;
 use super::metrics::{duration_kld, DurationHistograms};
-use super::EvalError;
 use crate::affect::reference::relative_affect;
 use crate::clock::FPS;
 use crate::corpus::Corpus;
@@ -106,62 +108,84 @@ pub fn best_weight(original: &DurationHistograms, by_weight: &[DurationHistogram
 }
 
 /// The weights `gestus train` stores: for each of `config.structures`, the
-/// best grid weight on the corpus's last group, decoded by a model trained
-/// on the other groups. A corpus of one group has no held-out speaker: no
-/// weights (every structure decodes with eq. 2), and says so in the error.
+/// best grid weight over every group held out in turn, each decoded by a
+/// model trained on the other groups (their histograms pooled, so no one
+/// speaker decides). A corpus of one group has no held-out speaker: an
+/// error (the caller decodes every structure with eq. 2).
 pub fn calibrate_emission_weights(
     corpus: &Corpus,
     prepared: &Prepared,
     config: &TrainConfig,
 ) -> Result<Vec<EmissionWeight>, EvalError> {
     let groups = corpus.groups();
-    let Some(held) = groups.last().filter(|_| groups.len() >= 2) else {
+    if groups.len() < 2 {
         return Err(EvalError::Invalid(
             "calibrating the emission weights needs at least two groups".into(),
         ));
-    };
-    let (test, training): (Vec<usize>, Vec<usize>) =
-        (0..prepared.data.len()).partition(|&s| prepared.data[s].group == *held);
-    let (model, _) = train_prepared(corpus, prepared, &training, config)?;
-    let hsmm = model.hsmm()?;
-    let prosody_params = model.prosody_params()?;
-    let mut original = DurationHistograms::new(config.classes);
-    for g in prepared.gestures.iter().filter(|g| test.contains(&g.session)) {
-        original.add(g.class, g.duration_frames());
     }
-    config
-        .structures
-        .par_iter()
-        .map(|&structure| {
-            let em = model.emission_model(structure)?;
-            let mut pooled = vec![DurationHistograms::new(config.classes); WEIGHT_GRID.len()];
-            for &s in &test {
-                let data = &prepared.data[s];
-                let affect = match structure.affect_source() {
-                    Some(AffectSource::Estimated) => model.affect.predict(&data.prosody)?,
-                    _ => data.affect.clone(),
-                };
-                let given = if em.relative_affect() {
-                    relative_affect(affect.view(), &prosody_params, FPS as f32)
-                } else {
-                    affect
-                };
-                let scores = emission_scores(&em, prepared.prosody[s].view(), given.view());
-                let by_weight = histograms_by_weight(&hsmm, scores.view()).map_err(|source| {
-                    EvalError::Decode {
-                        session: data.id.clone(),
-                        structure,
-                        source,
+    let empty = || vec![DurationHistograms::new(config.classes); WEIGHT_GRID.len()];
+    let mut pooled = vec![empty(); config.structures.len()];
+    let mut original = DurationHistograms::new(config.classes);
+    for held in &groups {
+        let (test, training): (Vec<usize>, Vec<usize>) =
+            (0..prepared.data.len()).partition(|&s| prepared.data[s].group == *held);
+        let (model, _) = train_prepared(corpus, prepared, &training, config)?;
+        let hsmm = model.hsmm()?;
+        let prosody_params = model.prosody_params()?;
+        for g in prepared
+            .gestures
+            .iter()
+            .filter(|g| test.contains(&g.session))
+        {
+            original.add(g.class, g.duration_frames());
+        }
+        let fold: Vec<Vec<DurationHistograms>> = config
+            .structures
+            .par_iter()
+            .map(|&structure| {
+                let em = model.emission_model(structure)?;
+                let mut by_weight = empty();
+                for &s in &test {
+                    let data = &prepared.data[s];
+                    let affect = match structure.affect_source() {
+                        Some(AffectSource::Estimated) => model.affect.predict(&data.prosody)?,
+                        _ => data.affect.clone(),
+                    };
+                    let given = if em.relative_affect() {
+                        relative_affect(affect.view(), &prosody_params, FPS as f32)
+                    } else {
+                        affect
+                    };
+                    let scores = emission_scores(&em, prepared.prosody[s].view(), given.view());
+                    let h = histograms_by_weight(&hsmm, scores.view()).map_err(|source| {
+                        EvalError::Decode {
+                            session: data.id.clone(),
+                            structure,
+                            source,
+                        }
+                    })?;
+                    for (p, h) in by_weight.iter_mut().zip(&h) {
+                        p.merge(h);
                     }
-                })?;
-                for (p, h) in pooled.iter_mut().zip(&by_weight) {
-                    p.merge(h);
                 }
+                Ok(by_weight)
+            })
+            .collect::<Result<_, EvalError>>()?;
+        for (p, f) in pooled.iter_mut().zip(&fold) {
+            for (p, h) in p.iter_mut().zip(f) {
+                p.merge(h);
             }
-            let (weight, _) = best_weight(&original, &pooled);
-            Ok(EmissionWeight { structure, weight })
+        }
+    }
+    Ok(config
+        .structures
+        .iter()
+        .zip(&pooled)
+        .map(|(&structure, by_weight)| EmissionWeight {
+            structure,
+            weight: best_weight(&original, by_weight).0,
         })
-        .collect()
+        .collect())
 }
 
 #[cfg(test)]

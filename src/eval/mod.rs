@@ -52,12 +52,15 @@
 
 pub mod calibrate;
 pub mod cca;
+mod error;
 pub mod metrics;
 pub mod motion;
 pub mod plots;
 pub mod proxies;
 pub mod report;
 pub mod stats;
+
+pub use error::EvalError;
 
 use std::time::{Duration, Instant};
 
@@ -69,16 +72,16 @@ use rayon::prelude::*;
 use crate::affect::metrics::{mse, pearson};
 use crate::affect::reference::relative_affect;
 use crate::animation::pool::DEFAULT_MAX_CANDIDATES_PER_CLASS;
-use crate::animation::{animate_offline, identity_pose, AnimationError, Pose, UnitPool};
+use crate::animation::{animate_offline, identity_pose, Pose, UnitPool};
 use crate::clock::FPS;
-use crate::cluster::{ClusterError, GestureSegment};
-use crate::corpus::{Corpus, CorpusError};
-use crate::hsmm::decode::{viterbi, DecodeError, Segment};
+use crate::cluster::GestureSegment;
+use crate::corpus::Corpus;
+use crate::hsmm::decode::{viterbi, Segment};
 use crate::hsmm::emission::{AffectSource, Structure, PROSODY_DIMS};
 use crate::kmeans::kmeans;
-use crate::model::{Model, ModelError};
+use crate::model::Model;
 use crate::progress;
-use crate::train::{prepare, train_prepared, Prepared, TrainConfig, TrainError};
+use crate::train::{prepare, train_prepared, Prepared, TrainConfig};
 
 use metrics::{duration_kld, gesture_prosody_kld, DurationHistograms, DurationKld, JointCounts};
 use proxies::Proxies;
@@ -120,36 +123,6 @@ impl Default for EvalConfig {
             progress: false,
         }
     }
-}
-
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum EvalError {
-    #[error(transparent)]
-    Corpus(#[from] CorpusError),
-    #[error(transparent)]
-    Train(#[from] TrainError),
-    #[error("clustering: {0}")]
-    Cluster(#[from] ClusterError),
-    #[error("fold model: {0}")]
-    Model(#[from] ModelError),
-    #[error("held-out session `{session}`, structure `{structure}`: {source}")]
-    Decode {
-        session: String,
-        structure: Structure,
-        source: DecodeError,
-    },
-    #[error("animation: {0}")]
-    Animation(#[from] AnimationError),
-    #[error("affect estimate: {0}")]
-    Affect(#[from] crate::affect::AffectError),
-    #[error("{}: {source}", path.display())]
-    Write {
-        path: std::path::PathBuf,
-        source: Box<dyn std::error::Error + Send + Sync>,
-    },
-    #[error("evaluation: {0}")]
-    Invalid(String),
 }
 
 /// A metric's paired test against one baseline.

@@ -385,7 +385,10 @@ impl Model {
         let _ = writeln!(out, "structures trained: {}", trained.join(", "));
         let _ = writeln!(out, "structures served: {}", served.join(", "));
         if self.emission_weights.is_empty() {
-            let _ = writeln!(out, "emission weights: none stored (eq. 2 for every structure)");
+            let _ = writeln!(
+                out,
+                "emission weights: none stored (eq. 2 for every structure)"
+            );
         } else {
             let weights: Vec<String> = self
                 .emission_weights

@@ -44,7 +44,7 @@ pub mod error;
 pub mod file;
 
 pub use bundle::{
-    EmissionWeight, EndSiteSpec, HsmmParameters, JointSpec, Model, PoolSegment, SkeletonSpec, MODEL_VERSION,
-    QUATERNION_NORM_TOLERANCE,
+    EmissionWeight, EndSiteSpec, HsmmParameters, JointSpec, Model, PoolSegment, SkeletonSpec,
+    MODEL_VERSION, QUATERNION_NORM_TOLERANCE,
 };
 pub use error::ModelError;

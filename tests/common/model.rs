@@ -165,5 +165,6 @@ pub fn model(size: &Size, seed: u64) -> Model {
         emissions,
         pool,
         skeleton: spec,
+        emission_weights: Vec::new(),
     }
 }

@@ -184,6 +184,16 @@ fn bad_settings_are_clear_errors() {
     let (code, _, stderr) = gestus(&["prosody", p.to_str().unwrap(), "--f0-min-hz", "5"]);
     assert_eq!(code, 1);
     assert!(stderr.contains("f0_min_hz"), "{stderr}");
+    for w in ["0", "1.5", "heavy"] {
+        let (code, stdout, stderr) =
+            gestus(&["synth", p.to_str().unwrap(), "--emission-weight", w]);
+        assert_eq!(code, 2, "{w}: {stderr}");
+        assert!(stdout.is_empty());
+        assert!(
+            stderr.contains("--emission-weight") && stderr.contains("(0, 1]"),
+            "{w}: {stderr}"
+        );
+    }
 }
 
 #[test]

@@ -5,6 +5,7 @@
 use crate::common::{gestus, SPEECH_WAV};
 
 use gestus::corpus::synth::{write_corpus, SynthConfig};
+use gestus::eval::calibrate::WEIGHT_GRID;
 use gestus::hsmm::emission::Structure;
 use gestus::model::Model;
 
@@ -57,6 +58,32 @@ fn train_writes_a_model_that_affect_uses() {
     assert!(stderr.contains("peak memory"), "{stderr}");
     let loaded = Model::load(&model).unwrap();
     assert_eq!(loaded.classes(), 4);
+    // Two groups: each trained structure's emission weight is calibrated
+    // on the held-out one, stored, said on stderr and shown by inspect.
+    assert!(
+        stderr.contains("emission weights (calibrated on each of the 2 groups held out)"),
+        "{stderr}"
+    );
+    let stored: Vec<String> = loaded
+        .emission_weights
+        .iter()
+        .map(|w| w.structure.to_string())
+        .collect();
+    assert_eq!(stored, ["p", "a", "ap", "p|a", "p|ahat"]);
+    for w in &loaded.emission_weights {
+        assert!(WEIGHT_GRID.contains(&w.weight), "{w:?}");
+    }
+    let (code, summary, stderr) = gestus(&["model", "inspect", model.to_str().unwrap()]);
+    assert_eq!(code, 0, "{stderr}");
+    let line = summary
+        .lines()
+        .find(|l| l.starts_with("emission weights: "))
+        .unwrap_or_else(|| panic!("no weights in\n{summary}"));
+    let first = &loaded.emission_weights[0];
+    assert!(
+        line.contains(&format!("{} {}", first.structure, first.weight)),
+        "{line}"
+    );
     // The configuration's [prosody] table is what the model extracts with.
     assert_eq!(loaded.prosody.normaliser_time_constant_s, 30.0);
 

@@ -5,6 +5,7 @@
 use crate::common::gestus;
 use gestus::corpus::synth::{write_corpus, SynthConfig};
 use gestus::corpus::Corpus;
+use gestus::eval::calibrate::WEIGHT_GRID;
 use gestus::eval::{evaluate, EvalConfig};
 use gestus::hsmm::emission::Structure;
 use gestus::train::TrainConfig;
@@ -131,6 +132,7 @@ fn the_command_writes_tables_and_plots_and_refuses_bad_input() {
         "Table 4",
         "Fig. 4",
         "Affect estimation",
+        "Decoded durations: eq. (2) against the calibrated emission weight",
     ] {
         assert!(stdout.contains(title), "no {title} in\n{stdout}");
     }
@@ -147,6 +149,7 @@ fn the_command_writes_tables_and_plots_and_refuses_bad_input() {
         "affect_estimation.csv",
         "fig4_cca.csv",
         "animator_proxies.csv",
+        "duration_calibration.csv",
         "fig4_cca.svg",
         "durations.svg",
         "gesture_prosody.svg",
@@ -160,6 +163,25 @@ fn the_command_writes_tables_and_plots_and_refuses_bad_input() {
     let table1 = std::fs::read_to_string(out.join("table1_duration_kld.csv")).unwrap();
     assert!(table1.starts_with(",p,a,p|a\n"), "{table1}");
     assert_eq!(table1.lines().count(), 7);
+    // Eq. (2) beside the calibrated weight for the paper's structures asked
+    // for (`p|Ahat` is a subset, served with `p|ahat`'s weight): each of the
+    // two folds' weight chosen on the other fold.
+    let calibration = std::fs::read_to_string(out.join("duration_calibration.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = calibration
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    let names: Vec<&str> = rows.iter().map(|r| r[0]).collect();
+    assert_eq!(names, ["p", "a", "p|a"], "{calibration}");
+    for r in &rows {
+        let weights: Vec<&str> = r[5].split("; ").collect();
+        assert_eq!(weights.len(), 2, "{calibration}");
+        for w in weights {
+            let w: f64 = w.rsplit(' ').next().unwrap().parse().unwrap();
+            assert!(WEIGHT_GRID.contains(&w), "{calibration}");
+        }
+    }
 
     // Bad input: one line naming the problem, exit 1.
     let missing = dir.path().join("nowhere");
