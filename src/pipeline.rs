@@ -20,7 +20,8 @@
 //! calibrated emission weight for the structure
 //! ([`Model::emission_weight`]; [`PipelineConfig::emission_weight`] = 1 is
 //! the paper's eq. 2), and the committed labels pass through
-//! [`MinimumRun`] so that they do not flicker between classes; `finish`
+//! [`MinimumRun`] (each class held to its duration pmf's median)
+//! so that they do not flicker between classes; `finish`
 //! commits the rest of the stream along the decoder's final path as it is,
 //! so `synth --offline` is the offline Viterbi path of the weighted scores.
 //!
@@ -42,9 +43,7 @@ use crate::animation::{
     predicted_remaining_frames, AnimationError, AnimatorInput, Frame, StreamingAnimator, UnitPool,
 };
 use crate::audio::{AudioError, AudioInput};
-use crate::hsmm::decode::{
-    Committed, DecodeError, DecoderTables, FixedLagDecoder, MinimumRun, MIN_RUN_FRAMES,
-};
+use crate::hsmm::decode::{Committed, DecodeError, DecoderTables, FixedLagDecoder, MinimumRun};
 use crate::hsmm::emission::{EmissionModel, Structure};
 use crate::model::{Model, ModelError};
 use crate::prosody::pitch::PitchPlan;
@@ -206,6 +205,14 @@ impl Pipeline {
         shared: &SharedModel,
         config: &PipelineConfig,
     ) -> Result<Self, PipelineError> {
+        let emission_weight = config
+            .emission_weight
+            .unwrap_or_else(|| model.emission_weight(config.structure));
+        if !(emission_weight > 0.0 && emission_weight <= 1.0) {
+            return Err(PipelineError::Invalid(format!(
+                "emission weight {emission_weight}: want a number in (0, 1]"
+            )));
+        }
         let emission = shared.emission(model, config.structure)?;
         let prosody = model.prosody_params()?;
         Ok(Pipeline {
@@ -216,10 +223,8 @@ impl Pipeline {
                 affect: AffectEstimator::with_shared(shared.affect.clone()),
                 affect_override: config.affect.map(|avd| ClientAffect { avd, weight: 1.0 }),
                 scores: vec![0.0; model.classes()],
-                emission_weight: config
-                    .emission_weight
-                    .unwrap_or_else(|| model.emission_weight(config.structure)),
-                run: MinimumRun::new(MIN_RUN_FRAMES),
+                emission_weight,
+                run: MinimumRun::from_duration_pmfs(&model.hsmm.duration),
                 decoder: FixedLagDecoder::with_tables(shared.decoder.clone(), config.lag_frames),
                 animator: StreamingAnimator::new(shared.pool.clone()),
                 frame: Frame::new(&model.skeleton)?,

@@ -9,7 +9,7 @@ use gestus::animation::{Frame, MAX_JOINT_SPEED_DEG_PER_S};
 use gestus::corpus::speech::{synthesise, Voice};
 use gestus::hsmm::emission::Structure;
 use gestus::mocap::bvh::Bvh;
-use gestus::model::Model;
+use gestus::model::{EmissionWeight, Model};
 use gestus::pipeline::{Pipeline, PipelineConfig};
 
 /// Largest rotation of any arm joint between consecutive frames, degrees:
@@ -20,16 +20,31 @@ use gestus::pipeline::{Pipeline, PipelineConfig};
 const MAX_JOINT_STEP_DEG: f64 = MAX_JOINT_SPEED_DEG_PER_S * 0.025 + 0.05;
 
 fn run(samples: &[f32], chunks: &[usize], structure: &str) -> Vec<String> {
-    let model = Model::default_model().unwrap();
+    run_with(
+        &Model::default_model().unwrap(),
+        None,
+        samples,
+        chunks,
+        structure,
+    )
+}
+
+fn run_with(
+    model: &Model,
+    emission_weight: Option<f64>,
+    samples: &[f32],
+    chunks: &[usize],
+    structure: &str,
+) -> Vec<String> {
     let config = PipelineConfig {
         sample_rate_hz: 16_000,
         channels: 1,
         structure: structure.parse::<Structure>().unwrap(),
         lag_frames: 20,
         affect: None,
-        emission_weight: None,
+        emission_weight,
     };
-    let mut p = Pipeline::new(&model, &config).unwrap();
+    let mut p = Pipeline::new(model, &config).unwrap();
     let mut out = Vec::new();
     let mut rest = samples;
     let mut i = 0;
@@ -230,4 +245,45 @@ fn synth_takes_affect_as_three_comma_separated_values() {
     let stderr = String::from_utf8_lossy(&short.stderr);
     assert!(stderr.contains("three values"), "{stderr}");
     assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+}
+
+/// A model's stored emission weight is what a stream decodes with unless
+/// the stream names one; naming 1 is the paper's eq. (2), the same frames
+/// as a model with no weights stored; a weight out of (0, 1] is refused.
+#[test]
+fn the_stored_emission_weight_serves_and_one_is_eq_2() {
+    let u = synthesise(12.0, &Voice::default(), &[], 3);
+    let mut plain = Model::default_model().unwrap();
+    plain.emission_weights.clear();
+    let mut weighted = plain.clone();
+    weighted.emission_weights = vec![EmissionWeight {
+        structure: Structure::PROSODY_GIVEN_ESTIMATED_AFFECT,
+        weight: 0.12,
+    }];
+    let eq2 = run_with(&plain, None, &u.samples, &[usize::MAX], "p|ahat");
+    assert_eq!(
+        run_with(&weighted, Some(1.0), &u.samples, &[usize::MAX], "p|ahat"),
+        eq2
+    );
+    let stored = run_with(&weighted, None, &u.samples, &[usize::MAX], "p|ahat");
+    assert_eq!(
+        run_with(&weighted, Some(0.12), &u.samples, &[usize::MAX], "p|ahat"),
+        stored
+    );
+    assert_ne!(stored, eq2, "the weight changes the decoding");
+    // `p|Ahat` decodes with `p|ahat`'s weight: the same joint mixtures.
+    assert_eq!(weighted.emission_weight("p|Ahat".parse().unwrap()), 0.12);
+    assert_eq!(weighted.emission_weight(Structure::Prosody), 1.0);
+    for bad in [0.0, -0.5, 1.5, f64::NAN] {
+        let config = PipelineConfig {
+            sample_rate_hz: 16_000,
+            channels: 1,
+            structure: Structure::PROSODY_GIVEN_ESTIMATED_AFFECT,
+            lag_frames: 20,
+            affect: None,
+            emission_weight: Some(bad),
+        };
+        let err = Pipeline::new(&weighted, &config).err().expect("refused");
+        assert!(err.to_string().contains("emission weight"), "{err}");
+    }
 }

@@ -64,5 +64,5 @@ mod tiles;
 
 pub use error::DecodeError;
 pub use fixed_lag::{Committed, DecoderTables, FixedLagDecoder, Provisional};
-pub use min_run::{MinimumRun, MIN_RUN_FRAMES};
+pub use min_run::{MinimumRun, MIN_RUN_FRAMES, MIN_RUN_QUANTILE};
 pub use offline::{viterbi, Segment, ViterbiPath};
