@@ -1,7 +1,10 @@
 //! The whole animation of a decoded sequence, offline (paper §3.3, §4.4):
 //! unit selection by exact DP over all segments (eq. 17), each unit
 //! played by slerp at near its own speed over its segment
-//! ([`super::resample::play_phase`]), boundaries smoothed by the
+//! ([`super::resample::play_phase`]) and, when it plays out with
+//! [`CHAIN_MIN_FRAMES`] of its segment left, followed by [`select_next`]'s
+//! unit of the same class for the rest (the streaming animator's rule, so
+//! the two agree), boundaries smoothed by the
 //! causal exponential blend, silent frames settled to the rest pose. Delay:
 //! the whole sequence (the selection needs every label).
 //!
@@ -15,8 +18,8 @@
 use super::error::AnimationError;
 use super::pool::UnitPool;
 use super::pose::{identity_pose, Pose};
-use super::resample::{play_phase, sample_into};
-use super::select::{select_units, LabelTarget, Selection};
+use super::resample::{play_phase, sample_into, CHAIN_MIN_FRAMES};
+use super::select::{select_next, select_units, LabelTarget, Selection};
 use super::smooth::{BlendWindow, Blender};
 use crate::hsmm::decode::Segment;
 
@@ -87,19 +90,38 @@ pub fn animate_offline(
     let mut classes = Vec::with_capacity(frames);
     let mut source = identity_pose();
     let mut was_active = false;
-    for (s, &unit) in segments.iter().zip(&selection.units) {
-        let n = pool.duration_frames(unit);
+    for ((s, &first), label) in segments.iter().zip(&selection.units).zip(&labels) {
+        // The unit playing and the segment frame it started at.
+        let (mut unit, mut start) = (first, 0);
+        let mut phase = 0.0;
         for k in 0..s.duration_frames {
+            let left = s.duration_frames - k;
+            let chained = k > 0
+                && phase >= (pool.duration_frames(unit) - 1) as f64
+                && left >= CHAIN_MIN_FRAMES;
+            if chained {
+                let target = LabelTarget {
+                    duration_frames: left,
+                    ..*label
+                };
+                unit = select_next(pool, Some(unit), &target).0;
+                start = k;
+            }
+            phase = play_phase(
+                k - start,
+                s.duration_frames - start,
+                pool.duration_frames(unit),
+            );
             let active = speech_active[s.start_frame + k];
             let boundary = if active != was_active {
                 Some(BlendWindow::REST)
-            } else if active && k == 0 {
+            } else if active && (k == 0 || chained) {
                 Some(BlendWindow::BOUNDARY)
             } else {
                 None
             };
             if active {
-                sample_into(pool, unit, play_phase(k, s.duration_frames, n), &mut source);
+                sample_into(pool, unit, phase, &mut source);
             } else {
                 source = *pool.rest_pose();
             }

@@ -20,8 +20,11 @@
 //! [`MIN_PLAYBACK_RATE`]–[`MAX_PLAYBACK_RATE`] (0.8–1.25× the recorded
 //! speed). A unit longer than its segment is cut by the next boundary's
 //! blend rather than compressed (compressed up to 4×, short decoded segments
-//! made strokes 1.5–2.5× faster than people's); a shorter one plays out and
-//! holds its last pose, in gesture space, rather than crawl. Streaming plays
+//! made strokes 1.5–2.5× faster than people's); a shorter one plays out
+//! and, with [`CHAIN_MIN_FRAMES`] or more of its segment left, is followed
+//! by another unit of the same class (people repeat a beat rather than
+//! freeze: holding the last pose left the arms still for half the frames
+//! once segments lasted 1–1.5 s), else holds its last pose. Streaming plays
 //! the same positions through [`sample_into`] with a phase it advances
 //! itself.
 
@@ -34,6 +37,10 @@ use super::pose::{identity_pose, Pose};
 pub const MIN_PLAYBACK_RATE: f64 = 0.8;
 /// The fastest playback, source frames per output frame.
 pub const MAX_PLAYBACK_RATE: f64 = 1.25;
+/// A unit that has played out with at least this many frames of its
+/// segment left is followed by another unit of the segment's class (0.4 s,
+/// the clustering's shortest gesture); with fewer it holds its last pose.
+pub const CHAIN_MIN_FRAMES: usize = 16;
 
 /// The source position (frames) at which the animators play output frame
 /// `k` of a `duration_frames` segment from a unit of `unit_frames` frames:

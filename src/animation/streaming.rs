@@ -19,7 +19,10 @@
 //!   reached: no jump. With an exact prediction this is the offline
 //!   animator's [`super::resample::play_phase`]. A prediction that collapses
 //!   (remaining 0 mid-unit) plays on at 1.25× until the next boundary's blend
-//!   takes over; a unit that ends before its segment holds its last pose.
+//!   takes over; a unit that ends with [`CHAIN_MIN_FRAMES`] or more of its
+//!   segment predicted to remain is followed by the next unit of the class
+//!   ([`select_next`] after it, against the frames remaining; blended in
+//!   like a new segment), else it holds its last pose.
 //! - **Smoothing and rest** as in [`super::smooth`]: a new unit blends in
 //!   from the last pose sent with [`BlendWindow::BOUNDARY`]; silence
 //!   (`speech_active == false`) blends to the rest pose with
@@ -34,7 +37,7 @@ use std::sync::Arc;
 use super::error::AnimationError;
 use super::pool::UnitPool;
 use super::pose::{identity_pose, Pose};
-use super::resample::{sample_into, MAX_PLAYBACK_RATE, MIN_PLAYBACK_RATE};
+use super::resample::{sample_into, CHAIN_MIN_FRAMES, MAX_PLAYBACK_RATE, MIN_PLAYBACK_RATE};
 use super::select::{select_next, LabelTarget};
 use super::smooth::{BlendWindow, Blender};
 use crate::hsmm::decode::{Committed, Provisional};
@@ -135,8 +138,12 @@ impl StreamingAnimator {
         }
         let remaining = input.remaining_frames.max(0.0);
         let new_segment = self.last_class != Some(input.class);
+        let played_out = self.playing.is_some_and(|p| {
+            p.phase_frames >= (self.pool.duration_frames(p.unit) - 1) as f64
+                && remaining + 1.0 >= CHAIN_MIN_FRAMES as f64
+        });
         let playing = match self.playing {
-            Some(p) if !new_segment => {
+            Some(p) if !new_segment && !played_out => {
                 let end = (self.pool.duration_frames(p.unit) - 1) as f64;
                 Playing {
                     unit: p.unit,
@@ -164,7 +171,7 @@ impl StreamingAnimator {
         let active = input.speech_active;
         let boundary = if active != self.was_active {
             Some(BlendWindow::REST)
-        } else if active && new_segment {
+        } else if active && (new_segment || played_out) {
             Some(BlendWindow::BOUNDARY)
         } else {
             None

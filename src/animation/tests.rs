@@ -291,7 +291,12 @@ fn played(pool: &UnitPool, unit: usize, d: usize) -> Vec<Pose> {
 #[test]
 fn playback_keeps_near_the_recorded_speed_and_holds_the_end() {
     // (segment frames, unit frames) → phase per frame and where it ends.
-    for (d, n, rate) in [(20, 20, 1.0), (10, 40, 1.25), (40, 10, 0.8), (30, 25, 24.0 / 29.0)] {
+    for (d, n, rate) in [
+        (20, 20, 1.0),
+        (10, 40, 1.25),
+        (40, 10, 0.8),
+        (30, 25, 24.0 / 29.0),
+    ] {
         let last = (n - 1) as f64;
         for k in 0..d {
             let want = (k as f64 * rate).min(last);
@@ -459,7 +464,8 @@ fn streaming_with_exact_predictions_equals_offline() {
         })
         .collect();
     let pool = Arc::new(pool_of(&segments));
-    let decoded: Vec<Segment> = [(0, 17), (2, 9), (1, 30), (0, 12)]
+    // (1, 90) outlasts every unit at the slowest playback: units chain.
+    let decoded: Vec<Segment> = [(0, 17), (2, 9), (1, 30), (0, 12), (1, 90)]
         .iter()
         .scan(0, |start, &(class, d)| {
             let s = Segment {
@@ -491,6 +497,60 @@ fn streaming_with_exact_predictions_equals_offline() {
         }
     }
     assert_eq!(anim.frames(), frames as u64);
+}
+
+/// A segment far longer than its units is played by one unit after
+/// another of its class, not by one unit and a frozen last pose: the arms
+/// stand still for fewer than `CHAIN_MIN_FRAMES` frames at a time (only the
+/// segment's tail, too short for another unit, holds), offline and
+/// streaming alike.
+#[test]
+fn a_long_segment_chains_units_of_its_class_instead_of_freezing() {
+    let start = [UnitQuaternion::identity(); BONES];
+    let pool = Arc::new(pool_of(&[
+        moving_segment(0, 20, &start, Vector3::x(), 0.05, [0.0; 3]),
+        moving_segment(0, 20, &start, Vector3::y(), 0.05, [0.0; 3]),
+        moving_segment(1, 20, &start, Vector3::z(), 0.05, [0.0; 3]),
+    ]));
+    let frames = 120;
+    let decoded = [Segment {
+        class: 0,
+        start_frame: 0,
+        duration_frames: frames,
+    }];
+    let offline = animate_offline(&pool, &decoded, &vec![[0.0; 3]; frames], &[true; 120]).unwrap();
+    let mut anim = StreamingAnimator::new(Arc::clone(&pool));
+    let streamed: Vec<Pose> = (0..frames)
+        .map(|k| {
+            *anim
+                .push(&AnimatorInput {
+                    class: 0,
+                    remaining_frames: (frames - 1 - k) as f64,
+                    speech_active: true,
+                    affect: [0.0; 3],
+                })
+                .unwrap()
+        })
+        .collect();
+    for poses in [&offline.poses, &streamed] {
+        let mut still = 0;
+        let mut longest = 0;
+        for w in poses.windows(2) {
+            still = if pose_angle(&w[0], &w[1]) < 1e-9 {
+                still + 1
+            } else {
+                0
+            };
+            longest = longest.max(still);
+        }
+        assert!(longest < super::resample::CHAIN_MIN_FRAMES, "{longest}");
+    }
+    for k in 0..frames {
+        assert!(
+            pose_angle(&offline.poses[k], &streamed[k]) < 1e-9,
+            "frame {k}"
+        );
+    }
 }
 
 #[test]
