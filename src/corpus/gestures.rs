@@ -51,13 +51,18 @@ fn bump(u: f64) -> f64 {
     (PI * u).sin().powi(2)
 }
 
-pub(crate) fn smoothstep(a: f64, b: f64, x: f64) -> f64 {
+/// The minimum-jerk profile from 0 at `x = a` to 1 at `x = b` (Flash &
+/// Hogan's point-to-point reach, 10τ³ − 15τ⁴ + 6τ⁵): a bell-shaped
+/// velocity, zero velocity and acceleration at both ends.
+pub(crate) fn min_jerk(a: f64, b: f64, x: f64) -> f64 {
     let t = ((x - a) / (b - a)).clamp(0.0, 1.0);
-    t * t * (3.0 - 2.0 * t)
+    t * t * t * (10.0 + t * (6.0 * t - 15.0))
 }
 
+/// Preparation (the first 30 %), stroke and hold, retraction (the last
+/// 30 %), each move a minimum-jerk reach.
 fn plateau(u: f64) -> f64 {
-    smoothstep(0.0, 0.3, u) * (1.0 - smoothstep(0.7, 1.0, u))
+    min_jerk(0.0, 0.3, u) * (1.0 - min_jerk(0.7, 1.0, u))
 }
 
 fn arm(flex_deg: f64, abduct_deg: f64, elbow_deg: f64) -> ArmPose {
@@ -72,7 +77,7 @@ fn beat_right(u: f64, amp: f64) -> [ArmPose; 2] {
     let b = bump(u);
     [
         ArmPose::REST,
-        arm(25.0 + 5.0 * b, 12.0, 70.0 + 25.0 * amp * b),
+        arm(25.0 + 5.0 * b, 12.0, 70.0 + 35.0 * amp * b),
     ]
 }
 
@@ -81,7 +86,7 @@ fn beat_right(u: f64, amp: f64) -> [ArmPose; 2] {
 fn beat_left(u: f64, amp: f64) -> [ArmPose; 2] {
     let b = bump(u);
     [
-        arm(15.0, 45.0 + 5.0 * b, 55.0 + 25.0 * amp * b),
+        arm(15.0, 45.0 + 5.0 * b, 55.0 + 35.0 * amp * b),
         ArmPose::REST,
     ]
 }
@@ -102,8 +107,8 @@ fn raise_left(u: f64, amp: f64) -> [ArmPose; 2] {
 pub const PROTOTYPES: [Prototype; 8] = [
     Prototype {
         name: "hold",
-        mean_duration_s: 1.6,
-        sd_duration_s: 0.45,
+        mean_duration_s: 2.2,
+        sd_duration_s: 0.6,
         affinity: [-1.5, 0.0, -1.0],
         stroke_u: 0.5,
         speech: false,
@@ -114,8 +119,8 @@ pub const PROTOTYPES: [Prototype; 8] = [
     },
     Prototype {
         name: "beat_right",
-        mean_duration_s: 0.6,
-        sd_duration_s: 0.12,
+        mean_duration_s: 0.85,
+        sd_duration_s: 0.15,
         affinity: [0.3, 0.0, 0.0],
         stroke_u: 0.5,
         speech: true,
@@ -123,8 +128,8 @@ pub const PROTOTYPES: [Prototype; 8] = [
     },
     Prototype {
         name: "beat_left",
-        mean_duration_s: 0.6,
-        sd_duration_s: 0.12,
+        mean_duration_s: 0.85,
+        sd_duration_s: 0.15,
         affinity: [0.3, 0.0, 0.0],
         stroke_u: 0.5,
         speech: true,
@@ -132,8 +137,8 @@ pub const PROTOTYPES: [Prototype; 8] = [
     },
     Prototype {
         name: "raise_both",
-        mean_duration_s: 1.5,
-        sd_duration_s: 0.3,
+        mean_duration_s: 2.0,
+        sd_duration_s: 0.4,
         affinity: [1.0, 0.3, 0.8],
         stroke_u: 0.3,
         speech: true,
@@ -149,8 +154,8 @@ pub const PROTOTYPES: [Prototype; 8] = [
     },
     Prototype {
         name: "open_arms",
-        mean_duration_s: 1.8,
-        sd_duration_s: 0.4,
+        mean_duration_s: 2.3,
+        sd_duration_s: 0.5,
         affinity: [1.2, 0.8, 0.5],
         stroke_u: 0.5,
         speech: true,
@@ -159,15 +164,15 @@ pub const PROTOTYPES: [Prototype; 8] = [
             let a = arm(
                 20.0 + 20.0 * amp * b,
                 35.0 + 40.0 * amp * b,
-                30.0 + 15.0 * amp * b,
+                30.0 + 30.0 * amp * b,
             );
             [a, a]
         },
     },
     Prototype {
         name: "point_right",
-        mean_duration_s: 1.2,
-        sd_duration_s: 0.25,
+        mean_duration_s: 1.6,
+        sd_duration_s: 0.3,
         affinity: [0.3, -0.3, 1.2],
         stroke_u: 0.3,
         speech: true,
@@ -181,8 +186,8 @@ pub const PROTOTYPES: [Prototype; 8] = [
     },
     Prototype {
         name: "raise_left",
-        mean_duration_s: 1.4,
-        sd_duration_s: 0.3,
+        mean_duration_s: 1.8,
+        sd_duration_s: 0.35,
         affinity: [0.5, 0.0, 0.3],
         stroke_u: 0.5,
         speech: true,
@@ -190,14 +195,14 @@ pub const PROTOTYPES: [Prototype; 8] = [
     },
     Prototype {
         name: "beat_both",
-        mean_duration_s: 0.7,
-        sd_duration_s: 0.12,
+        mean_duration_s: 0.95,
+        sd_duration_s: 0.15,
         affinity: [0.8, 0.0, 0.5],
         stroke_u: 0.5,
         speech: true,
         pose: |u, amp| {
             let b = bump(u);
-            let a = arm(30.0, 20.0, 85.0 + 20.0 * amp * b);
+            let a = arm(30.0, 20.0, 85.0 + 30.0 * amp * b);
             [a, a]
         },
     },

@@ -13,8 +13,11 @@
 //!   dominance favour open, raised arms, as the paper's Fig. 5 observes; low
 //!   activation favours holds). Each class has its own log-normal duration
 //!   distribution, shortened by activation; gesture amplitude grows with
-//!   activation and dominance. Consecutive gestures blend over 150 ms; a
-//!   little smooth noise keeps every joint alive.
+//!   activation and dominance. Consecutive gestures blend by a
+//!   minimum-jerk move over 0.3–0.4 s; a little smooth noise keeps every
+//!   joint alive.
+//! - **Speakers** ([`SPEAKER_STYLES`]): each group gestures at its own tempo,
+//!   width and transition time.
 //! - **Speech** ([`super::speech`]): a stressed syllable at every gesture
 //!   stroke (the phonological synchrony rule of §1), silence during holds,
 //!   and a voice whose pitch level, range, loudness and rate follow affect
@@ -36,7 +39,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use super::gestures::smoothstep;
+use super::gestures::min_jerk;
 pub use super::gestures::{ArmPose, Prototype, PROTOTYPES};
 use super::manifest::{Manifest, SessionEntry, MANIFEST_VERSION};
 use super::speech::{plan_syllables, render, Syllable, Voice, SPEECH_RATE_HZ};
@@ -50,8 +53,41 @@ use crate::mocap::rotation::{Axis, EulerOrder};
 pub const MOCAP_FPS: f64 = 60.0;
 /// Rate of the written affect CSV.
 const AFFECT_CSV_HZ: f64 = 20.0;
-/// Blend between consecutive gestures, s.
-const BLEND_S: f64 = 0.15;
+/// Each speaker's gesturing style, by group (cycled past four): how long
+/// their gestures last (× the class's mean), how wide (× the amplitude)
+/// and how long they take from one gesture's end to the next's start, s.
+/// The spread is that between the two real takes the corpus is calibrated
+/// against (docs/evaluation.md).
+const SPEAKER_STYLES: [SpeakerStyle; 4] = [
+    SpeakerStyle {
+        tempo: 1.0,
+        amplitude: 1.0,
+        transition_s: 0.3,
+    },
+    SpeakerStyle {
+        tempo: 1.12,
+        amplitude: 0.85,
+        transition_s: 0.35,
+    },
+    SpeakerStyle {
+        tempo: 0.92,
+        amplitude: 1.08,
+        transition_s: 0.25,
+    },
+    SpeakerStyle {
+        tempo: 1.05,
+        amplitude: 0.92,
+        transition_s: 0.32,
+    },
+];
+
+/// See [`SPEAKER_STYLES`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct SpeakerStyle {
+    tempo: f64,
+    amplitude: f64,
+    transition_s: f64,
+}
 
 /// Corpus size and seed, as the user gives them.
 #[derive(Clone, Debug, PartialEq)]
@@ -294,6 +330,33 @@ fn base_transitions(classes: usize, rng: &mut SeededRng) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// Each arm joint's slow wander: two sinusoids of periods 2.5–5 s, up to
+/// 4° at the shoulder and 6° at the elbow (before the speaker's width).
+struct Wander {
+    terms: [[(f64, f64, f64); 2]; 6],
+}
+
+impl Wander {
+    fn new(rng: &mut SeededRng) -> Self {
+        Wander {
+            terms: std::array::from_fn(|j| {
+                let amp_deg = if j % 3 == 2 { 3.0 } else { 2.0 };
+                std::array::from_fn(|_| {
+                    (amp_deg, 2.5 + 2.5 * rng.uniform(), 2.0 * PI * rng.uniform())
+                })
+            }),
+        }
+    }
+
+    /// Joint `j`'s wander at `t_s`, degrees (before scaling).
+    fn at(&self, j: usize, t_s: f64) -> f64 {
+        self.terms[j]
+            .iter()
+            .map(|&(amp, period, phase)| amp * (2.0 * PI * t_s / period + phase).sin())
+            .sum()
+    }
+}
+
 /// Slowly varying affect around a session-level emotion.
 struct AffectCurve {
     base: [f64; 3],
@@ -348,6 +411,7 @@ pub fn synthesise_session(params: &SynthParams, index: usize) -> Result<SynthSes
     let group = index % params.groups;
     // One speaker per group: pitch floors spread over low to high voices.
     let speaker_f0_hz = 90.0 * 2f64.powf(group as f64 / params.groups.max(2) as f64 * 1.3);
+    let style = SPEAKER_STYLES[group % SPEAKER_STYLES.len()];
     let mut rng = SeededRng::new(
         params
             .seed
@@ -365,10 +429,12 @@ pub fn synthesise_session(params: &SynthParams, index: usize) -> Result<SynthSes
     while t < duration_s {
         let a = affect.at(t);
         let p = &PROTOTYPES[class];
-        let len = lognormal(&mut rng, p.mean_duration_s, p.sd_duration_s) * (1.0 - 0.15 * a[0]);
-        let len = len.clamp(0.4, 4.5);
+        let len = lognormal(&mut rng, p.mean_duration_s, p.sd_duration_s)
+            * style.tempo
+            * (1.0 - 0.15 * a[0]);
+        let len = len.clamp(0.5, 5.0);
         let end = (t + len).min(duration_s);
-        let amplitude = (0.85 + 0.15 * a[0] + 0.1 * a[2]).clamp(0.6, 1.15);
+        let amplitude = style.amplitude * (0.85 + 0.15 * a[0] + 0.1 * a[2]).clamp(0.6, 1.15);
         segments.push(PlantedSegment {
             start_s: t,
             end_s: end,
@@ -406,6 +472,7 @@ pub fn synthesise_session(params: &SynthParams, index: usize) -> Result<SynthSes
     ];
     let spine = idx("Spine1");
     let mut noise = [0.0f64; 6];
+    let wander = Wander::new(&mut rng);
     let mut seg = 0;
     let mut prev_end = [ArmPose::REST; 2];
     let mut prev_seg = usize::MAX;
@@ -426,7 +493,7 @@ pub fn synthesise_session(params: &SynthParams, index: usize) -> Result<SynthSes
         let u = ((t - s.start_s) / (s.end_s - s.start_s)).clamp(0.0, 1.0);
         let mut pose = (p.pose)(u, s.amplitude);
         let start = (p.pose)(0.0, s.amplitude);
-        let w = 1.0 - smoothstep(0.0, BLEND_S, t - s.start_s);
+        let w = 1.0 - min_jerk(0.0, style.transition_s, t - s.start_s);
         for side in 0..2 {
             let offset = ArmPose {
                 flex_deg: prev_end[side].flex_deg - start[side].flex_deg,
@@ -446,11 +513,15 @@ pub fn synthesise_session(params: &SynthParams, index: usize) -> Result<SynthSes
         for n in noise.iter_mut() {
             *n = 0.97 * *n + 0.25 * rng.normal();
         }
+        // People's hands are never still: a slow wander (periods 2.5–5 s)
+        // of a few degrees per joint, wider as activation rises.
+        let wander_deg = style.amplitude * (1.0 + 0.3 * affect.at(t)[0]);
         for (side, sign) in [(0usize, 1.0), (1, -1.0)] {
+            let w = |j: usize| wander_deg * wander.at(3 * side + j, t);
             let p = ArmPose {
-                flex_deg: pose[side].flex_deg + noise[3 * side],
-                abduct_deg: pose[side].abduct_deg + noise[3 * side + 1],
-                elbow_deg: pose[side].elbow_deg + noise[3 * side + 2],
+                flex_deg: pose[side].flex_deg + noise[3 * side] + w(0),
+                abduct_deg: pose[side].abduct_deg + noise[3 * side + 1] + w(1),
+                elbow_deg: pose[side].elbow_deg + noise[3 * side + 2] + w(2),
             };
             let (sh, el) = arm_rotations(&p, sign);
             let r = bvh.rotations_mut(f);
