@@ -153,10 +153,12 @@ enum Command {
         #[arg(long, default_value_t = TrainConfig::default().seed)]
         seed: u64,
     },
-    /// Arm-motion figures of a BVH (angular and hand speeds, movement peaks), as a
-    /// Markdown table; with --against, a second BVH and the ratios.
+    /// Arm-motion figures of a BVH or SMPL-X .npz (angular and hand speeds,
+    /// movement peaks), as a Markdown table; with --against, a second motion
+    /// and the ratios.
     MotionStats {
-        /// The motion (BVH; the arm joints are found by name).
+        /// The motion: BVH (the arm joints are found by name) or SMPL-X .npz
+        /// (BEAT2; on gestus's SMPL-X template skeleton), by extension.
         input: PathBuf,
         /// A second motion to compare with: adds its column and the ratios A/B.
         #[arg(long)]
@@ -268,7 +270,8 @@ enum CorpusCommand {
     },
     /// Writes a corpus.toml for a public dataset folder as distributed.
     Import {
-        /// The dataset's layout: zeggs, beat or genea (GENEA/Trinity).
+        /// The dataset's layout: zeggs, beat, beat2 (SMPL-X .npz + .wav) or
+        /// genea (GENEA/Trinity).
         #[arg(long)]
         layout: Layout,
         /// The dataset folder (searched recursively).

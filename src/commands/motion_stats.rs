@@ -2,6 +2,8 @@
 //! cm|m]`: the arm-motion figures of [`crate::eval::motion`] for one motion,
 //! or two and their ratios, as a Markdown table on stdout; with `--svg`,
 //! the speed distributions and a strip of the wrists over the first 10 s.
+//! Either motion may be an SMPL-X `.npz` (BEAT2), read by its extension on
+//! gestus's SMPL-X template ([`crate::mocap::smplx`]).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -10,7 +12,7 @@ use anyhow::{Context, Result};
 
 use super::output::ignore_broken_pipe;
 use crate::eval::motion::{markdown, write_svg, ArmTracks, MotionStats, Plotted, Speeds, Units};
-use crate::mocap::{Bvh, JointMap};
+use crate::mocap::{read_motion, JointMap};
 
 /// What `gestus motion-stats` was asked.
 #[derive(Clone, Debug)]
@@ -30,9 +32,10 @@ struct Measured {
     stats: MotionStats,
 }
 
-/// Reads the BVH at `path` and takes its figures; errors name the file.
+/// Reads the motion (BVH or `.npz`) at `path` and takes its figures; errors
+/// name the file.
 fn measure(path: &Path, units: Option<Units>) -> Result<Measured> {
-    let bvh = Bvh::from_file(path)?;
+    let bvh = read_motion(path)?;
     let map = JointMap::detect(bvh.skeleton())
         .map_err(crate::eval::motion::MotionError::from)
         .with_context(|| path.display().to_string())?;

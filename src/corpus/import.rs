@@ -1,8 +1,10 @@
 //! `corpus.toml` for public gesture datasets as they are distributed
 //! (`gestus corpus import`), so that ZEGGS, BEAT and GENEA/Trinity can be
-//! trained on without hand-written manifests. Not from the paper (its corpus,
-//! USC CreativeIT, has continuous A/V/D annotations; these datasets have at
-//! most a categorical label per take, mapped by [`super::affect`]).
+//! trained on without hand-written manifests (BEAT2 too: its SMPL-X `.npz`
+//! takes are read as motion by [`crate::mocap::smplx`]). Not from the paper
+//! (its corpus, USC CreativeIT, has continuous A/V/D annotations; these
+//! datasets have at most a categorical label per take, mapped by
+//! [`super::affect`]).
 //!
 //! Common rules: the folder is searched recursively; a BVH and a WAV with the
 //! same file stem make a session (id = the stem); a stem with only one of the
@@ -25,6 +27,10 @@
 //!   1 happiness, 2 anger, 3 sadness, 4 contempt, 5 surprise, 6 fear,
 //!   7 disgust. Without that file the take is `neutral` (noted once with the
 //!   count): BEAT's default and most common emotion.
+//! - **BEAT2**: an SMPL-X `.npz` and a WAV with the same stem make a
+//!   session (BEAT2 keeps them in `smplxflame_30/` and `wave16k/`; the
+//!   search is recursive); stems, groups and emotions as for BEAT. The
+//!   manifest's `bvh` field names the `.npz`.
 //! - **GENEA/Trinity**: any BVH + WAV pair; `emotion = "neutral"` (no affect
 //!   annotation). Group = the speaker part of the stem: the last `_` field if
 //!   it is not a number (`…_main-agent`, `…_interloc`), else the stem without
@@ -43,12 +49,14 @@ use super::manifest::{Manifest, SessionEntry, MANIFEST_VERSION};
 pub enum Layout {
     Zeggs,
     Beat,
+    /// BEAT2: SMPL-X `.npz` motion instead of BVH.
+    Beat2,
     Genea,
 }
 
 /// A layout name that is not one of [`Layout`]'s.
 #[derive(Debug, thiserror::Error, PartialEq)]
-#[error("unknown layout `{0}` (zeggs, beat or genea)")]
+#[error("unknown layout `{0}` (zeggs, beat, beat2 or genea)")]
 pub struct UnknownLayout(pub String);
 
 impl FromStr for Layout {
@@ -57,6 +65,7 @@ impl FromStr for Layout {
         match s.to_ascii_lowercase().as_str() {
             "zeggs" => Ok(Layout::Zeggs),
             "beat" => Ok(Layout::Beat),
+            "beat2" => Ok(Layout::Beat2),
             "genea" | "trinity" => Ok(Layout::Genea),
             _ => Err(UnknownLayout(s.to_string())),
         }
@@ -68,8 +77,27 @@ impl std::fmt::Display for Layout {
         f.write_str(match self {
             Layout::Zeggs => "zeggs",
             Layout::Beat => "beat",
+            Layout::Beat2 => "beat2",
             Layout::Genea => "genea",
         })
+    }
+}
+
+impl Layout {
+    /// The motion files of the layout: `"BVH"` or `"SMPL-X .npz"`.
+    pub fn motion_kind(self) -> &'static str {
+        match self {
+            Layout::Beat2 => "SMPL-X .npz",
+            Layout::Zeggs | Layout::Beat | Layout::Genea => "BVH",
+        }
+    }
+
+    /// The motion files' extension, without the dot.
+    fn motion_extension(self) -> &'static str {
+        match self {
+            Layout::Beat2 => "npz",
+            Layout::Zeggs | Layout::Beat | Layout::Genea => "bvh",
+        }
     }
 }
 
@@ -96,7 +124,7 @@ pub enum ImportError {
     },
     #[error("{}: {message}", path.display())]
     InfoCsv { path: PathBuf, message: String },
-    #[error("{}: no {layout} sessions found (no BVH + WAV pair with the same name{})", dir.display(), if *layout == Layout::Beat { " of the form <speaker>_<name>_<type>_<start>_<end>" } else { "" })]
+    #[error("{}: no {layout} sessions found (no {} + WAV pair with the same name{})", dir.display(), layout.motion_kind(), if matches!(layout, Layout::Beat | Layout::Beat2) { " of the form <speaker>_<name>_<type>_<start>_<end>" } else { "" })]
     NoSessions { dir: PathBuf, layout: Layout },
 }
 
@@ -111,6 +139,7 @@ pub struct Import {
 #[derive(Default)]
 struct Found {
     bvh: BTreeMap<String, Vec<PathBuf>>,
+    npz: BTreeMap<String, Vec<PathBuf>>,
     wav: BTreeMap<String, Vec<PathBuf>>,
     csv: BTreeMap<String, Vec<PathBuf>>,
 }
@@ -139,6 +168,7 @@ fn walk(dir: &Path, found: &mut Found) -> Result<(), ImportError> {
         };
         let map = match ext.to_ascii_lowercase().as_str() {
             "bvh" => &mut found.bvh,
+            "npz" => &mut found.npz,
             "wav" => &mut found.wav,
             "csv" => &mut found.csv,
             _ => continue,
@@ -330,15 +360,20 @@ pub fn import(layout: Layout, dir: &Path, out_dir: &Path) -> Result<Import, Impo
     };
     let mut beat_default = 0usize;
     let mut sessions = Vec::new();
+    let motions = match layout {
+        Layout::Beat2 => &found.npz,
+        Layout::Zeggs | Layout::Beat | Layout::Genea => &found.bvh,
+    };
     let stems: std::collections::BTreeSet<&String> =
-        found.bvh.keys().chain(found.wav.keys()).collect();
+        motions.keys().chain(found.wav.keys()).collect();
     for stem in stems {
-        let (bvh, wav) = match (found.bvh.get(stem), found.wav.get(stem)) {
+        let (bvh, wav) = match (motions.get(stem), found.wav.get(stem)) {
             (Some(b), Some(w)) if b.len() == 1 && w.len() == 1 => (&b[0], &w[0]),
             (Some(b), Some(w)) => {
                 notes.push(format!(
-                    "skipping {stem}: {} BVH and {} WAV files share the name",
+                    "skipping {stem}: {} {} and {} WAV files share the name",
                     b.len(),
+                    layout.motion_kind(),
                     w.len()
                 ));
                 continue;
@@ -348,7 +383,11 @@ pub fn import(layout: Layout, dir: &Path, out_dir: &Path) -> Result<Import, Impo
                 continue;
             }
             (None, Some(w)) => {
-                notes.push(format!("skipping {}: no matching .bvh", w[0].display()));
+                notes.push(format!(
+                    "skipping {}: no matching .{}",
+                    w[0].display(),
+                    layout.motion_extension()
+                ));
                 continue;
             }
             (None, None) => continue,
@@ -358,7 +397,7 @@ pub fn import(layout: Layout, dir: &Path, out_dir: &Path) -> Result<Import, Impo
                 Some(x) => x,
                 None => continue,
             },
-            Layout::Beat => {
+            Layout::Beat | Layout::Beat2 => {
                 let Some(group) = beat_group(stem) else {
                     notes.push(format!(
                         "skipping {stem}: not a BEAT name <speaker>_<name>_<type>_<start>_<end>"
@@ -393,7 +432,12 @@ pub fn import(layout: Layout, dir: &Path, out_dir: &Path) -> Result<Import, Impo
     }
     if beat_default > 0 {
         notes.push(format!(
-            "{beat_default} BEAT take(s) have no emotion file <stem>.csv: labelled neutral"
+            "{beat_default} {} take(s) have no emotion file <stem>.csv: labelled neutral",
+            if layout == Layout::Beat2 {
+                "BEAT2"
+            } else {
+                "BEAT"
+            }
         ));
     }
     if sessions.is_empty() {

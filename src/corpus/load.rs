@@ -6,10 +6,12 @@
 //! §3.1/§4.1 and the affect `f^a` of §4.1, frame for frame.
 //!
 //! What `open` does per session (in parallel with rayon, reported in
-//! manifest order): parses the BVH and resolves the joint map, then extracts
-//! the arm features (kept: a few MB per hour, so `load` does not parse the
-//! BVH again); opens the WAV header; reads the affect CSV or looks the
-//! emotion up ([`super::affect`]); reads the optional ground truth
+//! manifest order): reads the motion (the `bvh` field: a BVH, or an SMPL-X
+//! `.npz` by its extension, [`crate::mocap::read_motion`]) and resolves the
+//! joint map, then extracts the arm features (kept: a few MB per hour, so
+//! `load` does not read the motion again); opens the WAV header; reads the
+//! affect CSV or looks the emotion up ([`super::affect`]); reads the
+//! optional ground truth
 //! ([`super::truth`]). Audio is streamed only by [`Session::prosody`], since
 //! it depends on the prosody settings.
 //!
@@ -26,7 +28,8 @@
 //! any ground-truth CSV (`rows · 25 ms`) must last as long as the mocap
 //! within `max(0.5 s, 2 % of the mocap duration)` ([`length_tolerance_s`]):
 //! large enough for a trailing clap or silence, small enough to catch a
-//! wrong file or a wrong frame rate.
+//! wrong file or a wrong frame rate. (BEAT2's take `2_scott_0_1_1`: its
+//! 63.53 s of motion end 0.56 s before its audio, within the 1.27 s allowed.)
 //!
 //! Groups. Leave-one-group-out needs two groups or more, but a corpus with
 //! one group is still fine for training, so `open` accepts it and
@@ -45,7 +48,7 @@ use crate::audio::wav::{WavError, WavSource};
 use crate::audio::ANALYSIS_RATE_HZ;
 use crate::clock;
 use crate::config::TomlError;
-use crate::mocap::{ArmFeatures, Bvh, JointMap, JointMapSpec, Skeleton};
+use crate::mocap::{is_npz, read_motion, ArmFeatures, JointMap, JointMapSpec, Skeleton};
 use crate::prosody::{ProsodyExtractor, ProsodyFrame, ProsodyParams, HOP_SAMPLES};
 
 /// The manifest's file name inside a corpus folder.
@@ -572,7 +575,12 @@ fn check_session(
             None
         }
     };
-    let bvh_path = existing("BVH", &entry.bvh, &mut problems);
+    let motion_what = if is_npz(&entry.bvh) {
+        "SMPL-X .npz"
+    } else {
+        "BVH"
+    };
+    let bvh_path = existing(motion_what, &entry.bvh, &mut problems);
     let wav_path = existing("WAV", &entry.wav, &mut problems);
     let affect_path = entry
         .affect_csv
@@ -642,33 +650,31 @@ fn check_session(
         },
     };
 
-    let mocap = bvh_path
-        .as_ref()
-        .and_then(|path| match Bvh::from_file(path) {
+    let mocap = bvh_path.as_ref().and_then(|path| match read_motion(path) {
+        Err(e) => {
+            problems.push(Problem::Bvh {
+                session: session.clone(),
+                path: path.clone(),
+                message: e.to_string(),
+            });
+            None
+        }
+        Ok(bvh) => match JointMap::resolve(bvh.skeleton(), spec) {
             Err(e) => {
-                problems.push(Problem::Bvh {
+                problems.push(Problem::JointMap {
                     session: session.clone(),
                     path: path.clone(),
                     message: e.to_string(),
                 });
                 None
             }
-            Ok(bvh) => match JointMap::resolve(bvh.skeleton(), spec) {
-                Err(e) => {
-                    problems.push(Problem::JointMap {
-                        session: session.clone(),
-                        path: path.clone(),
-                        message: e.to_string(),
-                    });
-                    None
-                }
-                Ok(map) => {
-                    let duration_s = bvh.frames() as f64 * bvh.nominal_frame_time_s();
-                    let features = ArmFeatures::extract(&bvh, &map);
-                    Some((features, bvh.skeleton().clone(), map, duration_s))
-                }
-            },
-        });
+            Ok(map) => {
+                let duration_s = bvh.frames() as f64 * bvh.nominal_frame_time_s();
+                let features = ArmFeatures::extract(&bvh, &map);
+                Some((features, bvh.skeleton().clone(), map, duration_s))
+            }
+        },
+    });
 
     let wav = wav_path
         .as_ref()

@@ -9,13 +9,48 @@
 //!   with VRM humanoid bone names.
 //! - [`features`]: the 24-D arm feature stream (rotation vectors of the upper
 //!   arms and forearms plus their velocities) resampled to the 40 fps clock.
+//! - [`smplx`]: SMPL-X motion in `.npz` (BEAT2) as a [`Bvh`] on gestus's
+//!   SMPL-X template skeleton.
+//!
+//! [`read_motion`] reads either kind of file by its extension: `.npz` (any
+//! case) is SMPL-X, anything else BVH.
 
 pub mod bvh;
 pub mod features;
 pub mod joints;
 pub mod rotation;
+pub mod smplx;
+
+use std::path::Path;
 
 pub use bvh::{Bvh, BvhError, Channel, EndSite, Joint, Skeleton};
 pub use features::{ArmFeatures, FEATURE_BONES, FEATURE_DIM};
 pub use joints::{ArmBone, JointMap, JointMapError, JointMapSpec};
 pub use rotation::{Axis, EulerOrder};
+pub use smplx::{SmplxError, SmplxMotion};
+
+/// Why a motion file could not be read (the message names the file).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum MotionFileError {
+    #[error(transparent)]
+    Bvh(#[from] BvhError),
+    #[error(transparent)]
+    Smplx(#[from] SmplxError),
+}
+
+/// Whether `path` names an SMPL-X `.npz` (by extension, any case).
+pub fn is_npz(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("npz"))
+}
+
+/// Reads a motion file: an SMPL-X `.npz` ([`smplx::read_npz`]) or a BVH.
+pub fn read_motion(path: impl AsRef<Path>) -> Result<Bvh, MotionFileError> {
+    let path = path.as_ref();
+    Ok(if is_npz(path) {
+        smplx::read_npz(path)?
+    } else {
+        Bvh::from_file(path)?
+    })
+}

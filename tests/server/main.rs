@@ -4,6 +4,8 @@
 
 #[path = "../common/mod.rs"]
 mod common;
+#[path = "../common/npz.rs"]
+mod npz;
 #[path = "../common/server.rs"]
 mod server_common;
 

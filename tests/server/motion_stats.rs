@@ -1,6 +1,7 @@
 //! `gestus motion-stats` end to end: the table (and the ratios with
-//! `--against`), the SVG, and one line of error naming the file for a
-//! missing file, a file that is not BVH and a skeleton without arms.
+//! `--against`), the SVG, an SMPL-X `.npz` read on the template, and one
+//! line of error naming the file for a missing file, a file that is not BVH
+//! or `.npz` and a skeleton without arms.
 
 use std::path::{Path, PathBuf};
 
@@ -151,6 +152,50 @@ fn motion_stats_reads_what_synth_writes() {
         let v: f64 = table_row(&stdout, figure)[0].parse().unwrap();
         assert!(v > 0.0 && v.is_finite(), "{figure} {v}: {stdout}");
     }
+}
+
+#[test]
+fn motion_stats_reads_smplx_npz_on_the_template() {
+    let dir = tempfile::tempdir().unwrap();
+    let take = dir.path().join("2_scott_0_1_1.npz");
+    npz::write_smplx(&take, 30, &npz::arms_turning(60, 30.0, 90.0));
+    let b = dir.path().join("b.bvh");
+    write_motion(&b, ARMS, 45.0);
+    let (code, stdout, stderr) = gestus(&[
+        "motion-stats",
+        take.to_str().unwrap(),
+        "--against",
+        b.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(table_row(&stdout, "frames (fps)")[0], "60 (30)", "{stdout}");
+    assert_eq!(
+        table_row(&stdout, "upper-arm angular speed p50 (°/s)"),
+        ["90.0", "45.0", "2.00"],
+        "{stdout}"
+    );
+    // The template's wrist is 51.4 cm from the shoulder joint, 51.35 cm
+    // off the turning axis: 0.8066 m/s at 90 °/s.
+    assert_eq!(
+        table_row(&stdout, "hand speed p50 (m/s)")[0],
+        "0.81",
+        "{stdout}"
+    );
+
+    let zip_of_nothing = dir.path().join("empty.npz");
+    std::fs::write(&zip_of_nothing, npz::npz(&[])).unwrap();
+    assert_clear_error(
+        &["motion-stats", zip_of_nothing.to_str().unwrap()],
+        &zip_of_nothing,
+        "no `poses` array",
+    );
+    let not_zip = dir.path().join("notes.npz");
+    std::fs::write(&not_zip, "these are not motions\n").unwrap();
+    assert_clear_error(
+        &["motion-stats", not_zip.to_str().unwrap()],
+        &not_zip,
+        "not a readable .npz",
+    );
 }
 
 /// A failed run: exit 1, nothing on stdout, one line naming `path` and

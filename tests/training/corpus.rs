@@ -6,6 +6,7 @@ use std::path::Path;
 use std::process::Command;
 
 use crate::common::data_dir;
+use crate::npz;
 use gestus::audio::wav::write_mono_i16;
 use gestus::corpus::import::{import, parse_zeggs_info, Layout};
 use gestus::corpus::{Corpus, CorpusError, Problem};
@@ -553,6 +554,90 @@ fn genea_import_pairs_across_folders_and_labels_neutral() {
     );
 }
 
+/// BEAT2's folders: `smplxflame_30/<stem>.npz` (2 s of motion at 30 fps)
+/// and `wave16k/<stem>.wav` (`audio_s` long).
+fn beat2_take(dir: &Path, stem: &str, audio_s: Option<f64>) {
+    for sub in ["smplxflame_30", "wave16k"] {
+        std::fs::create_dir_all(dir.join(sub)).expect("mkdir");
+    }
+    let poses = npz::arms_turning(60, 30.0, 45.0);
+    npz::write_smplx(&dir.join(format!("smplxflame_30/{stem}.npz")), 30, &poses);
+    if let Some(audio_s) = audio_s {
+        wav(&dir.join(format!("wave16k/{stem}.wav")), 16_000, audio_s, 0.0);
+    }
+}
+
+#[test]
+fn beat2_import_pairs_npz_with_wav_and_the_corpus_loads() {
+    let d = TempDir::new().expect("tempdir");
+    // The motion ends 0.56 s before the audio, as in BEAT2's 2_scott_0_1_1.
+    beat2_take(d.path(), "2_scott_0_1_1", Some(2.56));
+    beat2_take(d.path(), "2_scott_0_2_2", None);
+    // A BVH + WAV pair is not a BEAT2 session: only its WAV is seen.
+    tiny_pair(d.path(), "1_wayne_0_3_3");
+    let imp = import(Layout::Beat2, d.path(), d.path()).expect("imports");
+    let s = &imp.manifest.sessions;
+    assert_eq!(s.len(), 1, "{:?}", imp.notes);
+    assert_eq!(
+        (
+            s[0].id.as_str(),
+            s[0].group.as_str(),
+            s[0].emotion.as_deref()
+        ),
+        ("2_scott_0_1_1", "2_scott", Some("neutral"))
+    );
+    assert_eq!(s[0].bvh, Path::new("smplxflame_30/2_scott_0_1_1.npz"));
+    assert_eq!(s[0].wav, Path::new("wave16k/2_scott_0_1_1.wav"));
+    for note in [
+        "2_scott_0_2_2.npz: no matching .wav",
+        "1_wayne_0_3_3.wav: no matching .npz",
+        "1 BEAT2 take(s) have no emotion file",
+    ] {
+        assert!(
+            imp.notes.iter().any(|n| n.contains(note)),
+            "{note}: {:?}",
+            imp.notes
+        );
+    }
+
+    std::fs::write(d.path().join("corpus.toml"), imp.manifest.to_toml()).expect("write");
+    let corpus = Corpus::open(d.path()).expect("imported BEAT2 corpus opens");
+    let data = corpus.load(&params()).expect("loads");
+    // 2 s of motion at 40 fps; the audio's last 0.56 s has no motion and is
+    // not part of the session.
+    assert_eq!(data[0].frames(), 80);
+    assert_eq!(data[0].gesture.dim(), (80, 24));
+    assert!(data[0].gesture.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn a_broken_npz_in_a_corpus_is_reported_naming_the_file() {
+    let f = Fixture::new();
+    f.write("s1.npz", "not a zip");
+    f.manifest(&format!(
+        "version = 1\n{}emotion = \"sad\"\n",
+        S1.replace("s1.bvh", "s1.npz")
+    ));
+    let p = f.problems();
+    assert!(matches!(&p[..], [Problem::Bvh { .. }]), "{p:?}");
+    let msg = p[0].to_string();
+    assert!(
+        msg.contains("s1.npz") && msg.contains("not a readable .npz"),
+        "{msg}"
+    );
+    // The same for a missing one, which names what kind of file it wanted.
+    f.manifest(&format!(
+        "version = 1\n{}emotion = \"sad\"\n",
+        S1.replace("s1.bvh", "gone.npz")
+    ));
+    let p = f.problems();
+    assert!(
+        p.iter()
+            .any(|p| p.to_string().contains("gone.npz") && p.to_string().contains("SMPL-X")),
+        "{p:?}"
+    );
+}
+
 #[test]
 fn import_fails_clearly_when_nothing_matches() {
     let d = TempDir::new().expect("tempdir");
@@ -618,6 +703,42 @@ fn corpus_import_command_writes_a_manifest_and_fails_with_one_line() {
     let stderr = String::from_utf8_lossy(&bad.stderr);
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
     assert!(stderr.contains("no beat sessions found"), "{stderr}");
+}
+
+#[test]
+fn corpus_import_command_reads_a_beat2_folder() {
+    let d = TempDir::new().expect("tempdir");
+    beat2_take(d.path(), "2_scott_0_1_1", Some(2.56));
+    let out = Command::new(env!("CARGO_BIN_EXE_gestus"))
+        .args(["corpus", "import", "--layout", "beat2"])
+        .arg(d.path())
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let text = std::fs::read_to_string(d.path().join("corpus.toml")).expect("manifest written");
+    assert!(
+        text.contains("smplxflame_30/2_scott_0_1_1.npz")
+            && text.contains("wave16k/2_scott_0_1_1.wav"),
+        "{text}"
+    );
+    Corpus::open(d.path()).expect("the written manifest opens");
+
+    // A folder of BVH takes is not a BEAT2 one: one line saying what it wanted.
+    let bvh_only = TempDir::new().expect("tempdir");
+    tiny_pair(bvh_only.path(), "2_scott_0_1_1");
+    let bad = Command::new(env!("CARGO_BIN_EXE_gestus"))
+        .args(["corpus", "import", "--layout", "beat2"])
+        .arg(bvh_only.path())
+        .output()
+        .expect("runs");
+    assert_eq!(bad.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    let last = stderr.trim().lines().last().unwrap_or_default();
+    assert!(
+        last.contains("no beat2 sessions found (no SMPL-X .npz + WAV pair"),
+        "{stderr}"
+    );
 }
 
 #[test]

@@ -1,10 +1,10 @@
 //! The arm-motion figures of `eval::motion` on real co-speech motion
 //! capture: ZEGGS take 067 (style Speech) as UnifiedGesture committed it,
 //! with its arm relabelling undone (below), against the figures issue 20
-//! quotes for the same take.
+//! quotes for the same take; and BEAT2 speaker scott's SMPL-X take.
 
 use gestus::eval::motion::{ArmTracks, MotionStats};
-use gestus::mocap::{Axis, Bvh, Channel, EulerOrder, JointMap, Skeleton};
+use gestus::mocap::{read_motion, Axis, Bvh, Channel, EulerOrder, JointMap, Skeleton};
 use nalgebra::Vector3;
 
 use crate::common::data_dir;
@@ -125,4 +125,40 @@ fn zeggs_067_moves_at_the_speeds_the_issue_measured() {
         "peaks per minute: {:.1}, the issue has 78",
         s.peaks_per_minute
     );
+}
+
+/// BEAT2's take, under `GESTUS_DATA_DIR`.
+const BEAT2_SCOTT: &str = "realmocap/beat2_scott/2_scott_0_1_1.npz";
+
+#[test]
+#[ignore = "needs GESTUS_DATA_DIR: realmocap/beat2_scott/2_scott_0_1_1.npz"]
+fn beat2_scott_moves_at_the_speeds_the_issue_measured() {
+    let bvh = read_motion(data_dir().join(BEAT2_SCOTT)).unwrap();
+    let map = JointMap::detect(bvh.skeleton()).unwrap();
+    assert_eq!(map.source(), "SMPL-X");
+    let tracks = ArmTracks::from_bvh(&bvh, &map, None).unwrap();
+    let s = MotionStats::from_tracks(&tracks);
+    eprintln!("{s:#?}");
+    assert_eq!(s.frames, 1906);
+    assert_eq!(s.fps, 30.0);
+    // Angular speeds are the file's own rotations, independent of the
+    // template's bone lengths: the issue's figures to 1 %.
+    let near = |got: f64, want: f64, tolerance: f64, what: &str| {
+        assert!(
+            (got - want).abs() <= tolerance * want,
+            "{what}: {got:.3}, the issue has {want}"
+        );
+    };
+    near(s.upper_arm_deg_s.p90, 107.0, 0.01, "upper arm p90");
+    near(s.upper_arm_deg_s.p99, 196.0, 0.01, "upper arm p99");
+    near(s.forearm_deg_s.p90, 177.0, 0.01, "forearm p90");
+    near(s.forearm_deg_s.p99, 346.0, 0.01, "forearm p99");
+    // Hand speeds scale with the arm's length, which the file does not
+    // store (SMPL-X's body model and the speaker's `betas` would give it):
+    // on gestus's template they come out below the issue's figures, whose
+    // skeleton is not known. Held loosely, so a wrong template shows.
+    near(s.hand_m_s.p50, 0.44, 0.15, "hand p50");
+    near(s.hand_m_s.p90, 1.19, 0.15, "hand p90");
+    near(s.hand_m_s.p99, 2.15, 0.15, "hand p99");
+    near(s.peaks_per_minute, 87.0, 0.15, "peaks per minute");
 }
