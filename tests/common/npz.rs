@@ -3,7 +3,6 @@
 //! order) inside a zip written with the `zip` crate, laid out as BEAT2's
 //! `smplxflame_30` takes are (`poses` frames × 165, `trans`, `betas`,
 //! `mocap_frame_rate`).
-#![allow(dead_code)]
 
 use std::io::{Cursor, Write};
 use std::path::Path;
@@ -24,7 +23,10 @@ pub fn npy(descr: &str, shape: &[usize], data: &[u8]) -> Vec<u8> {
         [n] => format!("({n},)"),
         dims => format!(
             "({})",
-            dims.iter().map(usize::to_string).collect::<Vec<_>>().join(", ")
+            dims.iter()
+                .map(usize::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
     };
     let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
@@ -55,8 +57,7 @@ pub fn npy_i64_scalar(value: i64) -> Vec<u8> {
 /// A zip of `members` (name, bytes), stored uncompressed as `numpy.savez` does.
 pub fn npz(members: &[(&str, Vec<u8>)]) -> Vec<u8> {
     let mut w = zip::ZipWriter::new(Cursor::new(Vec::new()));
-    let options =
-        SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    let options = SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
     for (name, bytes) in members {
         w.start_file(*name, options).expect("zip member");
         w.write_all(bytes).expect("zip write");

@@ -9,6 +9,7 @@ use gestus::mocap::{Axis, Bvh, Channel, EndSite, Joint, Skeleton};
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::common::{gestus, SPEECH_WAV};
+use crate::npz;
 
 /// Hips → Spine → {Left,Right}Shoulder → Arm → ForeArm → Hand in cm, 2 s at
 /// 40 fps, both upper arms turning at `deg_s` about Z.

@@ -563,15 +563,21 @@ fn beat2_take(dir: &Path, stem: &str, audio_s: Option<f64>) {
     let poses = npz::arms_turning(60, 30.0, 45.0);
     npz::write_smplx(&dir.join(format!("smplxflame_30/{stem}.npz")), 30, &poses);
     if let Some(audio_s) = audio_s {
-        wav(&dir.join(format!("wave16k/{stem}.wav")), 16_000, audio_s, 0.0);
+        wav(
+            &dir.join(format!("wave16k/{stem}.wav")),
+            16_000,
+            audio_s,
+            0.0,
+        );
     }
 }
 
 #[test]
 fn beat2_import_pairs_npz_with_wav_and_the_corpus_loads() {
     let d = TempDir::new().expect("tempdir");
-    // The motion ends 0.56 s before the audio, as in BEAT2's 2_scott_0_1_1.
-    beat2_take(d.path(), "2_scott_0_1_1", Some(2.56));
+    // The audio outlasts the motion by 0.4 s, within the 0.5 s allowed (as
+    // BEAT2's 2_scott_0_1_1 does by 0.56 s, within its 1.27 s).
+    beat2_take(d.path(), "2_scott_0_1_1", Some(2.4));
     beat2_take(d.path(), "2_scott_0_2_2", None);
     // A BVH + WAV pair is not a BEAT2 session: only its WAV is seen.
     tiny_pair(d.path(), "1_wayne_0_3_3");
@@ -603,7 +609,7 @@ fn beat2_import_pairs_npz_with_wav_and_the_corpus_loads() {
     std::fs::write(d.path().join("corpus.toml"), imp.manifest.to_toml()).expect("write");
     let corpus = Corpus::open(d.path()).expect("imported BEAT2 corpus opens");
     let data = corpus.load(&params()).expect("loads");
-    // 2 s of motion at 40 fps; the audio's last 0.56 s has no motion and is
+    // 2 s of motion at 40 fps; the audio's last 0.4 s has no motion and is
     // not part of the session.
     assert_eq!(data[0].frames(), 80);
     assert_eq!(data[0].gesture.dim(), (80, 24));
@@ -708,7 +714,7 @@ fn corpus_import_command_writes_a_manifest_and_fails_with_one_line() {
 #[test]
 fn corpus_import_command_reads_a_beat2_folder() {
     let d = TempDir::new().expect("tempdir");
-    beat2_take(d.path(), "2_scott_0_1_1", Some(2.56));
+    beat2_take(d.path(), "2_scott_0_1_1", Some(2.4));
     let out = Command::new(env!("CARGO_BIN_EXE_gestus"))
         .args(["corpus", "import", "--layout", "beat2"])
         .arg(d.path())
