@@ -7,7 +7,7 @@
 //! arrays (BEAT2 stores them uncompressed; deflated members are read too),
 //! and both layers are crates: `zip` for the container, `npyz` for each
 //! array's header and values (`f32` or `f64`, either byte order, C or
-//! Fortran order; integers for the frame rate). No crate reads SMPL-X
+//! Fortran order; the frame rate may also be an integer). No crate reads SMPL-X
 //! motion itself (the body model's own loaders need the model files, which
 //! gestus neither has nor needs), so what is written here is only that
 //! part: which arrays mean what, their checks, and the template skeleton
@@ -22,11 +22,10 @@
 //! - `mocap_frame_rate` (or AMASS's `mocap_framerate`): a scalar, 1–1000 fps.
 //! - `trans` (optional; zero without it): frames × 3, metres, the body
 //!   model's translation.
-//! - `betas` (optional): the body shape, kept in [`SmplxMotion::betas`] but
-//!   not applied (the shape blend needs the SMPL-X body model, which gestus
-//!   does not have).
 //!
-//! Every other array (`expressions`, `model`, `gender`, …) is ignored.
+//! Every other array is ignored: `betas` (the body shape, which only the
+//! SMPL-X body model can turn into bone lengths), `expressions`, `model`,
+//! `gender`, ….
 //! A file that is not a zip, is cut short, lacks `poses` or the frame rate,
 //! or has an array of another shape or dtype is an [`SmplxError`] naming it.
 //!
@@ -172,10 +171,12 @@ pub enum SmplxError {
     },
     #[error("`{key}`: {message}")]
     Npy { key: &'static str, message: String },
-    #[error(
-        "`{key}` has dtype {dtype}; a float (or, for the frame rate, integer) array was expected"
-    )]
-    Dtype { key: &'static str, dtype: String },
+    #[error("`{key}` has dtype {dtype}; expected {expected}")]
+    Dtype {
+        key: &'static str,
+        dtype: String,
+        expected: &'static str,
+    },
     #[error("`{key}` has shape {shape:?}; expected {expected}")]
     Shape {
         key: &'static str,
@@ -201,9 +202,8 @@ pub struct SmplxMotion {
     pub pose_width: usize,
     /// The model's translation per frame, metres.
     pub trans_m: Vec<Vector3<f64>>,
+    /// Frames per second.
     pub fps: f64,
-    /// The body shape coefficients as stored (not applied), empty if absent.
-    pub betas: Vec<f64>,
 }
 
 /// An array read from the archive: shape and values in C order.
@@ -212,8 +212,30 @@ struct Array {
     values: Vec<f64>,
 }
 
-/// The values of `npy` as `f64`, whatever float or integer dtype it has.
-fn values<R: Read>(npy: NpyFile<R>, key: &'static str) -> Result<Vec<f64>, SmplxError> {
+/// The dtypes an array may have.
+#[derive(Clone, Copy, PartialEq)]
+enum Numbers {
+    /// `f4` or `f8`: rotations and translations.
+    Floats,
+    /// Also `i4` or `i8`: the frame rate, which BEAT2 stores as `<i8`.
+    FloatsOrIntegers,
+}
+
+impl Numbers {
+    fn expected(self) -> &'static str {
+        match self {
+            Numbers::Floats => "float32 or float64",
+            Numbers::FloatsOrIntegers => "float32, float64, int32 or int64",
+        }
+    }
+}
+
+/// The values of `npy` as `f64`, if its dtype is one of `numbers`.
+fn values<R: Read>(
+    npy: NpyFile<R>,
+    key: &'static str,
+    numbers: Numbers,
+) -> Result<Vec<f64>, SmplxError> {
     fn collect<T: Into<f64>>(
         it: impl Iterator<Item = std::io::Result<T>>,
         key: &'static str,
@@ -233,6 +255,14 @@ fn values<R: Read>(npy: NpyFile<R>, key: &'static str) -> Result<Vec<f64>, Smplx
         Ok(r) => return collect(r, key),
         Err(npy) => npy,
     };
+    let wrong_dtype = |npy: &NpyFile<R>| SmplxError::Dtype {
+        key,
+        dtype: npy.dtype().descr(),
+        expected: numbers.expected(),
+    };
+    if numbers == Numbers::Floats {
+        return Err(wrong_dtype(&npy));
+    }
     let npy = match npy.try_data::<i32>() {
         Ok(r) => return collect(r, key),
         Err(npy) => npy,
@@ -240,10 +270,7 @@ fn values<R: Read>(npy: NpyFile<R>, key: &'static str) -> Result<Vec<f64>, Smplx
     match npy.try_data::<i64>() {
         // Frame rates and the like: exact far beyond any use here.
         Ok(r) => collect(r.map(|v| v.map(|x| x as f64)), key),
-        Err(npy) => Err(SmplxError::Dtype {
-            key,
-            dtype: npy.dtype().descr(),
-        }),
+        Err(npy) => Err(wrong_dtype(&npy)),
     }
 }
 
@@ -251,6 +278,7 @@ fn values<R: Read>(npy: NpyFile<R>, key: &'static str) -> Result<Vec<f64>, Smplx
 fn read_array<R: Read + Seek>(
     zip: &mut ZipArchive<R>,
     key: &'static str,
+    numbers: Numbers,
 ) -> Result<Option<Array>, SmplxError> {
     let member = match zip.by_name(&format!("{key}.npy")) {
         Ok(m) => m,
@@ -274,6 +302,7 @@ fn read_array<R: Read + Seek>(
             return Err(SmplxError::Dtype {
                 key,
                 dtype: other.descr(),
+                expected: numbers.expected(),
             })
         }
     };
@@ -288,7 +317,7 @@ fn read_array<R: Read + Seek>(
             message: format!("shape {shape:?} needs more bytes than the member's {member_bytes}"),
         });
     }
-    let mut values = values(npy, key)?;
+    let mut values = values(npy, key, numbers)?;
     if order == Order::Fortran && shape.len() == 2 {
         let (rows, cols) = (shape[0] as usize, shape[1] as usize);
         values = (0..rows * cols)
@@ -330,7 +359,8 @@ impl SmplxMotion {
             key,
             found: zip.file_names().map(str::to_string).collect(),
         };
-        let poses = read_array(&mut zip, "poses")?.ok_or_else(|| missing(&zip, "poses"))?;
+        let poses = read_array(&mut zip, "poses", Numbers::Floats)?
+            .ok_or_else(|| missing(&zip, "poses"))?;
         let (frames, pose_width) = match poses.shape[..] {
             [f, w] if f > 0 && POSE_WIDTHS.contains(&(w as usize)) => (f as usize, w as usize),
             _ => {
@@ -344,9 +374,10 @@ impl SmplxMotion {
                 })
             }
         };
-        let rate = match read_array(&mut zip, "mocap_frame_rate")? {
+        let rate = match read_array(&mut zip, "mocap_frame_rate", Numbers::FloatsOrIntegers)? {
             Some(a) => Some(("mocap_frame_rate", a)),
-            None => read_array(&mut zip, "mocap_framerate")?.map(|a| ("mocap_framerate", a)),
+            None => read_array(&mut zip, "mocap_framerate", Numbers::FloatsOrIntegers)?
+                .map(|a| ("mocap_framerate", a)),
         };
         let (rate_key, rate) = rate.ok_or_else(|| missing(&zip, "mocap_frame_rate"))?;
         let fps = match rate.values[..] {
@@ -362,7 +393,7 @@ impl SmplxMotion {
         if !FPS_RANGE.contains(&fps) {
             return Err(SmplxError::FrameRate { fps });
         }
-        let trans_m = match read_array(&mut zip, "trans")? {
+        let trans_m = match read_array(&mut zip, "trans", Numbers::Floats)? {
             None => vec![Vector3::zeros(); frames],
             Some(t) => {
                 let n = match t.shape[..] {
@@ -387,13 +418,11 @@ impl SmplxMotion {
                     .collect()
             }
         };
-        let betas = read_array(&mut zip, "betas")?.map_or_else(Vec::new, |b| b.values);
         Ok(SmplxMotion {
             poses_rad: poses.values,
             pose_width,
             trans_m,
             fps,
-            betas,
         })
     }
 
@@ -545,7 +574,6 @@ mod tests {
         );
         let m = read(bytes).unwrap();
         assert_eq!((m.frames(), m.pose_width, m.fps), (3, 165, 30.0));
-        assert_eq!(m.betas, vec![0.5, -1.0]);
         let bvh = m.to_bvh().unwrap();
         assert!((bvh.frame_time_s() - 1.0 / 30.0).abs() < 1e-12);
         let s = bvh.skeleton();
@@ -606,7 +634,6 @@ mod tests {
         let b = with(npy(&[2, 165], &f_order, true), CompressionMethod::Stored);
         assert_eq!(a, b);
         assert_eq!(a.trans_m, vec![Vector3::zeros(); 2], "no trans: zero");
-        assert!(a.betas.is_empty());
         let ra = a.to_bvh().unwrap();
         let rb = b.to_bvh().unwrap();
         assert_eq!(ra.global_positions(1), rb.global_positions(1));
@@ -676,6 +703,17 @@ mod tests {
             CompressionMethod::Stored,
         ));
         assert!(e.contains("frame rate 0 fps"), "{e}");
+        let e = err(npz(
+            &[
+                good_poses.clone(),
+                ("mocap_frame_rate.npy", npy(&[2], &[30i64, 30], false)),
+            ],
+            CompressionMethod::Stored,
+        ));
+        assert!(
+            e.contains("`mocap_frame_rate` has shape [2]; expected a single value"),
+            "{e}"
+        );
 
         let e = err(npz(
             &[
@@ -684,7 +722,35 @@ mod tests {
             ],
             CompressionMethod::Stored,
         ));
-        assert!(e.contains("`poses` has dtype"), "{e}");
+        assert!(
+            e.contains("`poses` has dtype '|b1'; expected float32"),
+            "{e}"
+        );
+        let e = err(npz(
+            &[
+                good_poses.clone(),
+                rate.clone(),
+                ("trans.npy", npy(&[2, 3], &[0i32; 6], false)),
+            ],
+            CompressionMethod::Stored,
+        ));
+        assert!(
+            e.contains("`trans` has dtype '<i4'; expected float32"),
+            "{e}"
+        );
+        let e = err(npz(
+            &[
+                good_poses.clone(),
+                ("mocap_frame_rate.npy", npy(&[], &[30u8], false)),
+            ],
+            CompressionMethod::Stored,
+        ));
+        assert!(
+            e.contains(
+                "`mocap_frame_rate` has dtype '|u1'; expected float32, float64, int32 or int64"
+            ),
+            "{e}"
+        );
 
         let e = err(npz(
             &[("poses.npy", b"garbage".to_vec()), rate.clone()],
