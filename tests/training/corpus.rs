@@ -670,6 +670,36 @@ fn the_real_zeggs_info_csv_header_is_understood() {
 }
 
 #[test]
+#[ignore = "needs GESTUS_DATA_DIR: realmocap/beat2_scott/2_scott_0_1_1.npz and beat/2_scott_0_1_1.wav"]
+fn the_real_beat2_take_loads_cut_to_its_motion() {
+    let data = data_dir();
+    let motion = data.join("realmocap/beat2_scott/2_scott_0_1_1.npz");
+    let audio = data.join("beat/2_scott_0_1_1.wav");
+    for path in [&motion, &audio] {
+        assert!(path.is_file(), "GESTUS_DATA_DIR lacks {}", path.display());
+    }
+    // The manifest names the files where they are (paths may be absolute).
+    let d = TempDir::new().expect("tempdir");
+    std::fs::write(
+        d.path().join("corpus.toml"),
+        format!(
+            "version = 1\n[[session]]\nid = \"2_scott_0_1_1\"\ngroup = \"2_scott\"\n\
+             bvh = {:?}\nwav = {:?}\nemotion = \"neutral\"\n",
+            motion.to_str().expect("utf-8 path"),
+            audio.to_str().expect("utf-8 path"),
+        ),
+    )
+    .expect("write");
+    let corpus = Corpus::open(d.path()).expect("the real BEAT2 take opens");
+    let sessions = corpus.load(&params()).expect("loads");
+    // 1906 frames at 30 fps are 63.53 s, 2541 frames at 40 fps; the audio's
+    // 64.10 s (2564 frames) is cut to them.
+    assert_eq!(sessions[0].frames(), 2541);
+    assert_eq!(sessions[0].gesture.dim(), (2541, 24));
+    assert!(sessions[0].gesture.iter().all(|v| v.is_finite()));
+}
+
+#[test]
 fn corpus_import_command_writes_a_manifest_and_fails_with_one_line() {
     let d = TempDir::new().expect("tempdir");
     tiny_pair(d.path(), "Recording_001");

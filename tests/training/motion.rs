@@ -133,7 +133,8 @@ const BEAT2_SCOTT: &str = "realmocap/beat2_scott/2_scott_0_1_1.npz";
 #[test]
 #[ignore = "needs GESTUS_DATA_DIR: realmocap/beat2_scott/2_scott_0_1_1.npz"]
 fn beat2_scott_moves_at_the_speeds_the_issue_measured() {
-    let bvh = read_motion(data_dir().join(BEAT2_SCOTT)).unwrap();
+    let bvh = read_motion(data_dir().join(BEAT2_SCOTT))
+        .unwrap_or_else(|e| panic!("GESTUS_DATA_DIR's BEAT2 take: {e}"));
     let map = JointMap::detect(bvh.skeleton()).unwrap();
     assert_eq!(map.source(), "SMPL-X");
     let tracks = ArmTracks::from_bvh(&bvh, &map, None).unwrap();
