@@ -27,6 +27,8 @@ pub enum EvalError {
         structure: Structure,
         source: DecodeError,
     },
+    #[error("motion figures: {0}")]
+    Motion(#[from] super::motion::MotionError),
     #[error("animation: {0}")]
     Animation(#[from] AnimationError),
     #[error("affect estimate: {0}")]

@@ -84,6 +84,7 @@ use crate::progress;
 use crate::train::{prepare, train_prepared, Prepared, TrainConfig};
 
 use metrics::{duration_kld, gesture_prosody_kld, DurationHistograms, DurationKld, JointCounts};
+use motion::{ArmTracks, MotionStats, Speeds};
 use proxies::Proxies;
 use stats::{block_draws, paired_t_test, PairedTest, BLOCK_FRAMES};
 
@@ -203,6 +204,10 @@ pub struct EvalReport {
     pub affect_pearson: [f64; 3],
     /// The proxies of the original mocap of the held-out sessions.
     pub original_proxies: Proxies,
+    /// How the arms move (`gestus motion-stats`'s figures), the held-out
+    /// sessions pooled: per structure the synthesis, and the original.
+    pub motion: Vec<(Structure, MotionStats)>,
+    pub original_motion: Option<MotionStats>,
     /// Original durations pooled over the folds (for the plots).
     pub original_durations: DurationHistograms,
     /// Original joint counts at the first Q (for the plots).
@@ -240,6 +245,9 @@ struct HeldOut {
     /// The held-out group.
     fold: String,
     original_proxies: Proxies,
+    /// Per structure: the synthesised motion's speeds.
+    motion: Vec<Speeds>,
+    original_motion: Speeds,
     estimated_affect: Array2<f32>,
     annotated_affect: Array2<f32>,
 }
@@ -511,6 +519,11 @@ fn run_fold(
                 let animation = animate_offline(&pool, &path.segments, &rows, &speech)?;
                 let starts: Vec<usize> = path.segments.iter().map(|g| g.start_frame).collect();
                 let proxies = proxies::proxies(&animation.poses, bones, &starts, &intensity);
+                let speeds = Speeds::from_tracks(&ArmTracks::from_poses(
+                    &model.skeleton,
+                    &animation.poses,
+                    f64::from(FPS),
+                )?);
                 let labels = path.labels.iter().map(|&c| c as u16).collect();
                 let segments = path
                     .segments
@@ -523,11 +536,12 @@ fn run_fold(
                          }| { (start_frame, class, duration_frames) },
                     )
                     .collect();
-                Ok(((labels, segments), (proxies, by_weight)))
+                Ok(((labels, segments), (proxies, (by_weight, speeds))))
             })
             .collect::<Result<Vec<_>, _>>()?;
         let (synthesised, rest): (Vec<_>, Vec<_>) = synthesised.into_iter().unzip();
-        let (proxies, by_weight): (Vec<_>, Vec<_>) = rest.into_iter().unzip();
+        let (proxies, rest): (Vec<_>, Vec<_>) = rest.into_iter().unzip();
+        let (by_weight, motion): (Vec<_>, Vec<_>) = rest.into_iter().unzip();
         let gestures: Spans = prepared
             .gestures
             .iter()
@@ -535,12 +549,13 @@ fn run_fold(
             .map(|g| (g.start_frame, g.class, g.duration_frames()))
             .collect();
         let starts: Vec<usize> = gestures.iter().map(|g| g.0).collect();
-        let original_proxies = proxies::proxies(
-            &original_poses(corpus, &model, s, frames),
-            bones,
-            &starts,
-            &intensity,
-        );
+        let originals = original_poses(corpus, &model, s, frames);
+        let original_proxies = proxies::proxies(&originals, bones, &starts, &intensity);
+        let original_motion = Speeds::from_tracks(&ArmTracks::from_poses(
+            &model.skeleton,
+            &originals,
+            f64::from(FPS),
+        )?);
         out.push(HeldOut {
             labels: frame_labels(&prepared.gestures, s, frames),
             gestures,
@@ -553,6 +568,8 @@ fn run_fold(
             by_weight,
             fold: group.to_string(),
             original_proxies,
+            motion,
+            original_motion,
             estimated_affect: estimated,
             annotated_affect: data.affect.clone(),
         });
@@ -762,6 +779,20 @@ fn score(
         affect_mse,
         affect_pearson,
         original_proxies: Proxies::combine(&originals),
+        motion: structures
+            .iter()
+            .enumerate()
+            .filter_map(|(k, &structure)| {
+                let speeds: Vec<Speeds> = held_out.iter().map(|h| h.motion[k].clone()).collect();
+                MotionStats::pooled(&speeds).map(|m| (structure, m))
+            })
+            .collect(),
+        original_motion: MotionStats::pooled(
+            &held_out
+                .iter()
+                .map(|h| h.original_motion.clone())
+                .collect::<Vec<_>>(),
+        ),
         original_durations: full.original,
         original_joint: full.joint[0][0].clone(),
         timing: EvalTiming::default(),

@@ -54,7 +54,9 @@ use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use plotters::prelude::*;
 
 use super::stats::percentile;
+use crate::animation::Pose;
 use crate::mocap::{ArmBone, Bvh, JointMap, JointMapError, Skeleton};
+use crate::model::SkeletonSpec;
 
 /// Peaks of the smoothed mean hand speed count from this prominence, m/s.
 pub const PEAK_PROMINENCE_M_S: f64 = 0.15;
@@ -75,6 +77,10 @@ pub enum MotionError {
     NoWrist(String),
     #[error("{0} frame(s): speeds need at least 2")]
     TooShort(usize),
+    #[error("the model's skeleton: {0}")]
+    Model(#[from] crate::model::ModelError),
+    #[error("the model's skeleton: {0}")]
+    Bvh(#[from] crate::mocap::BvhError),
 }
 
 /// The length unit of a skeleton's offsets and positions.
@@ -250,6 +256,27 @@ fn rest_from(skeleton: &Skeleton, chest: usize, mut j: usize) -> Vector3<f64> {
 }
 
 impl ArmTracks {
+    /// The tracks of `poses` (one per frame, `spec.arm_bones` order, the
+    /// rest of the skeleton at rest) on a model's skeleton `spec`, at
+    /// `fps`: how `gestus eval` measures synthesised and original motion.
+    pub fn from_poses(spec: &SkeletonSpec, poses: &[Pose], fps: f64) -> Result<Self, MotionError> {
+        let skeleton = spec.to_skeleton()?;
+        let map = JointMap::detect(&skeleton)?;
+        let mut bvh = Bvh::rest(skeleton, 1.0 / fps, poses.len())?;
+        for (k, pose) in poses.iter().enumerate() {
+            let rotations = bvh.rotations_mut(k);
+            for (slot, &(_, joint)) in pose.iter().zip(&spec.arm_bones) {
+                rotations[joint] = *slot;
+            }
+        }
+        let units = if spec.units == "m" {
+            Units::Metres
+        } else {
+            Units::Centimetres
+        };
+        Self::from_bvh(&bvh, &map, Some(units))
+    }
+
     /// The tracks of `bvh`'s arms, `map`'s joints, in `units` (inferred
     /// from the skeleton when `None`).
     pub fn from_bvh(bvh: &Bvh, map: &JointMap, units: Option<Units>) -> Result<Self, MotionError> {
@@ -518,6 +545,30 @@ impl MotionStats {
     /// The figures of `tracks`.
     pub fn from_tracks(tracks: &ArmTracks) -> Self {
         Self::from_speeds(&Speeds::from_tracks(tracks))
+    }
+
+    /// The figures of several motions pooled (as `gestus eval` reports its
+    /// held-out sessions): percentiles over every value of every motion,
+    /// peaks counted in each motion and divided by their total minutes.
+    /// `None` for no motions.
+    pub fn pooled(motions: &[Speeds]) -> Option<Self> {
+        let first = motions.first()?;
+        let all = |f: fn(&Speeds) -> &Vec<f64>| -> Vec<f64> {
+            motions.iter().flat_map(|m| f(m).iter().copied()).collect()
+        };
+        let peaks: usize = motions.iter().map(|m| Self::from_speeds(m).peaks).sum();
+        let frames: usize = motions.iter().map(|m| m.frames).sum();
+        let duration_s: f64 = motions.iter().map(|m| m.frames as f64 / m.fps).sum();
+        Some(MotionStats {
+            fps: first.fps,
+            frames,
+            duration_s,
+            upper_arm_deg_s: Percentiles::of(&all(|m| &m.upper_arm_deg_s)),
+            forearm_deg_s: Percentiles::of(&all(|m| &m.forearm_deg_s)),
+            hand_m_s: Percentiles::of(&all(|m| &m.hand_m_s)),
+            peaks,
+            peaks_per_minute: peaks as f64 / (duration_s / 60.0),
+        })
     }
 
     /// The figures in table order: name (with unit), value.

@@ -132,6 +132,30 @@ pub fn tables(report: &EvalReport, decimals: usize) -> Vec<Table> {
                 .collect(),
         });
     }
+    if let Some(original) = &report.original_motion {
+        let rows = original.rows();
+        out.push(Table {
+            name: "motion",
+            title: "Arm motion of the held-out sessions (`gestus motion-stats`'s figures, sessions pooled): the original mocap, and each structure's synthesis with its ratio to the original".into(),
+            header: std::iter::once("figure".to_string())
+                .chain(std::iter::once("original".to_string()))
+                .chain(report.motion.iter().map(|(s, _)| column_name(*s)))
+                .collect(),
+            rows: rows
+                .iter()
+                .enumerate()
+                .map(|(i, (name, value))| {
+                    std::iter::once(name.to_string())
+                        .chain(std::iter::once(format!("{value:.2}")))
+                        .chain(report.motion.iter().map(|(_, m)| {
+                            let v = m.rows()[i].1;
+                            format!("{v:.2} ({:.2}×)", v / value)
+                        }))
+                        .collect()
+                })
+                .collect(),
+        });
+    }
     if !report.calibrated.is_empty() {
         let seconds = |frames: usize| format!("{:.2}", frames as f64 / f64::from(FPS));
         out.push(Table {

@@ -133,6 +133,7 @@ fn the_command_writes_tables_and_plots_and_refuses_bad_input() {
         "Fig. 4",
         "Affect estimation",
         "Decoded durations: eq. (2) against the calibrated emission weight",
+        "Arm motion of the held-out sessions",
     ] {
         assert!(stdout.contains(title), "no {title} in\n{stdout}");
     }
@@ -150,6 +151,7 @@ fn the_command_writes_tables_and_plots_and_refuses_bad_input() {
         "fig4_cca.csv",
         "animator_proxies.csv",
         "duration_calibration.csv",
+        "motion.csv",
         "fig4_cca.svg",
         "durations.svg",
         "gesture_prosody.svg",
@@ -163,6 +165,21 @@ fn the_command_writes_tables_and_plots_and_refuses_bad_input() {
     let table1 = std::fs::read_to_string(out.join("table1_duration_kld.csv")).unwrap();
     assert!(table1.starts_with(",p,a,p|a\n"), "{table1}");
     assert_eq!(table1.lines().count(), 7);
+    // The motion figures: ten rows, the original's and each structure's,
+    // all finite and the speeds positive (the corpus's arms move).
+    let motion = std::fs::read_to_string(out.join("motion.csv")).unwrap();
+    let mut lines = motion.lines();
+    assert_eq!(
+        lines.next(),
+        Some("figure,original,p,a,p|a,p|Ahat"),
+        "{motion}"
+    );
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 10, "{motion}");
+    for row in rows {
+        let original: f64 = row.split(',').nth(1).unwrap().parse().unwrap();
+        assert!(original > 0.0, "{row}");
+    }
     // Eq. (2) beside the calibrated weight for the paper's structures asked
     // for (`p|Ahat` is a subset, served with `p|ahat`'s weight): each of the
     // two folds' weight chosen on the other fold.
