@@ -106,12 +106,6 @@ fn pose_angle(a: &Pose, b: &Pose) -> f64 {
         .fold(0.0, f64::max)
 }
 
-fn as_pose(q: &[UnitQuaternion<f64>]) -> Pose {
-    let mut p = identity_pose();
-    p[..q.len()].copy_from_slice(q);
-    p
-}
-
 // ---- unit selection -------------------------------------------------------
 
 #[test]
@@ -545,11 +539,8 @@ fn a_long_segment_chains_units_of_its_class_instead_of_freezing() {
         }
         assert!(longest < super::resample::CHAIN_MIN_FRAMES, "{longest}");
     }
-    for k in 0..frames {
-        assert!(
-            pose_angle(&offline.poses[k], &streamed[k]) < 1e-9,
-            "frame {k}"
-        );
+    for (k, (a, b)) in offline.poses.iter().zip(&streamed).enumerate() {
+        assert!(pose_angle(a, b) < 1e-9, "frame {k}");
     }
 }
 
