@@ -45,7 +45,7 @@ use crate::animation::{
 use crate::audio::{AudioError, AudioInput};
 use crate::hsmm::decode::{Committed, DecodeError, DecoderTables, FixedLagDecoder, MinimumRun};
 use crate::hsmm::emission::{EmissionModel, Structure};
-use crate::model::{Model, ModelError};
+use crate::model::{EmissionWeight, Model, ModelError};
 use crate::prosody::pitch::PitchPlan;
 use crate::prosody::{ProsodyExtractor, ProsodyFrame};
 
@@ -208,7 +208,7 @@ impl Pipeline {
         let emission_weight = config
             .emission_weight
             .unwrap_or_else(|| model.emission_weight(config.structure));
-        if !(emission_weight > 0.0 && emission_weight <= 1.0) {
+        if !EmissionWeight::in_range(emission_weight) {
             return Err(PipelineError::Invalid(format!(
                 "emission weight {emission_weight}: want a number in (0, 1]"
             )));

@@ -13,7 +13,7 @@ use crate::clock::{frame_centre_s, frames_for_ms, frames_in, FPS};
 use crate::config::MAX_LAG_MS;
 use crate::hsmm::emission::Structure;
 use crate::mocap::bvh::{Bvh, Skeleton};
-use crate::model::Model;
+use crate::model::{EmissionWeight, Model};
 use crate::pipeline::{Pipeline, PipelineConfig};
 
 /// What `gestus synth` makes.
@@ -47,7 +47,7 @@ pub enum EmissionWeightError {
 pub fn parse_emission_weight(text: &str) -> Result<f64, EmissionWeightError> {
     text.parse::<f64>()
         .ok()
-        .filter(|&w| w > 0.0 && w <= 1.0)
+        .filter(|&w| EmissionWeight::in_range(w))
         .ok_or(EmissionWeightError::OutOfRange)
 }
 

@@ -71,6 +71,29 @@ pub fn emission_scores(
     scores
 }
 
+/// The affect `em` is given of a session, from `annotated` and `estimated`
+/// (each as [absolute, relative to its running mean]): the stream its
+/// structure conditions on, relative if it learnt relative affect. Returns
+/// (the absolute one, for unit selection; the one given).
+pub fn given_affect<'a>(
+    em: &EmissionModel,
+    annotated: [&'a Array2<f32>; 2],
+    estimated: [&'a Array2<f32>; 2],
+) -> (&'a Array2<f32>, &'a Array2<f32>) {
+    let [absolute, relative] = match em.structure().affect_source() {
+        Some(AffectSource::Estimated) => estimated,
+        _ => annotated,
+    };
+    (
+        absolute,
+        if em.relative_affect() {
+            relative
+        } else {
+            absolute
+        },
+    )
+}
+
 /// The offline Viterbi path's segment durations for `scores` weighted by
 /// each of [`WEIGHT_GRID`], one histogram per weight.
 pub fn histograms_by_weight(
@@ -132,6 +155,11 @@ pub fn calibrate_emission_weights(
         let (model, _) = train_prepared(corpus, prepared, &training, config)?;
         let hsmm = model.hsmm()?;
         let prosody_params = model.prosody_params()?;
+        let emissions = config
+            .structures
+            .iter()
+            .map(|&s| model.emission_model(s))
+            .collect::<Result<Vec<_>, _>>()?;
         for g in prepared
             .gestures
             .iter()
@@ -139,41 +167,32 @@ pub fn calibrate_emission_weights(
         {
             original.add(g.class, g.duration_frames());
         }
-        let fold: Vec<Vec<DurationHistograms>> = config
-            .structures
-            .par_iter()
-            .map(|&structure| {
-                let em = model.emission_model(structure)?;
-                let mut by_weight = empty();
-                for &s in &test {
-                    let data = &prepared.data[s];
-                    let affect = match structure.affect_source() {
-                        Some(AffectSource::Estimated) => model.affect.predict(&data.prosody)?,
-                        _ => data.affect.clone(),
-                    };
-                    let given = if em.relative_affect() {
-                        relative_affect(affect.view(), &prosody_params, FPS as f32)
-                    } else {
-                        affect
-                    };
-                    let scores = emission_scores(&em, prepared.prosody[s].view(), given.view());
-                    let h = histograms_by_weight(&hsmm, scores.view()).map_err(|source| {
-                        EvalError::Decode {
-                            session: data.id.clone(),
-                            structure,
-                            source,
-                        }
-                    })?;
-                    for (p, h) in by_weight.iter_mut().zip(&h) {
-                        p.merge(h);
-                    }
+        for &s in &test {
+            let data = &prepared.data[s];
+            let estimated = model.affect.predict(&data.prosody)?;
+            let relative = |a: &Array2<f32>| relative_affect(a.view(), &prosody_params, FPS as f32);
+            let (relative_estimated, relative_annotated) =
+                (relative(&estimated), relative(&data.affect));
+            let session: Vec<Vec<DurationHistograms>> = emissions
+                .par_iter()
+                .map(|em| {
+                    let (_, given) = given_affect(
+                        em,
+                        [&data.affect, &relative_annotated],
+                        [&estimated, &relative_estimated],
+                    );
+                    let scores = emission_scores(em, prepared.prosody[s].view(), given.view());
+                    histograms_by_weight(&hsmm, scores.view()).map_err(|source| EvalError::Decode {
+                        session: data.id.clone(),
+                        structure: em.structure(),
+                        source,
+                    })
+                })
+                .collect::<Result<_, EvalError>>()?;
+            for (p, h) in pooled.iter_mut().zip(&session) {
+                for (p, h) in p.iter_mut().zip(h) {
+                    p.merge(h);
                 }
-                Ok(by_weight)
-            })
-            .collect::<Result<_, EvalError>>()?;
-        for (p, f) in pooled.iter_mut().zip(&fold) {
-            for (p, h) in p.iter_mut().zip(f) {
-                p.merge(h);
             }
         }
     }

@@ -77,7 +77,7 @@ use crate::clock::FPS;
 use crate::cluster::GestureSegment;
 use crate::corpus::Corpus;
 use crate::hsmm::decode::{viterbi, Segment};
-use crate::hsmm::emission::{AffectSource, Structure, PROSODY_DIMS};
+use crate::hsmm::emission::{Structure, PROSODY_DIMS};
 use crate::kmeans::kmeans;
 use crate::model::Model;
 use crate::progress;
@@ -487,15 +487,11 @@ fn run_fold(
             .par_iter()
             .map(|em| -> Result<_, EvalError> {
                 let structure = em.structure();
-                let (affect, relative) = match structure.affect_source() {
-                    Some(AffectSource::Estimated) => (&estimated, &relative_estimated),
-                    _ => (&data.affect, &relative_annotated),
-                };
-                let given = if em.relative_affect() {
-                    relative
-                } else {
-                    affect
-                };
+                let (affect, given) = calibrate::given_affect(
+                    em,
+                    [&data.affect, &relative_annotated],
+                    [&estimated, &relative_estimated],
+                );
                 let scores = calibrate::emission_scores(em, prosody.view(), given.view());
                 let path = viterbi(&hsmm, scores.view()).map_err(|source| EvalError::Decode {
                     session: data.id.clone(),

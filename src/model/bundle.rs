@@ -43,8 +43,8 @@ pub struct Model {
     /// The skeleton the pool's rotations belong to, and the output's.
     pub skeleton: SkeletonSpec,
     /// The emission weight each structure decodes with when served
-    /// ([`Model::emission_weight`]), calibrated by `gestus train` on a
-    /// held-out group. Absent (older bundles, or not calibrated): 1 for
+    /// ([`Model::emission_weight`]), calibrated by `gestus train` on each
+    /// group held out in turn. Absent (older bundles, or not calibrated): 1 for
     /// every structure, the paper's eq. (2).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub emission_weights: Vec<EmissionWeight>,
@@ -58,6 +58,13 @@ pub struct EmissionWeight {
     pub structure: Structure,
     /// In (0, 1]; 1 is eq. (2).
     pub weight: f64,
+}
+
+impl EmissionWeight {
+    /// Whether `weight` is one: in (0, 1] (1 is eq. 2).
+    pub fn in_range(weight: f64) -> bool {
+        weight > 0.0 && weight <= 1.0
+    }
 }
 
 /// Π, A and D as probabilities.
@@ -189,7 +196,7 @@ impl Model {
         }
         for (i, w) in self.emission_weights.iter().enumerate() {
             let part = || format!("emission_weights[{i}] (`{}`)", w.structure);
-            if !(w.weight > 0.0 && w.weight <= 1.0) {
+            if !EmissionWeight::in_range(w.weight) {
                 return Err(invalid(
                     part(),
                     format!("weight {}: must be in (0, 1]", w.weight),
