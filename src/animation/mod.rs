@@ -44,7 +44,7 @@ pub use offline::{animate_offline, OfflineAnimation};
 pub use pool::UnitPool;
 pub use pose::{geodesic_rad, identity_pose, Pose, MAX_BONES};
 pub use select::{fill_transition_bounds, select_units, LabelTarget};
-pub use smooth::{BlendWindow, MAX_JOINT_SPEED_DEG_PER_S};
+pub use smooth::{min_jerk, BlendWindow, MAX_JOINT_SPEED_DEG_PER_S};
 pub use streaming::{predicted_remaining_frames, AnimatorInput, StreamingAnimator};
 
 #[cfg(test)]

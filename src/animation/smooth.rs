@@ -76,6 +76,15 @@ fn limit_step(
     }
 }
 
+/// The minimum-jerk profile 10x³ − 15x⁴ + 6x⁵ from 0 at `x = 0` to 1 at
+/// `x = 1` (Flash & Hogan's point-to-point reach): a bell-shaped velocity,
+/// zero velocity and acceleration at both ends. `x` outside [0, 1] is
+/// clamped. The synthetic corpus's moves use it too.
+pub fn min_jerk(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+}
+
 /// A minimum-jerk blend window; see the module doc.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BlendWindow {
@@ -96,8 +105,7 @@ impl BlendWindow {
         if t_s >= self.window_s || self.window_s <= 0.0 {
             return if k == 0 { 1.0 } else { 0.0 };
         }
-        let x = t_s / self.window_s;
-        1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+        1.0 - min_jerk(t_s / self.window_s)
     }
 
     /// Frames after the boundary until the weight is 0.

@@ -7,6 +7,8 @@
 
 use std::f64::consts::PI;
 
+use crate::animation::min_jerk;
+
 /// One arm's pose: shoulder flexion (forward), abduction (sideways), elbow
 /// flexion, degrees.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -51,18 +53,15 @@ fn bump(u: f64) -> f64 {
     (PI * u).sin().powi(2)
 }
 
-/// The minimum-jerk profile from 0 at `x = a` to 1 at `x = b` (Flash &
-/// Hogan's point-to-point reach, 10τ³ − 15τ⁴ + 6τ⁵): a bell-shaped
-/// velocity, zero velocity and acceleration at both ends.
-pub(crate) fn min_jerk(a: f64, b: f64, x: f64) -> f64 {
-    let t = ((x - a) / (b - a)).clamp(0.0, 1.0);
-    t * t * t * (10.0 + t * (6.0 * t - 15.0))
+/// The minimum-jerk reach from 0 at `x = a` to 1 at `x = b`.
+pub(crate) fn reach(a: f64, b: f64, x: f64) -> f64 {
+    min_jerk((x - a) / (b - a))
 }
 
 /// Preparation (the first 30 %), stroke and hold, retraction (the last
 /// 30 %), each move a minimum-jerk reach.
 fn plateau(u: f64) -> f64 {
-    min_jerk(0.0, 0.3, u) * (1.0 - min_jerk(0.7, 1.0, u))
+    reach(0.0, 0.3, u) * (1.0 - reach(0.7, 1.0, u))
 }
 
 fn arm(flex_deg: f64, abduct_deg: f64, elbow_deg: f64) -> ArmPose {

@@ -14,8 +14,8 @@
 //!   activation favours holds). Each class has its own log-normal duration
 //!   distribution, shortened by activation; gesture amplitude grows with
 //!   activation and dominance. Consecutive gestures blend by a
-//!   minimum-jerk move over 0.3–0.4 s; a little smooth noise keeps every
-//!   joint alive.
+//!   minimum-jerk move over the speaker's transition time (0.25–0.35 s); a
+//!   slow wander and a little smooth noise keep every joint alive.
 //! - **Speakers** ([`SPEAKER_STYLES`]): each group gestures at its own tempo,
 //!   width and transition time.
 //! - **Speech** ([`super::speech`]): a stressed syllable at every gesture
@@ -39,7 +39,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use super::gestures::min_jerk;
+use super::gestures::reach;
 pub use super::gestures::{ArmPose, Prototype, PROTOTYPES};
 use super::manifest::{Manifest, SessionEntry, MANIFEST_VERSION};
 use super::speech::{plan_syllables, render, Syllable, Voice, SPEECH_RATE_HZ};
@@ -493,7 +493,7 @@ pub fn synthesise_session(params: &SynthParams, index: usize) -> Result<SynthSes
         let u = ((t - s.start_s) / (s.end_s - s.start_s)).clamp(0.0, 1.0);
         let mut pose = (p.pose)(u, s.amplitude);
         let start = (p.pose)(0.0, s.amplitude);
-        let w = 1.0 - min_jerk(0.0, style.transition_s, t - s.start_s);
+        let w = 1.0 - reach(0.0, style.transition_s, t - s.start_s);
         for side in 0..2 {
             let offset = ArmPose {
                 flex_deg: prev_end[side].flex_deg - start[side].flex_deg,
