@@ -5,7 +5,9 @@
 //! Not a streaming stage (no delay).
 //!
 //! A map is detected from joint names (GENEA/Trinity/BEAT/ZEGGS and Mixamo
-//! `RightArm`, CMU `rhumerus`, VRM `rightUpperArm`, SMPL-X `right_shoulder`)
+//! `RightArm`, CMU `rhumerus`, VRM `rightUpperArm` (and Unity's
+//! `RightUpperArm`, the same name in another case), SMPL-X `right_shoulder`,
+//! the Unreal mannequin's `upperarm_r`)
 //! or given explicitly by a [`JointMapSpec`] (the corpus manifest's
 //! `[joint_map]`). Each bone also carries its VRM humanoid name, the key of
 //! the wire protocol's `bones`.
@@ -73,7 +75,7 @@ impl ArmBone {
     }
 
     /// The bone this one hangs from in the arm chain, if any.
-    fn chain_parent(self) -> Option<ArmBone> {
+    pub fn chain_parent(self) -> Option<ArmBone> {
         match self {
             ArmBone::LeftLowerArm => Some(ArmBone::LeftUpperArm),
             ArmBone::LeftHand => Some(ArmBone::LeftLowerArm),
@@ -83,7 +85,8 @@ impl ArmBone {
         }
     }
 
-    fn index(self) -> usize {
+    /// The bone's position in [`ArmBone::ALL`].
+    pub fn index(self) -> usize {
         match self {
             ArmBone::LeftUpperArm => 0,
             ArmBone::LeftLowerArm => 1,
@@ -175,7 +178,7 @@ struct Convention {
     names: [&'static [&'static str]; 6],
 }
 
-const CONVENTIONS: [Convention; 4] = [
+const CONVENTIONS: [Convention; 5] = [
     Convention {
         name: "GENEA/Trinity/BEAT/ZEGGS/Mixamo",
         names: [
@@ -218,6 +221,17 @@ const CONVENTIONS: [Convention; 4] = [
             &["right_shoulder"],
             &["right_elbow"],
             &["right_wrist"],
+        ],
+    },
+    Convention {
+        name: "Unreal",
+        names: [
+            &["upperarm_l"],
+            &["lowerarm_l"],
+            &["hand_l"],
+            &["upperarm_r"],
+            &["lowerarm_r"],
+            &["hand_r"],
         ],
     },
 ];
@@ -445,6 +459,17 @@ mod tests {
                     "right_wrist",
                 ],
                 "SMPL-X",
+            ),
+            (
+                [
+                    "upperarm_l",
+                    "lowerarm_l",
+                    "hand_l",
+                    "upperarm_r",
+                    "lowerarm_r",
+                    "hand_r",
+                ],
+                "Unreal",
             ),
         ];
         for (names, conv) in cases {

@@ -5,7 +5,7 @@
 //!   as quaternions, forward kinematics; [`Skeleton`] + [`Bvh`].
 //! - [`rotation`]: the six BVH Euler orders, log map, slerp.
 //! - [`joints`]: which joints are the arms ([`JointMap`]), detected from
-//!   GENEA/BEAT/ZEGGS/Mixamo, CMU, VRM or SMPL-X names or given explicitly,
+//!   GENEA/BEAT/ZEGGS/Mixamo, CMU, VRM (Unity), SMPL-X or Unreal names or given explicitly,
 //!   with VRM humanoid bone names.
 //! - [`features`]: the 24-D arm feature stream (rotation vectors of the upper
 //!   arms and forearms plus their velocities) resampled to the 40 fps clock.
