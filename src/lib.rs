@@ -14,6 +14,7 @@
 //! | HSMM decoding | [`hsmm::decode`] | per-frame log emission scores (M) → committed gesture class of frame t − L, provisional class + expected remaining duration; offline: eq. (2) Viterbi segments (§3.2) | L frames (configurable); offline: whole sequence |
 //! | animation | [`animation`] | committed class + predicted remaining duration, affect, speech flag → one arm pose per frame: unit selection (eq. 16–17), slerp resampling, exponential boundary blend, rest pose (§3.3, §4.4) | 0 frames (causal blend); offline: whole sequence (DP) |
 //! | the chain | [`pipeline`] | PCM → frames: the stages above, one session's state | the sum of the above |
+//! | retargeting | [`retarget`] | the model's local arm rotations → a target skeleton's (VRM, VRM 0.x, Unity, Mixamo, UE5 or the model's own): its names, rest pose, axes and handedness; built once per session | 0 frames |
 //!
 //! Beside the stages, still in the streaming core: [`model`] (everything
 //! `synth`/`serve` need, one versioned gzip-JSON file; a default built in),
@@ -79,6 +80,7 @@ pub mod pipeline;
 pub mod procfs;
 pub(crate) mod progress;
 pub mod prosody;
+pub mod retarget;
 pub mod rng;
 pub mod segment;
 pub mod server;

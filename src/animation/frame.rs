@@ -115,6 +115,21 @@ impl Frame {
             bone.euler_deg = bone.near_rad.map(|a| a.to_degrees() as f32);
         }
     }
+
+    /// Takes `source`'s sequence number, time, class and bone values, for a
+    /// frame on the same skeleton (the `model` retargeting profile): a copy
+    /// bit for bit, unlike refilling from its `f32` quaternions. Bones are
+    /// paired in order. No allocation.
+    pub fn copy_pose_from(&mut self, source: &Frame) {
+        self.seq = source.seq;
+        self.t_s = source.t_s;
+        self.class = source.class;
+        for (to, from) in self.bones.iter_mut().zip(&source.bones) {
+            to.rotation_xyzw = from.rotation_xyzw;
+            to.euler_deg = from.euler_deg;
+            to.near_rad = from.near_rad;
+        }
+    }
 }
 
 /// The bones as the `bones` map (`euler: false`) or the `euler` map.

@@ -23,6 +23,7 @@ const CORE: &[&str] = &[
     "hsmm",
     "animation",
     "pipeline",
+    "retarget",
     "model",
     "mocap",
     "clock",

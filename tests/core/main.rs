@@ -15,3 +15,4 @@ mod mocap;
 mod model;
 mod prosody;
 mod repository;
+mod retarget;
