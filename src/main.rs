@@ -17,6 +17,7 @@ use gestus::corpus::synth::SynthConfig;
 use gestus::eval::motion::Units;
 use gestus::eval::EvalConfig;
 use gestus::hsmm::emission::Structure;
+use gestus::retarget::Profile;
 use gestus::train::{HatAffect, TrainConfig};
 
 #[derive(Parser)]
@@ -80,6 +81,10 @@ enum Command {
         /// (default: the model's calibrated weight for the structure).
         #[arg(long, value_parser = commands::synth::parse_emission_weight)]
         emission_weight: Option<f64>,
+        /// The skeleton to write on: model (the model's own), vrm, vrm0,
+        /// unity, mixamo or ue5 (docs/retargeting.md).
+        #[arg(long, default_value = "model")]
+        skeleton: Profile,
         /// A model bundle (default: the built-in model).
         #[arg(long)]
         model: Option<PathBuf>,
@@ -340,6 +345,7 @@ fn run(cli: Cli) -> Result<()> {
             offline,
             affect,
             emission_weight,
+            skeleton,
             model,
         } => {
             let model = commands::model::load(model.as_deref())?;
@@ -354,6 +360,7 @@ fn run(cli: Cli) -> Result<()> {
                 offline,
                 affect,
                 emission_weight,
+                skeleton,
             };
             commands::synth::run(&model, &options)
         }

@@ -1,6 +1,9 @@
 //! `gestus synth`: a speech file through the streaming pipeline the server
 //! runs (or, `offline`, decoded whole), written as BVH, optionally with
-//! every frame as JSON lines and the gesture class per frame as CSV.
+//! every frame as JSON lines and the gesture class per frame as CSV. With
+//! `--skeleton P` the frames and the BVH are on the retargeting profile
+//! `P`'s skeleton ([`crate::retarget`]); the default, `model`, is the
+//! model's own.
 
 use std::path::{Path, PathBuf};
 
@@ -15,6 +18,7 @@ use crate::hsmm::emission::Structure;
 use crate::mocap::bvh::{Bvh, Skeleton};
 use crate::model::{EmissionWeight, Model};
 use crate::pipeline::{Pipeline, PipelineConfig};
+use crate::retarget::{Profile, Retargeter};
 
 /// What `gestus synth` makes.
 pub struct SynthOptions {
@@ -33,6 +37,8 @@ pub struct SynthOptions {
     pub affect: Option<[f32; 3]>,
     /// The decoder's emission weight (None: the model's).
     pub emission_weight: Option<f64>,
+    /// The skeleton to write the frames and the BVH on.
+    pub skeleton: Profile,
 }
 
 /// An `--emission-weight` outside (0, 1].
@@ -95,6 +101,7 @@ pub fn run(model: &Model, options: &SynthOptions) -> Result<()> {
         offline,
         affect,
         emission_weight,
+        skeleton,
     } = options;
     let mut source = WavSource::open(input)?;
     let total_frames = frames_in(source.duration_s()) as usize;
@@ -112,9 +119,13 @@ pub fn run(model: &Model, options: &SynthOptions) -> Result<()> {
         emission_weight: *emission_weight,
     };
     let mut pipeline = Pipeline::new(model, &config)?;
+    let retarget = Retargeter::new(&model.skeleton, *skeleton)?;
+    let mut target = retarget.frame()?;
     let mut jsonl = Vec::new();
     let mut poses: Vec<(usize, BonePoses)> = Vec::with_capacity(total_frames);
-    let mut on_frame = |f: &Frame| {
+    let mut on_frame = |model_frame: &Frame| {
+        retarget.retarget_frame(model_frame, &mut target);
+        let f = &target;
         if frames_path.is_some() {
             jsonl.push(serde_json::to_string(f).unwrap_or_default());
         }
@@ -141,7 +152,7 @@ pub fn run(model: &Model, options: &SynthOptions) -> Result<()> {
     if poses.is_empty() {
         return Err(too_short(input));
     }
-    let bvh = arm_poses_to_bvh(model.skeleton.to_skeleton()?, &poses)?;
+    let bvh = arm_poses_to_bvh(retarget.target().to_skeleton()?, &poses)?;
     bvh.write_file(out)
         .with_context(|| format!("{}: cannot write", out.display()))?;
     if let Some(path) = frames_path {
@@ -152,7 +163,7 @@ pub fn run(model: &Model, options: &SynthOptions) -> Result<()> {
         write_labels(path, &poses)?;
     }
     eprintln!(
-        "gestus: {} frames ({:.2} s), structure {structure}, lag {} frames{}; wrote {}",
+        "gestus: {} frames ({:.2} s), structure {structure}, lag {} frames{}, skeleton {skeleton}; wrote {}",
         poses.len(),
         poses.len() as f64 / FPS as f64,
         lag_frames,

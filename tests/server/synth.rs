@@ -287,3 +287,74 @@ fn the_stored_emission_weight_serves_and_one_is_eq_2() {
         assert!(err.to_string().contains("emission weight"), "{err}");
     }
 }
+
+/// `--skeleton`: the Mixamo and VRM files read back through the BVH reader
+/// with every frame, their arm joints detected under the target's names and
+/// the rest of the body at rest; `model` is the default output byte for
+/// byte; an unknown profile is one clear line naming the valid ones.
+#[test]
+fn synth_writes_the_chosen_skeleton() {
+    use gestus::mocap::{ArmBone, JointMap};
+
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, extra: &[&str]| {
+        let path = dir.path().join(format!("{name}.bvh"));
+        let out = Command::new(env!("CARGO_BIN_EXE_gestus"))
+            .args(["synth", SPEECH_WAV, "--out", path.to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap();
+        (path, out)
+    };
+    for (profile, upper, forearm, hand) in [
+        (
+            "mixamo",
+            "mixamorig:LeftArm",
+            "mixamorig:LeftForeArm",
+            "mixamorig:RightHand",
+        ),
+        ("vrm", "leftUpperArm", "leftLowerArm", "rightHand"),
+        ("UE5", "upperarm_l", "lowerarm_l", "hand_r"),
+    ] {
+        let (path, out) = run(profile, &["--skeleton", profile]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let motion = Bvh::from_file(&path).unwrap();
+        assert_eq!(motion.frames(), 240, "{profile}: six seconds at 40 fps");
+        let map = JointMap::detect(motion.skeleton()).unwrap();
+        assert_eq!(map.joint_name(ArmBone::LeftUpperArm), Some(upper));
+        assert_eq!(map.joint_name(ArmBone::LeftLowerArm), Some(forearm));
+        assert_eq!(map.joint_name(ArmBone::RightHand), Some(hand));
+        let arms: Vec<usize> = map.bones().map(|(_, j)| j).collect();
+        let mut moved = false;
+        for f in 0..motion.frames() {
+            for (j, q) in motion.rotations(f).iter().enumerate() {
+                if arms.contains(&j) {
+                    moved |= q.angle() > 0.1;
+                } else {
+                    assert!(q.angle() < 1e-9, "{profile}: joint {j} moves");
+                }
+            }
+        }
+        assert!(moved, "{profile}: the arms never move");
+    }
+    let (default, _) = run("default", &[]);
+    let (model, out) = run("model", &["--skeleton", "model"]);
+    assert!(out.status.success());
+    assert_eq!(
+        std::fs::read(default).unwrap(),
+        std::fs::read(model).unwrap()
+    );
+    let (_, out) = run("bad", &["--skeleton", "blender"]);
+    assert!(!out.status.success());
+    assert_ne!(out.status.code(), Some(101), "panicked");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("unknown skeleton profile `blender`")
+            && stderr.contains("model, vrm, vrm0, unity, mixamo, ue5"),
+        "{stderr}"
+    );
+}
