@@ -9,3 +9,4 @@ mod animation;
 mod decode;
 mod emission;
 mod prosody;
+mod retarget;
