@@ -51,7 +51,8 @@ enum Command {
     Synth {
         /// The speech file (WAV).
         input: PathBuf,
-        /// The BVH to write: the model's skeleton, arms animated, the rest at rest.
+        /// The BVH to write: the --skeleton profile's skeleton (default the
+        /// model's own), arms animated, the rest at rest.
         #[arg(long)]
         out: PathBuf,
         /// Also write every frame as JSON lines (the wire protocol's `frame`).

@@ -254,7 +254,7 @@ fn known_poses_point_the_targets_bones_its_own_way() {
 }
 
 /// The model's arms-down rest pose gives the target's arms pointing down
-/// (its −up); the T-pose model's rest gives the target's own rest — the
+/// (its −up), palms towards the body; the T-pose model's rest gives the target's own rest — the
 /// identity for every T-pose profile — with the left hand on the
 /// character's left.
 #[test]
@@ -270,6 +270,22 @@ fn rest_poses_and_sides() {
         let got = bone_directions(r.target(), &out);
         for d in got {
             assert!(angle_rad(&d, &-up) < TOLERANCE_RAD, "{profile}: {d:?}");
+        }
+        // Twist: the T-pose's palms face down (−up); lowering the arms in
+        // the body's plane turns them to face the thighs (towards the body's
+        // middle), as a hanging arm's palm does.
+        let mut bvh = Bvh::rest(r.target().to_skeleton().unwrap(), 0.025, 1).unwrap();
+        for (slot, &(_, j)) in r.target().arm_bones.iter().enumerate() {
+            bvh.rotations_mut(0)[j] = out[slot];
+        }
+        let world = bvh.global_transforms(0);
+        for (hand, side) in [(ArmBone::LeftHand, 1.0), (ArmBone::RightHand, -1.0)] {
+            let j = r.target().arm_bones.iter().find(|a| a.0 == hand).unwrap().1;
+            let palm = world[j].rotation * -up;
+            assert!(
+                angle_rad(&palm, &(left * -side)) < TOLERANCE_RAD,
+                "{profile} {hand:?}: palm faces {palm:?}"
+            );
         }
         let (r, out) = retarget(&tpose, profile, &identity_pose());
         for q in &out[..r.target().arm_bones.len()] {
