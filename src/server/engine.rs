@@ -17,6 +17,7 @@ use crate::model::Model;
 use crate::pipeline::{
     ClientAffect, FrameContext, Pipeline, PipelineConfig, PipelineError, SharedModel,
 };
+use crate::retarget::{Profile, Retargeter};
 
 /// An `affect` message goes out every this many frames (5 per second).
 const AFFECT_EVERY_FRAMES: u64 = 8;
@@ -36,6 +37,9 @@ pub(crate) struct Engine {
     sample_rate_hz: u32,
     pcm: Vec<f32>,
     tracker: Tracker,
+    /// The session's retargeting and its frame, unless the profile is the
+    /// model's own skeleton (whose frames go out as the pipeline makes them).
+    retarget: Option<(Retargeter, Frame)>,
     pub latency_ms: u64,
     pub lookahead_ms: u64,
 }
@@ -91,6 +95,17 @@ impl Engine {
         // after the audio that completes them.
         let slack_ms = (pipeline.input_buffering_s() * 1000.0).max(hop_ms);
         let lookahead_frames = pipeline.delay_frames() - lag_frames;
+        let retarget = match settings.skeleton {
+            Profile::Model => None,
+            profile => {
+                let internal = |e: crate::retarget::RetargetError| {
+                    Failure::new(ErrorCode::Internal, e.to_string())
+                };
+                let r = Retargeter::new(&model.skeleton, profile).map_err(internal)?;
+                let frame = r.frame().map_err(internal)?;
+                Some((r, frame))
+            }
+        };
         Ok(Engine {
             latency_ms: (delay_ms + slack_ms).ceil() as u64,
             lookahead_ms: (lookahead_frames as f64 * hop_ms) as u64,
@@ -103,6 +118,7 @@ impl Engine {
                 open: None,
                 frames: 0,
             },
+            retarget,
         })
     }
 
@@ -155,10 +171,15 @@ impl Engine {
         emit: &mut impl FnMut(Outgoing),
     ) -> Result<(), Failure> {
         let Engine {
-            pipeline, tracker, ..
+            pipeline,
+            tracker,
+            retarget,
+            ..
         } = self;
         pipeline
-            .push_f32_with(pcm, &mut |f, cx| tracker.on_frame(f, cx, emit))
+            .push_f32_with(pcm, &mut |f, cx| {
+                tracker.on_frame(retargeted(retarget, f), cx, emit)
+            })
             .map_err(pipeline_failure)
     }
 
@@ -169,10 +190,13 @@ impl Engine {
     /// Ends the stream: the tail of frames, the last segment, then `end`.
     pub fn finish(&mut self, emit: &mut impl FnMut(Outgoing)) -> Result<(), Failure> {
         let Engine {
-            pipeline, tracker, ..
+            pipeline,
+            tracker,
+            retarget,
+            ..
         } = self;
         pipeline
-            .finish_with(&mut |f, cx| tracker.on_frame(f, cx, emit))
+            .finish_with(&mut |f, cx| tracker.on_frame(retargeted(retarget, f), cx, emit))
             .map_err(pipeline_failure)?;
         let seq = tracker.frames.saturating_sub(1);
         if let Some(open) = tracker.open.take() {
@@ -203,8 +227,23 @@ impl Engine {
             sample_rate: settings.sample_rate_hz,
             format: settings.format.as_str(),
             channels: settings.channels,
-            skeleton: SkeletonMessage::new(&model.skeleton),
+            skeleton: match &self.retarget {
+                Some((r, _)) => SkeletonMessage::new(r.target(), r.profile()),
+                None => SkeletonMessage::new(&model.skeleton, Profile::Model),
+            },
         })
+    }
+}
+
+/// `f` on the session's skeleton: converted into the retargeting frame, or
+/// `f` itself for the model's own skeleton. No allocation.
+fn retargeted<'a>(retarget: &'a mut Option<(Retargeter, Frame)>, f: &'a Frame) -> &'a Frame {
+    match retarget {
+        Some((r, out)) => {
+            r.retarget_frame(f, out);
+            out
+        }
+        None => f,
     }
 }
 

@@ -12,6 +12,7 @@ use crate::config::MAX_LAG_MS;
 use crate::hsmm::emission::Structure;
 use crate::model::SkeletonSpec;
 use crate::pipeline::ClientAffect;
+use crate::retarget::Profile;
 
 /// The protocol version, in every route's path.
 pub const VERSION: &str = "v1";
@@ -157,6 +158,8 @@ pub struct StartRequest {
     pub lag_ms: Option<u64>,
     pub structure: Option<String>,
     pub affect: Option<[f32; 3]>,
+    /// A retargeting profile (`docs/retargeting.md`).
+    pub skeleton: Option<String>,
 }
 
 fn one() -> u16 {
@@ -222,6 +225,8 @@ pub struct StreamSettings {
     pub lag_ms: u64,
     pub structure: Structure,
     pub affect: Option<[f32; 3]>,
+    /// The skeleton the frames are on.
+    pub skeleton: Profile,
 }
 
 fn check_avd(avd: [f32; 3]) -> Result<[f32; 3], Failure> {
@@ -273,6 +278,12 @@ impl StartRequest {
                 .parse::<Structure>()
                 .map_err(|e| unsupported(format!("structure {s:?}: {e}")))?,
         };
+        let skeleton = match &self.skeleton {
+            None => Profile::Model,
+            Some(p) => p
+                .parse::<Profile>()
+                .map_err(|e| unsupported(e.to_string()))?,
+        };
         Ok(StreamSettings {
             sample_rate_hz: self.sample_rate,
             format,
@@ -281,6 +292,7 @@ impl StartRequest {
             lag_ms,
             structure,
             affect: self.affect.map(check_avd).transpose()?,
+            skeleton,
         })
     }
 }
@@ -363,6 +375,8 @@ pub struct SessionMessage<'a> {
 /// The skeleton in `session`.
 #[derive(Serialize)]
 pub struct SkeletonMessage<'a> {
+    /// The retargeting profile: `model` for the model's own skeleton.
+    pub profile: &'static str,
     pub units: &'a str,
     pub up_axis: &'a str,
     pub convention: &'static str,
@@ -385,17 +399,33 @@ pub struct BoneMessage<'a> {
     pub index: usize,
 }
 
-/// The coordinate convention, stated in every `session`.
+/// The coordinate convention of a right-handed skeleton (the model's
+/// own, `vrm`, `vrm0`, `mixamo`), stated in every `session`.
 pub const CONVENTION: &str = "BVH: right-handed; joint offsets from the parent in `units`; \
 a frame's rotations are local (parent-relative) and the identity is the rest pose; \
 a joint's world rotation is its parent's times its own; Euler channels in the joint's channel order, degrees";
 
+/// The same for a left-handed target (`unity`, `ue5`): the engine's own
+/// axes, quaternions as the engine stores them.
+pub const CONVENTION_LEFT_HANDED: &str = "left-handed, in the engine's own axes; joint offsets from the parent in `units`; \
+a frame's rotations are local (parent-relative) and the identity is the rest pose; \
+a joint's world rotation is its parent's times its own; Euler channels in the joint's channel order, degrees";
+
 impl<'a> SkeletonMessage<'a> {
-    pub fn new(skeleton: &'a SkeletonSpec) -> Self {
+    /// `skeleton` as the frames of `profile` are on it.
+    pub fn new(skeleton: &'a SkeletonSpec, profile: Profile) -> Self {
+        let left_handed = profile
+            .conventions()
+            .is_some_and(|c| c.basis_matrix().determinant() < 0.0);
         SkeletonMessage {
+            profile: profile.name(),
             units: &skeleton.units,
             up_axis: &skeleton.up_axis,
-            convention: CONVENTION,
+            convention: if left_handed {
+                CONVENTION_LEFT_HANDED
+            } else {
+                CONVENTION
+            },
             joints: skeleton
                 .joints
                 .iter()

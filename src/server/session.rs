@@ -21,6 +21,7 @@ use crate::clock::frame_centre_s;
 use crate::config::ServerParams;
 use crate::model::Model;
 use crate::pipeline::SharedModel;
+use crate::retarget::Profile;
 
 /// A live session as the registry holds it.
 pub(crate) struct Entry {
@@ -271,6 +272,7 @@ impl Sessions {
             lag_ms: self.params.lag_ms,
             structure: self.params.structure,
             affect: None,
+            skeleton: Profile::Model,
         };
         let engine = Engine::new(&self.model, &self.shared, &settings)?;
         let message = engine.session_message(name, &settings, &self.model);

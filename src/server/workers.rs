@@ -318,6 +318,7 @@ mod tests {
             lag_ms: params.lag_ms,
             structure: params.structure,
             affect: None,
+            skeleton: crate::retarget::Profile::Model,
         };
         Engine::new(model, shared, &settings).unwrap()
     }

@@ -88,6 +88,70 @@ async fn a_wav_streamed_in_random_chunks_gives_the_synth_frames_to_client_and_su
     server.shutdown().await;
 }
 
+/// A session started with `"skeleton": "mixamo"` sends the frames `gestus
+/// synth --skeleton mixamo` writes, and its `session` message (the
+/// subscriber's too) declares the profile and the Mixamo skeleton.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_on_a_retargeting_profile_gives_synths_frames_on_that_skeleton() {
+    let samples = speech(4.0, 11);
+    let dir = tempfile::tempdir().unwrap();
+    let wav = dir.path().join("in.wav");
+    gestus::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
+    let frames_path = dir.path().join("frames.jsonl");
+    let (code, _, err) = common::gestus(&[
+        "synth",
+        wav.to_str().unwrap(),
+        "--out",
+        dir.path().join("out.bvh").to_str().unwrap(),
+        "--frames",
+        frames_path.to_str().unwrap(),
+        "--lag-ms",
+        "500",
+        "--skeleton",
+        "mixamo",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let expected: Vec<String> = std::fs::read_to_string(frames_path)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+
+    let server = TestServer::start(params()).await;
+    let mut ws = server.connect("/v1/stream").await;
+    let mut start_message = start_s16(16_000, "asap", 500);
+    start_message["skeleton"] = json!("Mixamo");
+    let session = start(&mut ws, start_message).await;
+    let skeleton = &session["skeleton"];
+    assert_eq!(skeleton["profile"], "mixamo");
+    assert_eq!(skeleton["units"], "cm");
+    assert_eq!(
+        skeleton["bones"]["leftUpperArm"]["joint"],
+        "mixamorig:LeftArm"
+    );
+    let id = session["id"].as_str().unwrap().to_string();
+    let mut sub = server.connect(&format!("/v1/sessions/{id}/frames")).await;
+    assert_eq!(next(&mut sub).await, Seen::Json(session.clone()));
+
+    send_in_random_chunks(&mut ws, &s16le(&samples), 5).await;
+    let (texts, close) = drain(&mut ws).await;
+    assert_eq!(close, 1000);
+    let frames = frames_of(&texts);
+    assert_eq!(frames.len() as u64, frames_in(4.0));
+    assert!(
+        frames[0].contains(r#""mixamorig:LeftArm""#),
+        "{}",
+        frames[0]
+    );
+    assert_eq!(
+        frames, expected,
+        "the server's frames are synth --skeleton's"
+    );
+    let (sub_texts, _) = drain(&mut sub).await;
+    assert_eq!(sub_texts, texts);
+    server.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stalled_subscriber_loses_messages_and_is_told_and_slows_nothing() {
     let samples = speech(120.0, 5);

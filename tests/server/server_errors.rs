@@ -113,6 +113,30 @@ async fn unknown_sample_format() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn unknown_skeleton_profile() {
+    case(params(), async |s| {
+        let mut ws = opened(s).await;
+        send_json(
+            &mut ws,
+            json!({"type":"start","sample_rate":16000,"format":"s16le","skeleton":"blender"}),
+        )
+        .await;
+        match next(&mut ws).await {
+            Seen::Json(v) if v["code"] == "unsupported" => {
+                let text = v["message"].as_str().unwrap();
+                assert!(
+                    text.contains("blender") && text.contains("mixamo"),
+                    "{text}"
+                );
+            }
+            other => panic!("expected error unsupported, got {other:?}"),
+        }
+        assert_eq!(next(&mut ws).await, Seen::Close(1003));
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn unsupported_sample_rate() {
     case(params(), async |s| {
         let mut ws = opened(s).await;
