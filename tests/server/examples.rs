@@ -1,5 +1,6 @@
-//! The usage examples run as a user would run them: the WebSocket client
-//! against a server, and training on a corpus from the library.
+//! The usage examples run as a user would run them: the WebSocket clients
+//! (Rust and Python) and the Rust subscriber against a server, and training
+//! on a corpus from the library.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -7,7 +8,8 @@ use std::process::Command;
 use gestus::config::ServerParams;
 
 use crate::common::{gestus, synth_frames, SPEECH_WAV};
-use crate::server_common::TestServer;
+use crate::server_common::*;
+use serde_json::{json, Value};
 
 /// The example binary `name`, built as `cargo test` builds the examples
 /// (a no-op after a whole-suite build; needed after `--test server`, which
@@ -68,6 +70,146 @@ async fn stream_wav_writes_the_frames_synth_writes() {
     let expected = synth_frames(std::path::Path::new(SPEECH_WAV), 1000);
     assert_eq!(got.len(), 240, "one frame per 25 ms of the 6 s sample");
     assert_eq!(got, expected);
+    server.shutdown().await;
+}
+
+/// `examples/python/stream_wav.py`, with the `websockets` package of its
+/// `requirements.txt` (which `tests/run` installs), writes the frames
+/// `gestus synth` writes, on the profile it asks for.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_python_client_writes_the_frames_synth_writes() {
+    let check = Command::new("python3")
+        .args(["-c", "import websockets"])
+        .output()
+        .expect("python3 must be installed for the Python client's test");
+    assert!(
+        check.status.success(),
+        "the Python client needs its packages: pip install -r examples/python/requirements.txt \
+         (tests/run does)\n{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    let server = TestServer::start(ServerParams::default()).await;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("frames.jsonl");
+    let url = server.url("/v1/stream");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/python/stream_wav.py");
+    let out_arg = out.clone();
+    let run = tokio::task::spawn_blocking(move || {
+        Command::new("python3")
+            .args([
+                script,
+                SPEECH_WAV,
+                out_arg.to_str().unwrap(),
+                "--url",
+                &url,
+                "--skeleton",
+                "vrm",
+            ])
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let got: Vec<String> = std::fs::read_to_string(&out)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    let dir_synth = tempfile::tempdir().unwrap();
+    let frames = dir_synth.path().join("frames.jsonl");
+    let (code, _, err) = gestus(&[
+        "synth",
+        SPEECH_WAV,
+        "--out",
+        dir_synth.path().join("out.bvh").to_str().unwrap(),
+        "--frames",
+        frames.to_str().unwrap(),
+        "--skeleton",
+        "vrm",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let expected: Vec<String> = std::fs::read_to_string(frames)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    assert_eq!(got.len(), 240, "one frame per 25 ms of the 6 s sample");
+    assert_eq!(got, expected);
+    server.shutdown().await;
+}
+
+/// `examples/subscribe.rs` follows a live session: the session's profile,
+/// then one line per frame with the frame's bones, to the end.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_subscriber_prints_every_frame_of_a_live_session() {
+    let server = TestServer::start(ServerParams::default()).await;
+    let mut ws = server.connect("/v1/stream").await;
+    let session = start(&mut ws, start_s16(16_000, "asap", 500)).await;
+    let id = session["id"].as_str().unwrap().to_string();
+    let subscriber = example("subscribe");
+    let base = server.url("");
+    let sub_id = id.clone();
+    let run = tokio::task::spawn_blocking(move || {
+        Command::new(subscriber)
+            .args([sub_id.as_str(), "--url", base.trim_end_matches('/')])
+            .output()
+            .unwrap()
+    });
+    // The audio goes in once the subscriber is listening.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    loop {
+        let (_, body) = server.get("/v1/sessions", "").await;
+        let list: Value = serde_json::from_str(&body).unwrap();
+        if list["sessions"][0]["subscribers"] == json!(1) {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the subscriber never joined"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    let samples = speech(3.0, 2);
+    send_pcm(&mut ws, s16le(&samples)).await;
+    send_json(&mut ws, json!({"type":"stop"})).await;
+    let (texts, close) = drain(&mut ws).await;
+    assert_eq!(close, 1000);
+    let frames = frames_of(&texts);
+    let run = run.await.unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert!(
+        lines[0].starts_with(&format!("session {id} profile model bones ")),
+        "{}",
+        lines[0]
+    );
+    assert!(lines[0].contains("leftUpperArm=LeftArm"), "{}", lines[0]);
+    assert_eq!(lines.len(), 1 + frames.len(), "a line per frame");
+    for (line, frame) in lines[1..].iter().zip(&frames) {
+        let f: Value = serde_json::from_str(frame).unwrap();
+        let q = &f["bones"]["leftUpperArm"];
+        let want = format!(
+            "leftUpperArm=[{}]",
+            (0..4)
+                .map(|i| format!("{:.4}", q[i].as_f64().unwrap()))
+                .collect::<Vec<_>>()
+                .join(",")
+        );
+        assert!(
+            line.starts_with(&format!("frame {} ", f["seq"])) && line.contains(&want),
+            "{line} against {frame}"
+        );
+    }
     server.shutdown().await;
 }
 
