@@ -15,6 +15,7 @@
 //! | animation | [`animation`] | committed class + predicted remaining duration, affect, speech flag → one arm pose per frame: unit selection (eq. 16–17), slerp resampling, exponential boundary blend, rest pose (§3.3, §4.4) | 0 frames (causal blend); offline: whole sequence (DP) |
 //! | the chain | [`pipeline`] | PCM → frames: the stages above, one session's state | the sum of the above |
 //! | retargeting | [`retarget`] | the model's local arm rotations → a target skeleton's (VRM, VRM 0.x, Unity, Mixamo, UE5 or the model's own): its names, rest pose, axes and handedness; built once per session | 0 frames |
+//! | VMC | [`vmc`] | a frame → one VMC OSC bundle (Unity `HumanBodyBones`, left-handed), no I/O; the server's `vmc` module sends it over UDP | 0 frames |
 //!
 //! Beside the stages, still in the streaming core: [`model`] (everything
 //! `synth`/`serve` need, one versioned gzip-JSON file; a default built in),
@@ -85,3 +86,4 @@ pub mod rng;
 pub mod segment;
 pub mod server;
 pub mod train;
+pub mod vmc;

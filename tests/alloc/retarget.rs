@@ -43,3 +43,30 @@ fn no_allocation_per_frame() {
         assert!(checksum.is_finite());
     }
 }
+
+/// The VMC encoder (retarget to `unity`, rewrite the bundle's floats, encode
+/// into its reused buffer) allocates nothing per frame, `/VMC/Ext/OK`
+/// frames included.
+#[test]
+fn vmc_encoding_allocates_nothing_per_frame() {
+    let skeleton = gestus::corpus::synth::skeleton().unwrap();
+    let map = JointMap::detect(&skeleton).unwrap();
+    let spec = SkeletonSpec::from_skeleton(&skeleton, &map, "cm", "y");
+    let mut model_frame = Frame::new(&spec).unwrap();
+    let mut encoder = gestus::vmc::VmcEncoder::new(&spec).unwrap();
+    let frames = 2400u64;
+    let mut bytes = 0usize;
+    let allocations = allocations_in(|| {
+        let mut pose = identity_pose();
+        for k in 0..frames {
+            let angle_rad = 0.01 * k as f64;
+            for q in pose.iter_mut() {
+                *q = UnitQuaternion::from_scaled_axis(Vector3::new(angle_rad.cos(), 0.2, 0.1));
+            }
+            model_frame.fill(k, 0, &pose);
+            bytes += encoder.encode(&model_frame).len();
+        }
+    });
+    assert_eq!(allocations, 0, "allocations over {frames} frames");
+    assert!(bytes > 0);
+}

@@ -24,6 +24,7 @@ const CORE: &[&str] = &[
     "animation",
     "pipeline",
     "retarget",
+    "vmc",
     "model",
     "mocap",
     "clock",
