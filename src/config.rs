@@ -5,9 +5,11 @@
 //! The `[server]` table is overridden by environment variables
 //! ([`ServerConfig::apply_env`], names in [`ENV_VARS`]) and then by
 //! command-line flags; [`ServerConfig::check`] turns it into the valid
-//! [`ServerParams`] the server runs with.
+//! [`ServerParams`] the server runs with. The `[vmc]` table (off unless
+//! `target` is set; `gestus serve --vmc`, `--vmc-session`) is checked by
+//! [`VmcConfig::check`] into [`ServerParams::vmc`].
 
-use std::net::SocketAddr;
+use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -22,6 +24,25 @@ use crate::prosody::ProsodyConfig;
 pub struct Config {
     pub prosody: ProsodyConfig,
     pub server: ServerConfig,
+    pub vmc: VmcConfig,
+}
+
+/// The `[vmc]` table: frames sent to a VMC receiver over UDP (see
+/// `docs/vmc.md`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VmcConfig {
+    /// The receiver, `HOST:PORT` (VMC's usual port is 39539); empty: off.
+    pub target: String,
+    /// Only this session id's frames (e.g. `mic`); empty: every session's.
+    pub session: String,
+}
+
+/// The checked `[vmc]` settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VmcParams {
+    pub target: SocketAddr,
+    pub session: Option<String>,
 }
 
 /// The `[server]` table, as written (see `config/default.toml`).
@@ -115,6 +136,8 @@ pub struct ServerParams {
     pub shutdown_deadline: Duration,
     pub token: Option<String>,
     pub allowed_origins: Vec<String>,
+    /// Where frames also go as VMC bundles; `None`: nowhere.
+    pub vmc: Option<VmcParams>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -129,6 +152,12 @@ pub enum ConfigError {
     Parse { path: String, source: TomlError },
     #[error("server setting {name} = {value}: {problem}")]
     Server {
+        name: &'static str,
+        value: String,
+        problem: String,
+    },
+    #[error("vmc setting {name} = {value:?}: {problem}")]
+    Vmc {
         name: &'static str,
         value: String,
         problem: String,
@@ -282,7 +311,41 @@ impl ServerConfig {
             shutdown_deadline: seconds("shutdown_deadline_s", self.shutdown_deadline_s)?,
             token: (!self.token.is_empty()).then(|| self.token.clone()),
             allowed_origins: self.allowed_origins.clone(),
+            vmc: None,
         })
+    }
+}
+
+impl VmcConfig {
+    /// The checked settings; `None` when VMC is off. The host is resolved
+    /// once, here: a name that does not resolve is a start-up error, not a
+    /// silent loss of every datagram.
+    pub fn check(&self) -> Result<Option<VmcParams>, ConfigError> {
+        let error = |name, value: &str, problem: String| ConfigError::Vmc {
+            name,
+            value: value.to_string(),
+            problem,
+        };
+        if self.target.is_empty() {
+            if !self.session.is_empty() {
+                return Err(error(
+                    "session",
+                    &self.session,
+                    "needs a target (--vmc HOST:PORT)".into(),
+                ));
+            }
+            return Ok(None);
+        }
+        let target = self
+            .target
+            .to_socket_addrs()
+            .map_err(|e| error("target", &self.target, format!("not a HOST:PORT ({e})")))?
+            .next()
+            .ok_or_else(|| error("target", &self.target, "resolves to no address".into()))?;
+        Ok(Some(VmcParams {
+            target,
+            session: (!self.session.is_empty()).then(|| self.session.clone()),
+        }))
     }
 }
 
@@ -351,6 +414,24 @@ mod tests {
         );
         let bad = s.apply_env(|k| (k == "GESTUS_MAX_SESSIONS").then(|| "many".to_string()));
         assert!(bad.unwrap_err().to_string().contains("max_sessions"));
+    }
+
+    #[test]
+    fn vmc_is_off_by_default_and_its_target_must_be_an_address() {
+        assert_eq!(Config::default().vmc.check().unwrap(), None);
+        let c = Config::parse("[vmc]\ntarget = \"127.0.0.1:39539\"\nsession = \"mic\"\n").unwrap();
+        let p = c.vmc.check().unwrap().unwrap();
+        assert_eq!(p.target, "127.0.0.1:39539".parse().unwrap());
+        assert_eq!(p.session.as_deref(), Some("mic"));
+        for (target, session) in [("nowhere", ""), ("127.0.0.1", ""), ("", "mic")] {
+            let v = VmcConfig {
+                target: target.into(),
+                session: session.into(),
+            };
+            let e = v.check().unwrap_err().to_string();
+            assert!(e.starts_with("vmc setting"), "{e}");
+        }
+        assert!(Config::parse("[vmc]\nport = 1\n").is_err());
     }
 
     #[test]

@@ -220,6 +220,13 @@ enum Command {
         /// The input device for --mic (default: the system's default input).
         #[arg(long, requires = "mic")]
         device: Option<String>,
+        /// Also send every frame to a VMC receiver (VSeeFace, VMagicMirror,
+        /// Warudo, EVMC4U) over UDP at HOST:PORT, usually port 39539 (see docs/vmc.md)
+        #[arg(long, value_name = "HOST:PORT")]
+        vmc: Option<String>,
+        /// With --vmc: only this session id's frames (e.g. `mic`) [default: every session's]
+        #[arg(long, value_name = "ID")]
+        vmc_session: Option<String>,
     },
 }
 
@@ -474,12 +481,16 @@ fn run(cli: Cli) -> Result<()> {
             print_config,
             mic,
             device,
+            vmc,
+            vmc_session,
         } => commands::serve::run(ServeOptions {
             config,
             model,
             listen,
             print_config,
             mic_device: mic.then_some(device),
+            vmc,
+            vmc_session,
         }),
     }
 }

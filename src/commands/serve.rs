@@ -1,6 +1,7 @@
 //! `gestus serve`: the streaming server, its `[server]` settings merged
 //! from the defaults, a configuration file, the environment and the flags
-//! (in that order, the later winning).
+//! (in that order, the later winning); likewise the `[vmc]` table and
+//! `--vmc`/`--vmc-session`.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -20,6 +21,10 @@ pub struct ServeOptions {
     /// `Some(device)` also runs the `mic` session (`device` `None`: the
     /// default input).
     pub mic_device: Option<Option<String>>,
+    /// `--vmc HOST:PORT`: also send frames to this VMC receiver.
+    pub vmc: Option<String>,
+    /// `--vmc-session ID`: only that session's frames.
+    pub vmc_session: Option<String>,
 }
 
 /// Serves until SIGINT or SIGTERM (or prints the configuration).
@@ -35,17 +40,30 @@ pub fn run(options: ServeOptions) -> Result<()> {
     if let Some(l) = options.listen {
         config.server.listen = l;
     }
+    if let Some(v) = options.vmc {
+        config.vmc.target = v;
+    }
+    if let Some(s) = options.vmc_session {
+        config.vmc.session = s;
+    }
     if options.print_config {
         print!("{}", config.to_toml());
         return Ok(());
     }
-    serve(config.server.check()?, options.mic_device)
+    let mut params = config.server.check()?;
+    params.vmc = config.vmc.check()?;
+    serve(params, options.mic_device)
 }
 
 fn serve(params: ServerParams, mic_device: Option<Option<String>>) -> Result<()> {
     let model = super::model::load(params.model.as_deref())?;
     let listen = params.listen;
+    let vmc = params.vmc.clone();
     let mut server = Server::new(params, Arc::new(model))?;
+    if let Some(v) = vmc {
+        let which = v.session.as_deref().unwrap_or("every session");
+        eprintln!("gestus: sending VMC to {} ({which})", v.target);
+    }
     if let Some(device) = &mic_device {
         server.start_mic(device.as_deref())?;
     }

@@ -2,7 +2,8 @@
 //! output into protocol messages (`segment`, `frame`, `affect`, `end`).
 //! Delay: the pipeline's (prosody look-ahead + decoder lag); the engine adds
 //! none. It allocates in `new` (the pipeline) and then only serialises: one
-//! `String` per outgoing message.
+//! `String` per outgoing message, and with VMC on one copy of each frame's
+//! bundle ([`super::vmc`]).
 //!
 //! [`Pipeline`]: crate::pipeline::Pipeline
 
@@ -10,6 +11,7 @@ use super::protocol::{
     to_json, AffectMessage, EndMessage, ErrorCode, Failure, SampleFormat, SegmentMessage,
     SessionMessage, SkeletonMessage, StreamSettings,
 };
+use super::vmc::{VmcPacket, VmcStream};
 use crate::animation::Frame;
 use crate::audio::AudioError;
 use crate::clock::{frame_centre_s, frames_for_ms, FPS, HOP_S};
@@ -21,11 +23,13 @@ use crate::pipeline::{
 /// An `affect` message goes out every this many frames (5 per second).
 const AFFECT_EVERY_FRAMES: u64 = 8;
 
-/// One outgoing message: the `seq` of the frame it belongs to and its JSON.
+/// One outgoing message: the `seq` of the frame it belongs to and its JSON
+/// (and, for a frame of a session sending VMC, its bundle).
 pub(crate) struct Outgoing {
     pub seq: u64,
     pub is_frame: bool,
     pub text: String,
+    pub vmc: Option<VmcPacket>,
 }
 
 /// A session's synthesis: the pipeline plus the protocol's view of it.
@@ -44,6 +48,7 @@ pub(crate) struct Engine {
 struct Tracker {
     open: Option<OpenSegment>,
     frames: u64,
+    vmc: Option<VmcStream>,
 }
 
 #[derive(Clone, Copy)]
@@ -102,8 +107,14 @@ impl Engine {
             tracker: Tracker {
                 open: None,
                 frames: 0,
+                vmc: None,
             },
         })
+    }
+
+    /// Also turns every frame into a VMC bundle (`None`: stops).
+    pub fn set_vmc(&mut self, vmc: Option<VmcStream>) {
+        self.tracker.vmc = vmc;
     }
 
     /// Audio seconds in `bytes` of PCM.
@@ -185,6 +196,7 @@ impl Engine {
                 r#type: "end",
                 frames: tracker.frames,
             }),
+            vmc: None,
         });
         Ok(())
     }
@@ -221,6 +233,7 @@ impl Tracker {
                 duration,
                 committed,
             }),
+            vmc: None,
         }
     }
 
@@ -253,6 +266,7 @@ impl Tracker {
             seq,
             is_frame: true,
             text: to_json(f),
+            vmc: self.vmc.as_mut().map(|v| v.packet(f)),
         });
         if seq % AFFECT_EVERY_FRAMES == 0 {
             emit(Outgoing {
@@ -265,6 +279,7 @@ impl Tracker {
                     affect: cx.affect,
                     estimate: cx.estimate,
                 }),
+                vmc: None,
             });
         }
         self.frames = seq + 1;

@@ -9,4 +9,6 @@ pub enum ServerError {
     Io(#[from] std::io::Error),
     #[error("model: {0}")]
     Model(#[from] PipelineError),
+    #[error(transparent)]
+    Vmc(#[from] super::vmc::VmcError),
 }

@@ -18,6 +18,9 @@
 //! `Origin` (the server's own, or one in `allowed_origins`) before any
 //! WebSocket opens; refusals are HTTP 401/403 with an `error` body.
 //!
+//! With `ServerParams::vmc` set, the chosen sessions' frames also go to a
+//! VMC receiver over UDP ([`vmc`]), as each frame goes to the WebSocket.
+//!
 //! Logs (tracing, `info`): each session's opening (id, peer, structure,
 //! lag) and end (frames, duration, reason), and the shutdown.
 //!
@@ -40,6 +43,7 @@ pub mod session;
 mod signal;
 pub mod stream;
 pub mod subscribe;
+pub mod vmc;
 pub mod web;
 pub mod workers;
 

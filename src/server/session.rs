@@ -16,6 +16,7 @@ use super::engine::{Engine, Outgoing};
 use super::error::ServerError;
 use super::metrics::Metrics;
 use super::protocol::{ErrorCode, Failure, Pace, SampleFormat, StreamSettings};
+use super::vmc::{VmcSender, VmcStream};
 use super::workers::Workers;
 use crate::clock::frame_centre_s;
 use crate::config::ServerParams;
@@ -59,6 +60,8 @@ pub struct Sessions {
     live: Mutex<HashMap<String, Arc<Entry>>>,
     next_id: AtomicU64,
     emptied: Notify,
+    /// `None` unless VMC is on (`ServerParams::vmc`).
+    vmc: Option<Arc<VmcSender>>,
 }
 
 /// Removes its session from the registry when dropped.
@@ -96,7 +99,12 @@ impl Sessions {
         std::thread::Builder::new()
             .name("gestus-warm".into())
             .spawn(move || crate::animation::fill_transition_bounds(&pool))?;
+        let vmc = match &params.vmc {
+            Some(v) => Some(Arc::new(VmcSender::new(v, &model.skeleton)?)),
+            None => None,
+        };
         Ok(Sessions {
+            vmc,
             workers: Workers::new(threads, metrics.clone())?,
             shared,
             model,
@@ -132,6 +140,16 @@ impl Sessions {
 
     pub(crate) fn metrics(&self) -> &Arc<Metrics> {
         &self.metrics
+    }
+
+    /// The VMC sender, if VMC is on.
+    pub fn vmc(&self) -> Option<&Arc<VmcSender>> {
+        self.vmc.as_ref()
+    }
+
+    /// Session `id`'s VMC output, if VMC is on and for this session.
+    pub(crate) fn vmc_stream(&self, id: &str) -> Option<VmcStream> {
+        self.vmc.as_ref()?.stream_for(id)
     }
 
     /// Live sessions.
@@ -272,7 +290,8 @@ impl Sessions {
             structure: self.params.structure,
             affect: None,
         };
-        let engine = Engine::new(&self.model, &self.shared, &settings)?;
+        let mut engine = Engine::new(&self.model, &self.shared, &settings)?;
+        engine.set_vmc(self.vmc_stream(name));
         let message = engine.session_message(name, &settings, &self.model);
         let registration = self.register(name.to_string(), "local", settings, message)?;
         tracing::info!(
@@ -397,6 +416,9 @@ impl LocalSession {
 fn publish(entry: &Entry, m: Outgoing) {
     if m.is_frame {
         entry.frames.fetch_add(1, Ordering::Relaxed);
+    }
+    if let Some(p) = m.vmc {
+        p.send();
     }
     let _ = entry.broadcast.send(m.text.into());
 }

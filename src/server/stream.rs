@@ -29,6 +29,7 @@ use super::engine::Engine;
 use super::protocol::{ClientMessage, ErrorCode, Failure, Pace, StreamSettings};
 use super::session::{Registration, Sessions};
 use super::signal::Signal;
+use super::vmc::VmcPacket;
 use super::workers::{Input, Output, INPUT_CREDITS};
 use crate::clock::frame_centre_s;
 
@@ -203,8 +204,9 @@ async fn open(
     // Built here, on the runtime: with the model's tables shared a pipeline
     // is cheap to build, and on the blocking pool a burst of openings would
     // make tokio start (and later stop) a thread for each.
-    let engine = Engine::new(sessions.model(), sessions.shared(), &settings)?;
+    let mut engine = Engine::new(sessions.model(), sessions.shared(), &settings)?;
     let id = sessions.new_id();
+    engine.set_vmc(sessions.vmc_stream(&id));
     let message = engine.session_message(&id, &settings, sessions.model());
     let registration = sessions.register(id, "stream", settings.clone(), message)?;
     socket
@@ -226,6 +228,7 @@ struct Held {
     due: Instant,
     is_frame: bool,
     text: Utf8Bytes,
+    vmc: Option<VmcPacket>,
 }
 
 async fn run(
@@ -451,6 +454,7 @@ fn take(
                 due,
                 is_frame: m.is_frame,
                 text: m.text.into(),
+                vmc: m.vmc,
             });
         }
         Output::Credit(c) => drop(c),
@@ -497,6 +501,9 @@ async fn send(
     if h.is_frame {
         entry.frames.fetch_add(1, Ordering::Relaxed);
         metrics.frames_out.inc();
+    }
+    if let Some(p) = h.vmc {
+        p.send();
     }
     let _ = entry.broadcast.send(h.text.clone());
     let started = std::time::Instant::now();

@@ -19,3 +19,4 @@ mod server;
 mod server_errors;
 mod server_timeouts;
 mod synth;
+mod vmc;

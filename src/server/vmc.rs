@@ -1,0 +1,152 @@
+//! The VMC sender (`gestus serve --vmc HOST:PORT [--vmc-session ID]`, or
+//! the `[vmc]` table): every frame of the chosen sessions goes out as one
+//! VMC bundle ([`crate::vmc`]) in one UDP datagram to the receiver, at the
+//! moment the frame goes to the WebSocket client and the subscribers.
+//! Delay: 0 frames.
+//!
+//! - One non-blocking UDP socket for the server, shared by the sessions.
+//!   A send that fails or would block (the socket's buffer is full) drops
+//!   that datagram and counts it ([`VmcSender::dropped`]): VMC is lossy by
+//!   design, so the next frame, whole on its own, repairs it, and nothing on
+//!   the frame path ever waits for the receiver or fails a session.
+//! - UDP needs no connection, so a receiver that starts late gets the
+//!   stream from its next frame; one that stops costs nothing.
+//! - Which sessions: with `session` set only that session id's (for the
+//!   microphone, `mic`); without it every session's. Several sessions then
+//!   reach the receiver interleaved, frame by frame, and as VMC has no
+//!   notion of a source the avatar takes whichever bundle came last: name
+//!   one session when more than one may be live.
+//! - Cost per frame: retargeting and encoding on the worker thread (no
+//!   allocation), one copy of the bundle (the one allocation, as for the
+//!   frame's JSON: the bundle waits with the frame for its due time), and
+//!   one `send_to` on the thread that sends the frame (the connection's
+//!   async task; the microphone's thread for its session).
+
+use std::net::{Ipv4Addr, Ipv6Addr, SocketAddr, UdpSocket};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+use crate::animation::Frame;
+use crate::config::VmcParams;
+use crate::model::SkeletonSpec;
+use crate::vmc::VmcEncoder;
+
+/// The server's VMC target and socket.
+#[derive(Debug)]
+pub struct VmcSender {
+    socket: UdpSocket,
+    target: SocketAddr,
+    session: Option<String>,
+    /// Checked at start-up: every session's encoder is a clone.
+    prototype: VmcEncoder,
+    sent: AtomicU64,
+    dropped: AtomicU64,
+}
+
+/// A session's VMC output: its encoder and the server's sender.
+#[derive(Debug)]
+pub(crate) struct VmcStream {
+    encoder: VmcEncoder,
+    sender: Arc<VmcSender>,
+}
+
+/// One frame's bundle, waiting with the frame for its time.
+#[derive(Debug)]
+pub(crate) struct VmcPacket {
+    bytes: Vec<u8>,
+    sender: Arc<VmcSender>,
+}
+
+/// Why VMC cannot start.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum VmcError {
+    #[error("vmc: cannot open a UDP socket for {target}: {source}")]
+    Socket {
+        target: SocketAddr,
+        source: std::io::Error,
+    },
+    #[error("vmc: the model's skeleton cannot be retargeted to Unity's: {0}")]
+    Retarget(#[from] crate::retarget::RetargetError),
+}
+
+impl VmcSender {
+    /// A sender to `params.target` for frames on `skeleton`.
+    pub fn new(params: &VmcParams, skeleton: &SkeletonSpec) -> Result<Self, VmcError> {
+        let target = params.target;
+        let any: SocketAddr = if target.is_ipv4() {
+            (Ipv4Addr::UNSPECIFIED, 0).into()
+        } else {
+            (Ipv6Addr::UNSPECIFIED, 0).into()
+        };
+        let socket = UdpSocket::bind(any)
+            .and_then(|s| s.set_nonblocking(true).map(|()| s))
+            .map_err(|source| VmcError::Socket { target, source })?;
+        Ok(VmcSender {
+            socket,
+            target,
+            session: params.session.clone(),
+            prototype: VmcEncoder::new(skeleton)?,
+            sent: AtomicU64::new(0),
+            dropped: AtomicU64::new(0),
+        })
+    }
+
+    /// The receiver's address.
+    pub fn target(&self) -> SocketAddr {
+        self.target
+    }
+
+    /// Datagrams sent.
+    pub fn sent(&self) -> u64 {
+        self.sent.load(Ordering::Relaxed)
+    }
+
+    /// Datagrams dropped (send error or full socket buffer).
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Session `id`'s VMC output, if it is one of the chosen sessions.
+    pub(crate) fn stream_for(self: &Arc<Self>, id: &str) -> Option<VmcStream> {
+        if self.session.as_deref().is_some_and(|s| s != id) {
+            return None;
+        }
+        Some(VmcStream {
+            encoder: self.prototype.clone(),
+            sender: self.clone(),
+        })
+    }
+
+    fn send(&self, bytes: &[u8]) {
+        match self.socket.send_to(bytes, self.target) {
+            Ok(_) => {
+                self.sent.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(e) => {
+                let before = self.dropped.fetch_add(1, Ordering::Relaxed);
+                // The first drop says why; a stream of them would flood the log.
+                if before == 0 {
+                    tracing::warn!(target = %self.target, "vmc: dropping a datagram: {e}");
+                }
+            }
+        }
+    }
+}
+
+impl VmcStream {
+    /// `frame`'s bundle, to send when the frame goes out.
+    pub(crate) fn packet(&mut self, frame: &Frame) -> VmcPacket {
+        VmcPacket {
+            bytes: self.encoder.encode(frame).to_vec(),
+            sender: self.sender.clone(),
+        }
+    }
+}
+
+impl VmcPacket {
+    /// Sends the bundle; never blocks, never fails (a drop is counted).
+    pub(crate) fn send(self) {
+        self.sender.send(&self.bytes);
+    }
+}
