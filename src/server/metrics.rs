@@ -29,6 +29,9 @@ pub struct Metrics {
     pub subscribers: Gauge,
     pub frames_out: Counter,
     pub messages_dropped: Counter,
+    /// VMC datagrams sent and dropped (`super::vmc`); 0 with VMC off.
+    pub vmc_datagrams_sent: Counter,
+    pub vmc_datagrams_dropped: Counter,
     errors: Family<Vec<(String, String)>, Counter>,
     pub pipeline_chunk_seconds: Histogram,
     pub frame_queue_seconds: Histogram,
@@ -53,6 +56,8 @@ impl Metrics {
             subscribers: Gauge::default(),
             frames_out: Counter::default(),
             messages_dropped: Counter::default(),
+            vmc_datagrams_sent: Counter::default(),
+            vmc_datagrams_dropped: Counter::default(),
             errors: Family::default(),
             pipeline_chunk_seconds: latency_histogram(),
             frame_queue_seconds: latency_histogram(),
@@ -83,6 +88,16 @@ impl Metrics {
             "gestus_messages_dropped",
             "Messages slow subscribers lost",
             m.messages_dropped.clone(),
+        );
+        registry.register(
+            "gestus_vmc_datagrams_sent",
+            "VMC bundles sent to the receiver",
+            m.vmc_datagrams_sent.clone(),
+        );
+        registry.register(
+            "gestus_vmc_datagrams_dropped",
+            "VMC bundles dropped (send error or full socket buffer)",
+            m.vmc_datagrams_dropped.clone(),
         );
         registry.register("gestus_errors", "Errors sent, by code", m.errors.clone());
         registry.register(

@@ -100,7 +100,11 @@ impl Sessions {
             .name("gestus-warm".into())
             .spawn(move || crate::animation::fill_transition_bounds(&pool))?;
         let vmc = match &params.vmc {
-            Some(v) => Some(Arc::new(VmcSender::new(v, &model.skeleton)?)),
+            Some(v) => Some(Arc::new(VmcSender::new(
+                v,
+                &model.skeleton,
+                metrics.clone(),
+            )?)),
             None => None,
         };
         Ok(Sessions {

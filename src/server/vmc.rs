@@ -6,7 +6,8 @@
 //!
 //! - One non-blocking UDP socket for the server, shared by the sessions.
 //!   A send that fails or would block (the socket's buffer is full) drops
-//!   that datagram and counts it ([`VmcSender::dropped`]): VMC is lossy by
+//!   that datagram and counts it ([`VmcSender::dropped`], and
+//!   `gestus_vmc_datagrams_dropped` in `/metrics`): VMC is lossy by
 //!   design, so the next frame, whole on its own, repairs it, and nothing on
 //!   the frame path ever waits for the receiver or fails a session.
 //! - UDP needs no connection, so a receiver that starts late gets the
@@ -23,24 +24,23 @@
 //!   async task; the microphone's thread for its session).
 
 use std::net::{Ipv4Addr, Ipv6Addr, SocketAddr, UdpSocket};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
+use super::metrics::Metrics;
 use crate::animation::Frame;
 use crate::config::VmcParams;
 use crate::model::SkeletonSpec;
 use crate::vmc::VmcEncoder;
 
 /// The server's VMC target and socket.
-#[derive(Debug)]
 pub struct VmcSender {
     socket: UdpSocket,
     target: SocketAddr,
     session: Option<String>,
     /// Checked at start-up: every session's encoder is a clone.
     prototype: VmcEncoder,
-    sent: AtomicU64,
-    dropped: AtomicU64,
+    /// Counts the datagrams sent and dropped.
+    metrics: Arc<Metrics>,
 }
 
 /// A session's VMC output: its encoder and the server's sender.
@@ -70,9 +70,25 @@ pub enum VmcError {
     Retarget(#[from] crate::retarget::RetargetError),
 }
 
+impl std::fmt::Debug for VmcSender {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VmcSender")
+            .field("target", &self.target)
+            .field("session", &self.session)
+            .field("sent", &self.sent())
+            .field("dropped", &self.dropped())
+            .finish_non_exhaustive()
+    }
+}
+
 impl VmcSender {
-    /// A sender to `params.target` for frames on `skeleton`.
-    pub fn new(params: &VmcParams, skeleton: &SkeletonSpec) -> Result<Self, VmcError> {
+    /// A sender to `params.target` for frames on `skeleton`, counting in
+    /// `metrics`.
+    pub fn new(
+        params: &VmcParams,
+        skeleton: &SkeletonSpec,
+        metrics: Arc<Metrics>,
+    ) -> Result<Self, VmcError> {
         let target = params.target;
         let any: SocketAddr = if target.is_ipv4() {
             (Ipv4Addr::UNSPECIFIED, 0).into()
@@ -87,8 +103,7 @@ impl VmcSender {
             target,
             session: params.session.clone(),
             prototype: VmcEncoder::new(skeleton)?,
-            sent: AtomicU64::new(0),
-            dropped: AtomicU64::new(0),
+            metrics,
         })
     }
 
@@ -99,12 +114,12 @@ impl VmcSender {
 
     /// Datagrams sent.
     pub fn sent(&self) -> u64 {
-        self.sent.load(Ordering::Relaxed)
+        self.metrics.vmc_datagrams_sent.get()
     }
 
     /// Datagrams dropped (send error or full socket buffer).
     pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
+        self.metrics.vmc_datagrams_dropped.get()
     }
 
     /// Session `id`'s VMC output, if it is one of the chosen sessions.
@@ -121,10 +136,10 @@ impl VmcSender {
     fn send(&self, bytes: &[u8]) {
         match self.socket.send_to(bytes, self.target) {
             Ok(_) => {
-                self.sent.fetch_add(1, Ordering::Relaxed);
+                self.metrics.vmc_datagrams_sent.inc();
             }
             Err(e) => {
-                let before = self.dropped.fetch_add(1, Ordering::Relaxed);
+                let before = self.metrics.vmc_datagrams_dropped.inc();
                 // The first drop says why; a stream of them would flood the log.
                 if before == 0 {
                     tracing::warn!(target = %self.target, "vmc: dropping a datagram: {e}");

@@ -2,8 +2,9 @@
 //! loopback UDP socket while a client streams speech over `/v1/stream`;
 //! every datagram, decoded by rosc, is one whole bundle for one of the
 //! WebSocket frames, its rotations the frame's through the `unity` profile.
-//! A receiver bound late gets the stream from its next frame; a session not
-//! chosen sends nothing; a bad `--vmc` address stops `serve` at start-up.
+//! A receiver bound late gets the stream from its next frame; with a session
+//! chosen, only it sends (here the in-process session the microphone uses);
+//! a bad `--vmc` address stops `serve` at start-up.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -216,12 +217,19 @@ async fn every_frame_goes_out_as_one_bundle_with_the_websocket_frames_rotations(
     let server = TestServer::start(params(receiver.addr, None)).await;
     let (_, frames) = stream_realtime(&server, &speech(3.0, 11), |_| {}).await;
     let sender = server.sessions.vmc().unwrap().clone();
+    let (_, metrics) = server.get("/metrics", "").await;
     server.shutdown().await;
     let datagrams = receiver.finish();
     assert_eq!(frames.len() as u64, frames_in(3.0));
     assert_eq!(datagrams.len(), frames.len(), "one bundle per frame");
     assert_eq!(sender.sent(), frames.len() as u64);
     assert_eq!(sender.dropped(), 0);
+    for line in [
+        format!("gestus_vmc_datagrams_sent_total {}", frames.len()),
+        "gestus_vmc_datagrams_dropped_total 0".into(),
+    ] {
+        assert!(metrics.contains(&line), "{line} in\n{metrics}");
+    }
     let r = Retargeter::new(&model().skeleton, Profile::Unity).unwrap();
     for (d, v) in datagrams.iter().zip(&frames) {
         check_bundle(&r, d, v);
@@ -276,8 +284,21 @@ async fn only_the_chosen_session_is_sent() {
     let (id, frames) = stream_realtime(&server, &speech(1.0, 13), |_| {}).await;
     assert_ne!(id, "mic");
     assert_eq!(frames.len() as u64, frames_in(1.0));
+    let sender = server.sessions.vmc().unwrap().clone();
+    assert_eq!(sender.sent(), 0, "session {id} was not chosen");
+    // The chosen one, an in-process session as the microphone's: its
+    // frames go out as it publishes them.
+    let mut local = server.sessions.open_local("mic", 16_000, 1).unwrap();
+    local.push_f32(&speech(1.0, 14)).unwrap();
+    local.finish().unwrap();
     server.shutdown().await;
-    assert!(receiver.finish().is_empty(), "session {id} was not chosen");
+    let datagrams = receiver.finish();
+    assert_eq!(datagrams.len() as u64, frames_in(1.0), "the mic session's");
+    let times: Vec<f32> = datagrams.iter().map(|d| time_of(d)).collect();
+    let expected: Vec<f32> = (0..frames_in(1.0))
+        .map(|k| gestus::clock::frame_centre_s(k) as f32)
+        .collect();
+    assert_eq!(times, expected);
 }
 
 #[test]
