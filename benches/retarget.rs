@@ -3,7 +3,9 @@
 //! server and `synth` use (`retarget_frame`: the model frame's `f32`
 //! quaternions in, the target frame's quaternions and unwrapped Euler angles
 //! out), for each profile. Prints criterion's report, then ns per frame by
-//! CPU time of the bench's thread. Run with `cargo bench --bench retarget`.
+//! CPU time of the bench's thread. Also the VMC sender's per-frame work
+//! (`VmcEncoder::encode`: retargeting to `unity` plus encoding the OSC
+//! bundle, without the UDP send). Run with `cargo bench --bench retarget`.
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -13,6 +15,7 @@ use gestus::animation::{identity_pose, Frame, Pose};
 use gestus::mocap::JointMap;
 use gestus::model::SkeletonSpec;
 use gestus::retarget::{Profile, Retargeter};
+use gestus::vmc::VmcEncoder;
 use nalgebra::{UnitQuaternion, Vector3};
 
 #[path = "common/cpu.rs"]
@@ -70,6 +73,14 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    let mut vmc = VmcEncoder::new(&spec).expect("vmc encoder");
+    let mut k = 0;
+    group.bench_function("vmc encode (unity retarget + OSC bundle)", |b| {
+        b.iter(|| {
+            k = (k + 1) % FRAMES;
+            black_box(vmc.encode(black_box(&frames[k])).len());
+        })
+    });
     group.finish();
 }
 
@@ -102,6 +113,12 @@ fn summary() {
         });
         println!("  {profile:>6}: convert_into {convert:6.1} ns, retarget_frame {frame:6.1} ns");
     }
+    let mut vmc = VmcEncoder::new(&spec).expect("vmc encoder");
+    let mut bytes = 0;
+    let encode = per_frame_ns(50, |k| {
+        bytes = black_box(vmc.encode(black_box(&frames[k])).len());
+    });
+    println!("  vmc encode (unity retarget + OSC bundle of {bytes} bytes): {encode:6.1} ns");
 }
 
 criterion_group!(benches, bench);
