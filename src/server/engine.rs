@@ -189,7 +189,7 @@ impl Engine {
         } = self;
         pipeline
             .push_f32_with(pcm, &mut |f, cx| {
-                tracker.on_frame(retargeted(retarget, f), cx, emit)
+                tracker.on_frame(f, retargeted(retarget, f), cx, emit)
             })
             .map_err(pipeline_failure)
     }
@@ -207,7 +207,7 @@ impl Engine {
             ..
         } = self;
         pipeline
-            .finish_with(&mut |f, cx| tracker.on_frame(retargeted(retarget, f), cx, emit))
+            .finish_with(&mut |f, cx| tracker.on_frame(f, retargeted(retarget, f), cx, emit))
             .map_err(pipeline_failure)?;
         let seq = tracker.frames.saturating_sub(1);
         if let Some(open) = tracker.open.take() {
@@ -276,7 +276,15 @@ impl Tracker {
         }
     }
 
-    fn on_frame(&mut self, f: &Frame, cx: &FrameContext, emit: &mut impl FnMut(Outgoing)) {
+    /// `model`: the pipeline's frame (VMC retargets it itself); `f`: the
+    /// same frame on the session's skeleton, as sent.
+    fn on_frame(
+        &mut self,
+        model: &Frame,
+        f: &Frame,
+        cx: &FrameContext,
+        emit: &mut impl FnMut(Outgoing),
+    ) {
         let seq = f.seq;
         let predicted = |start: u64| seq - start + 1 + cx.remaining_frames.max(0.0).round() as u64;
         match self.open {
@@ -305,7 +313,7 @@ impl Tracker {
             seq,
             is_frame: true,
             text: to_json(f),
-            vmc: self.vmc.as_mut().map(|v| v.packet(f)),
+            vmc: self.vmc.as_mut().map(|v| v.packet(model)),
         });
         if seq % AFFECT_EVERY_FRAMES == 0 {
             emit(Outgoing {

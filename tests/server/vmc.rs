@@ -316,3 +316,38 @@ fn an_unparsable_vmc_address_stops_serve_at_start_up() {
         );
     }
 }
+
+/// A session whose frames are on another profile (`"skeleton": "mixamo"`)
+/// still sends VMC from the model's own frames (regression: the sender was
+/// handed the session's retargeted frame): the bundles are those of `gestus
+/// synth`'s model-skeleton frames for the same audio.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_on_another_skeleton_sends_vmc_from_the_models_frames() {
+    let samples = speech(2.0, 4);
+    let dir = tempfile::tempdir().unwrap();
+    let wav = dir.path().join("in.wav");
+    gestus::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
+    let expected: Vec<Value> = common::synth_frames(&wav, 250)
+        .iter()
+        .map(|t| serde_json::from_str(t).unwrap())
+        .collect();
+    let receiver = Receiver::bind("127.0.0.1:0");
+    let server = TestServer::start(params(receiver.addr, None)).await;
+    let mut ws = server.connect("/v1/stream").await;
+    let mut start_message = start_s16(16_000, "asap", 250);
+    start_message["skeleton"] = json!("mixamo");
+    let session = start(&mut ws, start_message).await;
+    assert_eq!(session["skeleton"]["profile"], "mixamo");
+    send_pcm(&mut ws, s16le(&samples)).await;
+    send_json(&mut ws, json!({"type":"stop"})).await;
+    let (texts, close) = drain(&mut ws).await;
+    assert_eq!(close, 1000);
+    assert_eq!(frames_of(&texts).len(), expected.len());
+    server.shutdown().await;
+    let datagrams = receiver.finish();
+    assert_eq!(datagrams.len(), expected.len(), "one bundle per frame");
+    let r = Retargeter::new(&model().skeleton, Profile::Unity).unwrap();
+    for (d, v) in datagrams.iter().zip(&expected) {
+        check_bundle(&r, d, v);
+    }
+}
