@@ -66,20 +66,32 @@ pub fn gestus(args: &[&str]) -> (i32, String, String) {
 
 /// The frame lines `gestus synth WAV --frames` writes, at `lag_ms`.
 pub fn synth_frames(wav: &std::path::Path, lag_ms: u64) -> Vec<String> {
+    synth_frames_with(wav, &["--lag-ms", &lag_ms.to_string()])
+}
+
+/// The frame lines `gestus synth WAV --frames` writes with the further
+/// options `args` (`--lag-ms`, `--skeleton`, …).
+pub fn synth_frames_with(wav: &std::path::Path, args: &[&str]) -> Vec<String> {
     let dir = tempfile::tempdir().unwrap();
     let frames = dir.path().join("frames.jsonl");
-    let (code, _, err) = gestus(&[
+    let out = dir.path().join("out.bvh");
+    let mut all = vec![
         "synth",
         wav.to_str().unwrap(),
         "--out",
-        dir.path().join("out.bvh").to_str().unwrap(),
+        out.to_str().unwrap(),
         "--frames",
         frames.to_str().unwrap(),
-        "--lag-ms",
-        &lag_ms.to_string(),
-    ]);
+    ];
+    all.extend_from_slice(args);
+    let (code, _, err) = gestus(&all);
     assert_eq!(code, 0, "{err}");
-    std::fs::read_to_string(frames)
+    lines_of(&frames)
+}
+
+/// A text file's lines.
+pub fn lines_of(path: &std::path::Path) -> Vec<String> {
+    std::fs::read_to_string(path)
         .unwrap()
         .lines()
         .map(String::from)

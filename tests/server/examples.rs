@@ -7,7 +7,7 @@ use std::process::Command;
 
 use gestus::config::ServerParams;
 
-use crate::common::{gestus, synth_frames, SPEECH_WAV};
+use crate::common::{gestus, lines_of, synth_frames, synth_frames_with, SPEECH_WAV};
 use crate::server_common::*;
 use serde_json::{json, Value};
 
@@ -61,11 +61,7 @@ async fn stream_wav_writes_the_frames_synth_writes() {
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
-    let got: Vec<String> = std::fs::read_to_string(&out)
-        .unwrap()
-        .lines()
-        .map(String::from)
-        .collect();
+    let got = lines_of(&out);
     // The server's default lag is synth's default, 1 s.
     let expected = synth_frames(std::path::Path::new(SPEECH_WAV), 1000);
     assert_eq!(got.len(), 240, "one frame per 25 ms of the 6 s sample");
@@ -115,29 +111,8 @@ async fn the_python_client_writes_the_frames_synth_writes() {
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
-    let got: Vec<String> = std::fs::read_to_string(&out)
-        .unwrap()
-        .lines()
-        .map(String::from)
-        .collect();
-    let dir_synth = tempfile::tempdir().unwrap();
-    let frames = dir_synth.path().join("frames.jsonl");
-    let (code, _, err) = gestus(&[
-        "synth",
-        SPEECH_WAV,
-        "--out",
-        dir_synth.path().join("out.bvh").to_str().unwrap(),
-        "--frames",
-        frames.to_str().unwrap(),
-        "--skeleton",
-        "vrm",
-    ]);
-    assert_eq!(code, 0, "{err}");
-    let expected: Vec<String> = std::fs::read_to_string(frames)
-        .unwrap()
-        .lines()
-        .map(String::from)
-        .collect();
+    let got = lines_of(&out);
+    let expected = synth_frames_with(std::path::Path::new(SPEECH_WAV), &["--skeleton", "vrm"]);
     assert_eq!(got.len(), 240, "one frame per 25 ms of the 6 s sample");
     assert_eq!(got, expected);
     server.shutdown().await;

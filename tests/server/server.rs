@@ -97,25 +97,7 @@ async fn a_session_on_a_retargeting_profile_gives_synths_frames_on_that_skeleton
     let dir = tempfile::tempdir().unwrap();
     let wav = dir.path().join("in.wav");
     gestus::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
-    let frames_path = dir.path().join("frames.jsonl");
-    let (code, _, err) = common::gestus(&[
-        "synth",
-        wav.to_str().unwrap(),
-        "--out",
-        dir.path().join("out.bvh").to_str().unwrap(),
-        "--frames",
-        frames_path.to_str().unwrap(),
-        "--lag-ms",
-        "500",
-        "--skeleton",
-        "mixamo",
-    ]);
-    assert_eq!(code, 0, "{err}");
-    let expected: Vec<String> = std::fs::read_to_string(frames_path)
-        .unwrap()
-        .lines()
-        .map(String::from)
-        .collect();
+    let expected = common::synth_frames_with(&wav, &["--lag-ms", "500", "--skeleton", "mixamo"]);
 
     let server = TestServer::start(params()).await;
     let mut ws = server.connect("/v1/stream").await;
