@@ -192,6 +192,11 @@ impl Conventions {
         Matrix3::from_columns(&[Vector3::from(l), Vector3::from(u), Vector3::from(f)])
     }
 
+    /// Whether the target's axes are left-handed (Unity, Unreal).
+    pub fn left_handed(&self) -> bool {
+        self.basis_matrix().determinant() < 0.0
+    }
+
     /// The character's left, up and forward in the target's axes.
     pub fn left(&self) -> Vector3<f64> {
         Vector3::from(self.basis[0])

@@ -399,24 +399,30 @@ pub struct BoneMessage<'a> {
     pub index: usize,
 }
 
+/// A `session`'s coordinate convention, after its handedness.
+macro_rules! convention {
+    ($handedness:literal) => {
+        concat!(
+            $handedness,
+            "; joint offsets from the parent in `units`; \
+a frame's rotations are local (parent-relative) and the identity is the rest pose; \
+a joint's world rotation is its parent's times its own; Euler channels in the joint's channel order, degrees"
+        )
+    };
+}
+
 /// The coordinate convention of a right-handed skeleton (the model's
 /// own, `vrm`, `vrm0`, `mixamo`), stated in every `session`.
-pub const CONVENTION: &str = "BVH: right-handed; joint offsets from the parent in `units`; \
-a frame's rotations are local (parent-relative) and the identity is the rest pose; \
-a joint's world rotation is its parent's times its own; Euler channels in the joint's channel order, degrees";
+pub const CONVENTION: &str = convention!("BVH: right-handed");
 
 /// The same for a left-handed target (`unity`, `ue5`): the engine's own
 /// axes, quaternions as the engine stores them.
-pub const CONVENTION_LEFT_HANDED: &str = "left-handed, in the engine's own axes; joint offsets from the parent in `units`; \
-a frame's rotations are local (parent-relative) and the identity is the rest pose; \
-a joint's world rotation is its parent's times its own; Euler channels in the joint's channel order, degrees";
+pub const CONVENTION_LEFT_HANDED: &str = convention!("left-handed, in the engine's own axes");
 
 impl<'a> SkeletonMessage<'a> {
     /// `skeleton` as the frames of `profile` are on it.
     pub fn new(skeleton: &'a SkeletonSpec, profile: Profile) -> Self {
-        let left_handed = profile
-            .conventions()
-            .is_some_and(|c| c.basis_matrix().determinant() < 0.0);
+        let left_handed = profile.conventions().is_some_and(|c| c.left_handed());
         SkeletonMessage {
             profile: profile.name(),
             units: &skeleton.units,
