@@ -73,8 +73,9 @@ fn serve(params: ServerParams, mic_device: Option<Option<String>>) -> Result<()>
             .await
             .with_context(|| format!("cannot listen on {listen}"))?;
         let addr = listener.local_addr()?;
+        let shutdown = shutdown_signal().context("cannot install the signal handlers")?;
         eprintln!("gestus: listening on {addr} (http://{addr}/)");
-        server.run(listener, shutdown_signal()).await?;
+        server.run(listener, shutdown).await?;
         Ok(())
     })
 }
