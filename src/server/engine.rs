@@ -7,15 +7,18 @@
 //!
 //! [`Pipeline`]: crate::pipeline::Pipeline
 
+use std::sync::Arc;
+
 use super::protocol::{
     to_json, AffectMessage, EndMessage, ErrorCode, Failure, SampleFormat, SegmentMessage,
     SessionMessage, SkeletonMessage, StreamSettings,
 };
+use super::views::Views;
 use super::vmc::{VmcPacket, VmcStream};
 use crate::animation::Frame;
 use crate::audio::AudioError;
 use crate::clock::{frame_centre_s, frames_for_ms, FPS, HOP_S};
-use crate::model::Model;
+use crate::model::{Model, SkeletonSpec};
 use crate::pipeline::{
     ClientAffect, FrameContext, Pipeline, PipelineConfig, PipelineError, SharedModel,
 };
@@ -25,12 +28,14 @@ use crate::retarget::{Profile, Retargeter};
 const AFFECT_EVERY_FRAMES: u64 = 8;
 
 /// One outgoing message: the `seq` of the frame it belongs to and its JSON
-/// (and, for a frame of a session sending VMC, its bundle).
+/// (and, for a frame of a session sending VMC, its bundle; for a frame
+/// with subscribers on other profiles, its JSON on each of those).
 pub(crate) struct Outgoing {
     pub seq: u64,
     pub is_frame: bool,
     pub text: String,
     pub vmc: Option<VmcPacket>,
+    pub alt: Vec<(Profile, String)>,
 }
 
 /// A session's synthesis: the pipeline plus the protocol's view of it.
@@ -44,6 +49,8 @@ pub(crate) struct Engine {
     /// The session's retargeting and its frame, unless the profile is the
     /// model's own skeleton (whose frames go out as the pipeline makes them).
     retarget: Option<(Retargeter, Frame)>,
+    /// Frames for subscribers on other profiles ([`super::views`]).
+    alternatives: Option<Alternatives>,
     pub latency_ms: u64,
     pub lookahead_ms: u64,
 }
@@ -125,7 +132,19 @@ impl Engine {
                 vmc: None,
             },
             retarget,
+            alternatives: None,
         })
+    }
+
+    /// Serialises each frame also on every profile of `views` that has
+    /// subscribers; `skeleton` is the model's.
+    pub fn set_views(&mut self, views: Arc<Views>, skeleton: &SkeletonSpec, own: Profile) {
+        self.alternatives = Some(Alternatives {
+            views,
+            own,
+            skeleton: skeleton.clone(),
+            made: Vec::new(),
+        });
     }
 
     /// Also turns every frame into a VMC bundle (`None`: stops).
@@ -185,11 +204,13 @@ impl Engine {
             pipeline,
             tracker,
             retarget,
+            alternatives,
             ..
         } = self;
         pipeline
             .push_f32_with(pcm, &mut |f, cx| {
-                tracker.on_frame(f, retargeted(retarget, f), cx, emit)
+                let alt = alternatives.as_mut().map_or_else(Vec::new, |a| a.frames(f));
+                tracker.on_frame(f, retargeted(retarget, f), cx, alt, emit)
             })
             .map_err(pipeline_failure)
     }
@@ -204,10 +225,14 @@ impl Engine {
             pipeline,
             tracker,
             retarget,
+            alternatives,
             ..
         } = self;
         pipeline
-            .finish_with(&mut |f, cx| tracker.on_frame(f, retargeted(retarget, f), cx, emit))
+            .finish_with(&mut |f, cx| {
+                let alt = alternatives.as_mut().map_or_else(Vec::new, |a| a.frames(f));
+                tracker.on_frame(f, retargeted(retarget, f), cx, alt, emit)
+            })
             .map_err(pipeline_failure)?;
         let seq = tracker.frames.saturating_sub(1);
         if let Some(open) = tracker.open.take() {
@@ -221,6 +246,7 @@ impl Engine {
                 frames: tracker.frames,
             }),
             vmc: None,
+            alt: Vec::new(),
         });
         Ok(())
     }
@@ -259,6 +285,47 @@ fn retargeted<'a>(retarget: &'a mut Option<(Retargeter, Frame)>, f: &'a Frame) -
     }
 }
 
+/// The session's frames on the profiles other subscribers want, each
+/// profile's retargeting made the first time one is wanted.
+struct Alternatives {
+    views: Arc<Views>,
+    own: Profile,
+    skeleton: SkeletonSpec,
+    /// `None`: the profile cannot take this skeleton (logged once).
+    made: Vec<(Profile, Option<(Retargeter, Frame)>)>,
+}
+
+impl Alternatives {
+    /// `model` as JSON on each wanted profile (no allocation when none is).
+    fn frames(&mut self, model: &Frame) -> Vec<(Profile, String)> {
+        let mut out = Vec::new();
+        for p in Profile::ALL {
+            if p == self.own || !self.views.wanted(p) {
+                continue;
+            }
+            let i = match self.made.iter().position(|(q, _)| *q == p) {
+                Some(i) => i,
+                None => {
+                    let made = Retargeter::new(&self.skeleton, p).and_then(|r| {
+                        let f = r.frame()?;
+                        Ok((r, f))
+                    });
+                    if let Err(e) = &made {
+                        tracing::warn!("cannot retarget to {p}: {e}");
+                    }
+                    self.made.push((p, made.ok()));
+                    self.made.len() - 1
+                }
+            };
+            if let (_, Some((r, f))) = &mut self.made[i] {
+                r.retarget_frame(model, f);
+                out.push((p, to_json(&*f)));
+            }
+        }
+        out
+    }
+}
+
 impl Tracker {
     fn segment(&self, s: OpenSegment, duration: u64, committed: bool, seq: u64) -> Outgoing {
         Outgoing {
@@ -273,16 +340,19 @@ impl Tracker {
                 committed,
             }),
             vmc: None,
+            alt: Vec::new(),
         }
     }
 
     /// `model`: the pipeline's frame (VMC retargets it itself); `f`: the
-    /// same frame on the session's skeleton, as sent.
+    /// same frame on the session's skeleton, as sent; `alt`: on the other
+    /// profiles subscribers want.
     fn on_frame(
         &mut self,
         model: &Frame,
         f: &Frame,
         cx: &FrameContext,
+        alt: Vec<(Profile, String)>,
         emit: &mut impl FnMut(Outgoing),
     ) {
         let seq = f.seq;
@@ -314,6 +384,7 @@ impl Tracker {
             is_frame: true,
             text: to_json(f),
             vmc: self.vmc.as_mut().map(|v| v.packet(model)),
+            alt,
         });
         if seq % AFFECT_EVERY_FRAMES == 0 {
             emit(Outgoing {
@@ -327,6 +398,7 @@ impl Tracker {
                     estimate: cx.estimate,
                 }),
                 vmc: None,
+                alt: Vec::new(),
             });
         }
         self.frames = seq + 1;

@@ -7,7 +7,7 @@
 //! |---|---|
 //! | `GET /` | [`web`] (the page) |
 //! | `WS /v1/stream` | [`stream`]: a client streams PCM, gets its session's messages |
-//! | `WS /v1/sessions/{id}/frames` | [`subscribe`]: any number of subscribers per session |
+//! | `WS /v1/sessions/{id}/frames[?skeleton=P]` | [`subscribe`]: any number of subscribers per session, each on the session's skeleton profile or its own |
 //! | `GET /v1/sessions` | the live sessions ([`Sessions::list`]) |
 //! | `GET /healthz`, `GET /metrics` | liveness; Prometheus text ([`metrics`]) |
 //!
@@ -43,6 +43,7 @@ pub mod session;
 mod signal;
 pub mod stream;
 pub mod subscribe;
+mod views;
 pub mod vmc;
 pub mod web;
 pub mod workers;
@@ -52,7 +53,7 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 
 use axum::extract::ws::{WebSocket, WebSocketUpgrade};
-use axum::extract::{ConnectInfo, Path, Request, State};
+use axum::extract::{ConnectInfo, Path, Query, Request, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
@@ -331,14 +332,22 @@ async fn stream_route(
     })
 }
 
+/// A subscriber's query: `skeleton` (a profile name) and, for the guard,
+/// `token`.
+#[derive(serde::Deserialize)]
+struct SubscribeQuery {
+    skeleton: Option<String>,
+}
+
 async fn subscribe_route(
     State(app): State<App>,
     Path(id): Path<String>,
+    Query(query): Query<SubscribeQuery>,
     ws: WebSocketUpgrade,
 ) -> Response {
     // Subscribers send nothing but control frames.
     app.upgrade(ws.max_message_size(4096), |socket, app| {
-        subscribe::serve(socket, app.sessions, id, app.draining)
+        subscribe::serve(socket, app.sessions, id, query.skeleton, app.draining)
     })
 }
 

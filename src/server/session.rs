@@ -15,14 +15,17 @@ use tokio::sync::{broadcast, Notify};
 use super::engine::{Engine, Outgoing};
 use super::error::ServerError;
 use super::metrics::Metrics;
-use super::protocol::{ErrorCode, Failure, Pace, SampleFormat, StreamSettings};
+use super::protocol::{
+    to_json, ErrorCode, Failure, Pace, SampleFormat, SkeletonMessage, StreamSettings,
+};
+use super::views::{View, Views};
 use super::vmc::{VmcSender, VmcStream};
 use super::workers::Workers;
 use crate::clock::frame_centre_s;
 use crate::config::ServerParams;
 use crate::model::Model;
 use crate::pipeline::SharedModel;
-use crate::retarget::Profile;
+use crate::retarget::{Profile, Retargeter};
 
 /// A live session as the registry holds it.
 pub(crate) struct Entry {
@@ -34,6 +37,17 @@ pub(crate) struct Entry {
     pub subscribers: AtomicUsize,
     pub broadcast: broadcast::Sender<Utf8Bytes>,
     pub session_message: Utf8Bytes,
+    /// Channels for subscribers on other skeleton profiles.
+    pub views: Arc<Views>,
+}
+
+/// What [`Sessions::subscribe`] hands a subscriber.
+pub(crate) struct Subscription {
+    pub session_message: Utf8Bytes,
+    pub rx: broadcast::Receiver<Utf8Bytes>,
+    pub entry: Arc<Entry>,
+    /// The other profile the subscriber is counted in on, if any.
+    pub view: Option<Profile>,
 }
 
 /// A live session, as `GET /v1/sessions` lists it.
@@ -198,6 +212,7 @@ impl Sessions {
             subscribers: AtomicUsize::new(0),
             broadcast,
             session_message: session_message.into(),
+            views: Arc::default(),
         });
         {
             let mut live = self.lock();
@@ -226,18 +241,54 @@ impl Sessions {
         })
     }
 
-    /// The `session` message and a receiver of session `id`'s messages.
+    /// The `session` message and a receiver of session `id`'s messages,
+    /// its frames on `profile` (`None`: the session's own).
     pub(crate) fn subscribe(
         &self,
         id: &str,
-    ) -> Option<(Utf8Bytes, broadcast::Receiver<Utf8Bytes>, Arc<Entry>)> {
-        let live = self.lock();
-        let e = live.get(id)?;
-        Some((
-            e.session_message.clone(),
-            e.broadcast.subscribe(),
-            e.clone(),
-        ))
+        profile: Option<Profile>,
+    ) -> Result<Subscription, Failure> {
+        let entry = self.lock().get(id).cloned().ok_or_else(|| {
+            Failure::new(ErrorCode::UnknownSession, format!("no live session {id:?}"))
+        })?;
+        let own = entry.settings.skeleton;
+        let Some(p) = profile.filter(|&p| p != own) else {
+            return Ok(Subscription {
+                session_message: entry.session_message.clone(),
+                rx: entry.broadcast.subscribe(),
+                view: None,
+                entry,
+            });
+        };
+        let session_message = self.session_message_on(&entry.session_message, p)?;
+        let view = entry.views.channel(p, || View {
+            broadcast: broadcast::channel(self.params.subscriber_queue).0,
+            session_message,
+        });
+        let rx = view.broadcast.subscribe();
+        let session_message = view.session_message.clone();
+        entry.views.count(p, true);
+        Ok(Subscription {
+            session_message,
+            rx,
+            view: Some(p),
+            entry,
+        })
+    }
+
+    /// A `session` message as it reads on profile `p`: `skeleton` replaced.
+    fn session_message_on(&self, message: &str, p: Profile) -> Result<Utf8Bytes, Failure> {
+        let target = Retargeter::new(&self.model.skeleton, p).map_err(|e| {
+            Failure::new(
+                ErrorCode::Unsupported,
+                format!("the model's skeleton cannot be retargeted to {p}: {e}"),
+            )
+        })?;
+        let mut m: serde_json::Value =
+            serde_json::from_str(message).expect("a session message is JSON");
+        m["skeleton"] =
+            serde_json::to_value(SkeletonMessage::new(target.target(), p)).expect("serialises");
+        Ok(to_json(&m).into())
     }
 
     /// The live sessions, oldest first.
@@ -299,7 +350,9 @@ impl Sessions {
         let mut engine = Engine::new(&self.model, &self.shared, &settings)?;
         engine.set_vmc(self.vmc_stream(name));
         let message = engine.session_message(name, &settings, &self.model);
+        let own = settings.skeleton;
         let registration = self.register(name.to_string(), "local", settings, message)?;
+        engine.set_views(registration.entry.views.clone(), &self.model.skeleton, own);
         tracing::info!(
             id = %name,
             peer = "local",
@@ -426,5 +479,8 @@ fn publish(entry: &Entry, m: Outgoing) {
     if let Some(p) = m.vmc {
         p.send();
     }
-    let _ = entry.broadcast.send(m.text.into());
+    let text = Utf8Bytes::from(m.text);
+    let alt: Vec<_> = m.alt.into_iter().map(|(p, t)| (p, t.into())).collect();
+    entry.views.send(m.is_frame, &text, &alt);
+    let _ = entry.broadcast.send(text);
 }

@@ -32,6 +32,7 @@ use super::signal::Signal;
 use super::vmc::VmcPacket;
 use super::workers::{Input, Output, INPUT_CREDITS};
 use crate::clock::frame_centre_s;
+use crate::retarget::Profile;
 
 /// `realtime` messages held for their time before output is paused.
 pub const MAX_HELD: usize = 2048;
@@ -209,6 +210,11 @@ async fn open(
     engine.set_vmc(sessions.vmc_stream(&id));
     let message = engine.session_message(&id, &settings, sessions.model());
     let registration = sessions.register(id, "stream", settings.clone(), message)?;
+    engine.set_views(
+        registration.entry.views.clone(),
+        &sessions.model().skeleton,
+        settings.skeleton,
+    );
     socket
         .send(Message::Text(registration.entry.session_message.clone()))
         .await
@@ -229,6 +235,8 @@ struct Held {
     is_frame: bool,
     text: Utf8Bytes,
     vmc: Option<VmcPacket>,
+    /// The frame on other profiles ([`super::views`]).
+    alt: Vec<(Profile, Utf8Bytes)>,
 }
 
 async fn run(
@@ -455,6 +463,7 @@ fn take(
                 is_frame: m.is_frame,
                 text: m.text.into(),
                 vmc: m.vmc,
+                alt: m.alt.into_iter().map(|(p, t)| (p, t.into())).collect(),
             });
         }
         Output::Credit(c) => drop(c),
@@ -505,6 +514,7 @@ async fn send(
     if let Some(p) = h.vmc {
         p.send();
     }
+    entry.views.send(h.is_frame, &h.text, &h.alt);
     let _ = entry.broadcast.send(h.text.clone());
     let started = std::time::Instant::now();
     socket.feed(Message::Text(h.text)).await?;

@@ -1,7 +1,9 @@
 //! `WS /v1/sessions/{id}/frames`: a subscriber gets the session's `session`
 //! message, then every message the session sends (frames, segments,
 //! affect, `end`), then close 1000 (1001 when the session ended because the
-//! server is shutting down). Not a stage (no delay).
+//! server is shutting down). Not a stage (no delay). With
+//! `?skeleton=P` its frames are on profile `P` instead of the session's own
+//! ([`super::views`]); an unknown profile gets `error` `unsupported`.
 //!
 //! Each subscriber reads a tokio broadcast channel of the session's
 //! messages with room for `subscriber_queue` of them: the session never
@@ -26,9 +28,10 @@ use tokio::time::{timeout, Instant};
 
 use super::metrics::Metrics;
 use super::protocol::{to_json, DroppedMessage, ErrorCode, Failure};
-use super::session::Sessions;
+use super::session::{Sessions, Subscription};
 use super::signal::Signal;
 use super::stream::{close, fail};
+use crate::retarget::Profile;
 
 /// Serves one subscriber to the end of its session (`draining`: fired
 /// once the server drains, which makes the close code 1001).
@@ -36,12 +39,27 @@ pub(crate) async fn serve(
     mut socket: WebSocket,
     sessions: Arc<Sessions>,
     id: String,
+    skeleton: Option<String>,
     draining: Arc<Signal>,
 ) {
-    let Some((session, mut rx, entry)) = sessions.subscribe(&id) else {
-        let f = Failure::new(ErrorCode::UnknownSession, format!("no live session {id:?}"));
-        fail(&mut socket, &sessions, &f).await;
-        return;
+    let subscription = skeleton
+        .map(|name| {
+            name.parse::<Profile>()
+                .map_err(|e| Failure::new(ErrorCode::Unsupported, e.to_string()))
+        })
+        .transpose()
+        .and_then(|profile| sessions.subscribe(&id, profile));
+    let Subscription {
+        session_message: session,
+        mut rx,
+        entry,
+        view,
+    } = match subscription {
+        Ok(s) => s,
+        Err(f) => {
+            fail(&mut socket, &sessions, &f).await;
+            return;
+        }
     };
     let metrics = sessions.metrics().clone();
     let ping_interval = sessions.params().ping_interval;
@@ -90,6 +108,9 @@ pub(crate) async fn serve(
     metrics.subscribers.dec();
     if let Some(e) = subscribers.upgrade() {
         e.subscribers.fetch_sub(1, Ordering::Relaxed);
+        if let Some(p) = view {
+            e.views.count(p, false);
+        }
     }
 }
 

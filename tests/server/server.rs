@@ -134,6 +134,66 @@ async fn a_session_on_a_retargeting_profile_gives_synths_frames_on_that_skeleton
     server.shutdown().await;
 }
 
+/// Subscribers choose their own profile (`?skeleton=`): on a `model`
+/// session, one on `mixamo` and one on `vrm` get `gestus synth --skeleton`'s
+/// frames on theirs, every other message as the client got it, and a
+/// `session` message declaring their profile; one on the session's own
+/// profile gets exactly the client's messages.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn each_subscriber_gets_the_frames_on_the_skeleton_profile_it_asks_for() {
+    let samples = speech(4.0, 13);
+    let dir = tempfile::tempdir().unwrap();
+    let wav = dir.path().join("in.wav");
+    gestus::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
+    let lag = ["--lag-ms", "500"];
+    let on = |p: &str| common::synth_frames_with(&wav, &[lag[0], lag[1], "--skeleton", p]);
+    let (mixamo, vrm) = (on("mixamo"), on("vrm"));
+
+    let server = TestServer::start(params()).await;
+    let mut ws = server.connect("/v1/stream").await;
+    let session = start(&mut ws, start_s16(16_000, "asap", 500)).await;
+    assert_eq!(session["skeleton"]["profile"], "model");
+    let id = session["id"].as_str().unwrap().to_string();
+    let path = format!("/v1/sessions/{id}/frames");
+    let mut own = server.connect(&format!("{path}?skeleton=model")).await;
+    assert_eq!(next(&mut own).await, Seen::Json(session.clone()));
+    let mut subs = Vec::new();
+    for (profile, joint) in [("mixamo", "mixamorig:LeftArm"), ("VRM", "leftUpperArm")] {
+        let mut sub = server.connect(&format!("{path}?skeleton={profile}")).await;
+        let Seen::Json(declared) = next(&mut sub).await else {
+            panic!("no session message on {profile}")
+        };
+        let skeleton = &declared["skeleton"];
+        assert_eq!(skeleton["profile"], profile.to_lowercase());
+        assert_eq!(skeleton["bones"]["leftUpperArm"]["joint"], joint);
+        let mut rest = declared.clone();
+        rest["skeleton"] = session["skeleton"].clone();
+        assert_eq!(rest, session, "only the skeleton differs");
+        subs.push(sub);
+    }
+
+    send_in_random_chunks(&mut ws, &s16le(&samples), 9).await;
+    let (texts, close) = drain(&mut ws).await;
+    assert_eq!(close, 1000);
+    let (own_texts, _) = drain(&mut own).await;
+    assert_eq!(own_texts, texts);
+    let others = |t: &[String]| -> Vec<String> {
+        t.iter()
+            .filter(|m| !m.starts_with(r#"{"type":"frame""#))
+            .cloned()
+            .collect()
+    };
+    for (sub, expected) in subs.iter_mut().zip([mixamo, vrm]) {
+        let (sub_texts, sub_close) = drain(sub).await;
+        assert_eq!(sub_close, 1000);
+        let frames = frames_of(&sub_texts);
+        assert_eq!(frames.len() as u64, frames_in(4.0));
+        assert_eq!(frames, expected, "synth --skeleton's frames");
+        assert_eq!(others(&sub_texts), others(&texts), "the other messages");
+    }
+    server.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stalled_subscriber_loses_messages_and_is_told_and_slows_nothing() {
     let samples = speech(120.0, 5);

@@ -205,6 +205,28 @@ async fn unknown_session_id() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_subscriber_on_an_unknown_skeleton_profile() {
+    case(params(), async |s| {
+        let (status, body) = s.get("/v1/sessions", "").await;
+        assert_eq!(status, 200);
+        let list: Value = serde_json::from_str(&body).unwrap();
+        let id = list["sessions"][0]["id"].as_str().unwrap().to_string();
+        let mut ws = s
+            .connect(&format!("/v1/sessions/{id}/frames?skeleton=blender"))
+            .await;
+        match next(&mut ws).await {
+            Seen::Json(v) if v["code"] == "unsupported" => {
+                let text = v["message"].as_str().unwrap();
+                assert!(text.contains("blender") && text.contains("ue5"), "{text}");
+            }
+            other => panic!("expected error unsupported, got {other:?}"),
+        }
+        assert_eq!(next(&mut ws).await, Seen::Close(1003));
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn start_twice_and_messages_before_start() {
     case(params(), async |s| {
         let mut ws = opened(s).await;

@@ -1,0 +1,78 @@
+//! A session's frames on other skeleton profiles than its own, for
+//! subscribers that ask for one (`WS /v1/sessions/{id}/frames?skeleton=P`).
+//! Not a stage (no delay of its own).
+//!
+//! Each profile a subscriber asks for gets a channel of its own, made on
+//! the first such subscriber and kept for the session's life: its own
+//! `session` message (the same but for `skeleton`) and every message of
+//! the session, with each `frame` on that profile's skeleton. The engine
+//! retargets and serialises a frame once per profile that has subscribers
+//! (their count, an atomic, is all it reads per frame), so frames are still
+//! serialised once per profile, not per subscriber. A subscriber joining
+//! while frames are queued for pacing gets frames from the first one the
+//! engine makes after it joined (its `segment` and `affect` messages
+//! start at once); those on the session's own profile are not affected.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::OnceLock;
+
+use axum::extract::ws::Utf8Bytes;
+use tokio::sync::broadcast;
+
+use crate::retarget::Profile;
+
+/// One alternative profile's channel.
+pub(crate) struct View {
+    pub broadcast: broadcast::Sender<Utf8Bytes>,
+    pub session_message: Utf8Bytes,
+}
+
+/// The alternative profiles of one session (see the module doc).
+#[derive(Default)]
+pub(crate) struct Views {
+    wanted: [AtomicUsize; Profile::ALL.len()],
+    channels: [OnceLock<View>; Profile::ALL.len()],
+}
+
+fn index(p: Profile) -> usize {
+    Profile::ALL
+        .iter()
+        .position(|&q| q == p)
+        .expect("every profile is in Profile::ALL")
+}
+
+impl Views {
+    /// The profile's channel, made by `make` on the first call.
+    pub fn channel(&self, p: Profile, make: impl FnOnce() -> View) -> &View {
+        self.channels[index(p)].get_or_init(make)
+    }
+
+    /// Counts a subscriber in (`joined`) or out.
+    pub fn count(&self, p: Profile, joined: bool) {
+        let n = &self.wanted[index(p)];
+        if joined {
+            n.fetch_add(1, Ordering::Relaxed);
+        } else {
+            n.fetch_sub(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Whether any subscriber wants frames on `p`.
+    pub fn wanted(&self, p: Profile) -> bool {
+        self.wanted[index(p)].load(Ordering::Relaxed) > 0
+    }
+
+    /// Sends one message to every alternative channel: a frame's text for
+    /// that profile from `frames` (skipped where there is none: a
+    /// subscriber newer than the frame), any other message as it is.
+    pub fn send(&self, is_frame: bool, text: &Utf8Bytes, frames: &[(Profile, Utf8Bytes)]) {
+        for (p, view) in Profile::ALL.iter().zip(&self.channels) {
+            let Some(view) = view.get() else { continue };
+            if !is_frame {
+                let _ = view.broadcast.send(text.clone());
+            } else if let Some((_, t)) = frames.iter().find(|(q, _)| q == p) {
+                let _ = view.broadcast.send(t.clone());
+            }
+        }
+    }
+}
