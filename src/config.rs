@@ -9,7 +9,7 @@
 //! `target` is set; `gestus serve --vmc`, `--vmc-session`) is checked by
 //! [`VmcConfig::check`] into [`ServerParams::vmc`].
 
-use std::net::{SocketAddr, ToSocketAddrs};
+use std::net::{IpAddr, SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -36,6 +36,9 @@ pub struct VmcConfig {
     pub target: String,
     /// Only this session id's frames (e.g. `mic`); empty: every session's.
     pub session: String,
+    /// Hosts (IP addresses or names) a stream's `start` may name as its own
+    /// VMC receiver (`"vmc": "HOST:PORT"`); empty: none may.
+    pub allow: Vec<String>,
 }
 
 /// The checked `[vmc]` settings.
@@ -138,6 +141,9 @@ pub struct ServerParams {
     pub allowed_origins: Vec<String>,
     /// Where frames also go as VMC bundles; `None`: nowhere.
     pub vmc: Option<VmcParams>,
+    /// The addresses a stream's `start` may send its VMC to
+    /// ([`VmcConfig::allowed`]).
+    pub vmc_allow: Vec<IpAddr>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -312,6 +318,7 @@ impl ServerConfig {
             token: (!self.token.is_empty()).then(|| self.token.clone()),
             allowed_origins: self.allowed_origins.clone(),
             vmc: None,
+            vmc_allow: Vec::new(),
         })
     }
 }
@@ -346,6 +353,23 @@ impl VmcConfig {
             target,
             session: (!self.session.is_empty()).then(|| self.session.clone()),
         }))
+    }
+
+    /// Every address of the `allow` hosts, resolved once, here (a name
+    /// that does not resolve is a start-up error).
+    pub fn allowed(&self) -> Result<Vec<IpAddr>, ConfigError> {
+        let mut ips = Vec::new();
+        for host in &self.allow {
+            let resolved = (host.as_str(), 0)
+                .to_socket_addrs()
+                .map_err(|e| ConfigError::Vmc {
+                    name: "allow",
+                    value: host.clone(),
+                    problem: format!("not a host ({e})"),
+                })?;
+            ips.extend(resolved.map(|a| a.ip()));
+        }
+        Ok(ips)
     }
 }
 
@@ -427,11 +451,25 @@ mod tests {
             let v = VmcConfig {
                 target: target.into(),
                 session: session.into(),
+                allow: Vec::new(),
             };
             let e = v.check().unwrap_err().to_string();
             assert!(e.starts_with("vmc setting"), "{e}");
         }
         assert!(Config::parse("[vmc]\nport = 1\n").is_err());
+    }
+
+    #[test]
+    fn the_vmc_allow_list_is_resolved_once_and_a_bad_host_is_an_error() {
+        assert!(Config::default().vmc.allowed().unwrap().is_empty());
+        let c = Config::parse("[vmc]\nallow = [\"127.0.0.1\", \"::1\", \"localhost\"]\n").unwrap();
+        let ips = c.vmc.allowed().unwrap();
+        let loopback: IpAddr = [127, 0, 0, 1].into();
+        assert_eq!(ips[..2], [loopback, std::net::Ipv6Addr::LOCALHOST.into()]);
+        assert!(ips[2..].iter().all(|ip| ip.is_loopback()), "{ips:?}");
+        let bad = Config::parse("[vmc]\nallow = [\"no such host\"]\n").unwrap();
+        let e = bad.vmc.allowed().unwrap_err().to_string();
+        assert!(e.starts_with("vmc setting allow = \"no such host\""), "{e}");
     }
 
     #[test]

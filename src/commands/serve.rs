@@ -52,6 +52,7 @@ pub fn run(options: ServeOptions) -> Result<()> {
     }
     let mut params = config.server.check()?;
     params.vmc = config.vmc.check()?;
+    params.vmc_allow = config.vmc.allowed()?;
     serve(params, options.mic_device)
 }
 

@@ -52,6 +52,9 @@ pub enum ErrorCode {
     Unauthorized,
     /// A browser Origin that is not allowed (HTTP 403).
     ForbiddenOrigin,
+    /// A request the server's configuration does not allow: a `start`
+    /// whose `vmc` receiver is not on `[vmc] allow`.
+    Forbidden,
     /// The server failed; the session is gone.
     Internal,
 }
@@ -73,6 +76,7 @@ impl ErrorCode {
             ErrorCode::ShuttingDown => "shutting_down",
             ErrorCode::Unauthorized => "unauthorized",
             ErrorCode::ForbiddenOrigin => "forbidden_origin",
+            ErrorCode::Forbidden => "forbidden",
             ErrorCode::Internal => "internal",
         }
     }
@@ -94,7 +98,8 @@ impl ErrorCode {
             | ErrorCode::RateExceeded
             | ErrorCode::Timeout
             | ErrorCode::Unauthorized
-            | ErrorCode::ForbiddenOrigin => 1008,
+            | ErrorCode::ForbiddenOrigin
+            | ErrorCode::Forbidden => 1008,
         }
     }
 }
@@ -160,6 +165,8 @@ pub struct StartRequest {
     pub affect: Option<[f32; 3]>,
     /// A retargeting profile (`docs/retargeting.md`).
     pub skeleton: Option<String>,
+    /// This session's own VMC receiver, `HOST:PORT` (`docs/vmc.md`).
+    pub vmc: Option<String>,
 }
 
 fn one() -> u16 {

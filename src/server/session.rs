@@ -4,6 +4,7 @@
 //! the caller's thread. Delay: the engine's (none of its own).
 
 use std::collections::{HashMap, VecDeque};
+use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -22,7 +23,7 @@ use super::views::{View, Views};
 use super::vmc::{VmcSender, VmcStream};
 use super::workers::Workers;
 use crate::clock::frame_centre_s;
-use crate::config::ServerParams;
+use crate::config::{ServerParams, VmcParams};
 use crate::model::Model;
 use crate::pipeline::SharedModel;
 use crate::retarget::{Profile, Retargeter};
@@ -169,6 +170,20 @@ impl Sessions {
     /// Session `id`'s VMC output, if VMC is on and for this session.
     pub(crate) fn vmc_stream(&self, id: &str) -> Option<VmcStream> {
         self.vmc.as_ref()?.stream_for(id)
+    }
+
+    /// A session's own VMC output to `target` (its `start`'s `vmc`), on a
+    /// socket of its own.
+    pub(crate) fn vmc_stream_to(&self, target: SocketAddr) -> Result<VmcStream, Failure> {
+        let params = VmcParams {
+            target,
+            session: None,
+        };
+        let sender = VmcSender::new(&params, &self.model.skeleton, self.metrics.clone())
+            .map_err(|e| Failure::new(ErrorCode::Internal, e.to_string()))?;
+        Ok(Arc::new(sender)
+            .stream_for("")
+            .expect("a sender for every session"))
     }
 
     /// Live sessions.

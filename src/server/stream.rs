@@ -193,6 +193,10 @@ async fn open(
         )
     })??;
     let settings = request.check(params.lag_ms, params.structure)?;
+    let vmc_target = match &request.vmc {
+        Some(t) => Some(vmc_target(t, &params.vmc_allow).await?),
+        None => None,
+    };
     if sessions.full() {
         return Err(Failure::new(
             ErrorCode::TooManySessions,
@@ -207,7 +211,10 @@ async fn open(
     // make tokio start (and later stop) a thread for each.
     let mut engine = Engine::new(sessions.model(), sessions.shared(), &settings)?;
     let id = sessions.new_id();
-    engine.set_vmc(sessions.vmc_stream(&id));
+    engine.set_vmc(match vmc_target {
+        Some(target) => Some(sessions.vmc_stream_to(target)?),
+        None => sessions.vmc_stream(&id),
+    });
     let message = engine.session_message(&id, &settings, sessions.model());
     let registration = sessions.register(id, "stream", settings.clone(), message)?;
     engine.set_views(
@@ -220,6 +227,31 @@ async fn open(
         .await
         .map_err(|e| Failure::new(ErrorCode::Internal, e.to_string()))?;
     Ok((registration, engine, settings))
+}
+
+/// A `start`'s own VMC receiver, `HOST:PORT`, if its address is one the
+/// configuration allows (`[vmc] allow`).
+async fn vmc_target(target: &str, allow: &[std::net::IpAddr]) -> Result<SocketAddr, Failure> {
+    let addr = tokio::net::lookup_host(target)
+        .await
+        .ok()
+        .and_then(|mut a| a.next())
+        .ok_or_else(|| {
+            Failure::new(
+                ErrorCode::Unsupported,
+                format!("vmc {target:?}: not a HOST:PORT that resolves"),
+            )
+        })?;
+    if !allow.contains(&addr.ip()) {
+        return Err(Failure::new(
+            ErrorCode::Forbidden,
+            format!(
+                "vmc {target:?}: {} is not on the server's [vmc] allow list",
+                addr.ip()
+            ),
+        ));
+    }
+    Ok(addr)
 }
 
 fn too_big(limit: usize) -> Failure {

@@ -226,6 +226,42 @@ async fn a_subscriber_on_an_unknown_skeleton_profile() {
     .await;
 }
 
+/// A `start` naming a VMC receiver the configuration does not allow, or
+/// one that is no address, is refused; the other session streams on.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_vmc_receiver_not_on_the_allow_list() {
+    let allowing_loopback = ServerParams {
+        vmc_allow: vec![[127, 0, 0, 1].into()],
+        ..params()
+    };
+    case(allowing_loopback, async |s| {
+        for (target, code, close, says) in [
+            (
+                "10.9.8.7:39539",
+                "forbidden",
+                1008,
+                "10.9.8.7 is not on the server's [vmc] allow list",
+            ),
+            ("[::1]:39539", "forbidden", 1008, "allow list"),
+            ("127.0.0.1", "unsupported", 1003, "not a HOST:PORT"),
+        ] {
+            let mut ws = opened(s).await;
+            let mut start_message = start_s16(16_000, "asap", 250);
+            start_message["vmc"] = json!(target);
+            send_json(&mut ws, start_message).await;
+            match next(&mut ws).await {
+                Seen::Json(v) if v["code"] == code => {
+                    let text = v["message"].as_str().unwrap();
+                    assert!(text.contains(says), "{target}: {text}");
+                }
+                other => panic!("{target}: expected error {code}, got {other:?}"),
+            }
+            assert_eq!(next(&mut ws).await, Seen::Close(close), "{target}");
+        }
+    })
+    .await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn start_twice_and_messages_before_start() {
     case(params(), async |s| {

@@ -85,10 +85,21 @@ impl Receiver {
 async fn stream_realtime(
     server: &TestServer,
     samples: &[f32],
+    on_frame: impl FnMut(&Value),
+) -> (String, Vec<Value>) {
+    let start_message = start_s16(16_000, "realtime", 250);
+    stream_realtime_from(server, start_message, samples, on_frame).await
+}
+
+/// [`stream_realtime`] with this `start` message.
+async fn stream_realtime_from(
+    server: &TestServer,
+    start_message: Value,
+    samples: &[f32],
     mut on_frame: impl FnMut(&Value),
 ) -> (String, Vec<Value>) {
     let mut ws = server.connect("/v1/stream").await;
-    let session = start(&mut ws, start_s16(16_000, "realtime", 250)).await;
+    let session = start(&mut ws, start_message).await;
     let id = session["id"].as_str().unwrap().to_string();
     let (mut sink, mut stream) = futures_util::StreamExt::split(ws);
     let bytes = s16le(samples);
@@ -299,6 +310,33 @@ async fn only_the_chosen_session_is_sent() {
         .map(|k| gestus::clock::frame_centre_s(k) as f32)
         .collect();
     assert_eq!(times, expected);
+}
+
+/// A stream may name its own receiver in `start` (`"vmc": "HOST:PORT"`)
+/// when the host is on `[vmc] allow`: its frames go there, and another
+/// session's (with no `vmc`) do not.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_start_with_an_allowed_vmc_receiver_sends_that_session_there() {
+    let receiver = Receiver::bind("127.0.0.1:0");
+    let server = TestServer::start(ServerParams {
+        vmc_allow: vec![[127, 0, 0, 1].into()],
+        ..ServerParams::default()
+    })
+    .await;
+    assert!(server.sessions.vmc().is_none(), "no server-wide VMC");
+    let (_, other) = stream_realtime(&server, &speech(1.0, 15), |_| {}).await;
+    assert_eq!(other.len() as u64, frames_in(1.0));
+    let mut start_message = start_s16(16_000, "realtime", 250);
+    start_message["vmc"] = json!(receiver.addr.to_string());
+    let (_, frames) = stream_realtime_from(&server, start_message, &speech(2.0, 16), |_| {}).await;
+    server.shutdown().await;
+    let datagrams = receiver.finish();
+    assert_eq!(frames.len() as u64, frames_in(2.0));
+    assert_eq!(datagrams.len(), frames.len(), "that session's frames only");
+    let r = Retargeter::new(&model().skeleton, Profile::Unity).unwrap();
+    for (d, v) in datagrams.iter().zip(&frames) {
+        check_bundle(&r, d, v);
+    }
 }
 
 #[test]
