@@ -249,6 +249,10 @@ enum BenchCommand {
         /// Runs per session count; a count is sustained when most pass.
         #[arg(long, default_value_t = 3)]
         repeats: usize,
+        /// Every session also sends its frames as VMC (`serve --vmc`) to a
+        /// UDP socket of the benchmark's, which counts them.
+        #[arg(long)]
+        vmc: bool,
     },
 }
 
@@ -472,8 +476,9 @@ fn run(cli: Cli) -> Result<()> {
                     sessions,
                     seconds,
                     repeats,
+                    vmc,
                 },
-        } => commands::bench::load(&sessions, seconds, repeats),
+        } => commands::bench::load(&sessions, seconds, repeats, vmc),
         Command::Serve {
             config,
             model,

@@ -15,6 +15,10 @@
 //! They all run on one thread: more threads cost the generator CPU (parking
 //! and waking its own threads) that the server then lacks.
 //!
+//! With `--vmc` the server also sends every session's frames as VMC bundles
+//! (`serve --vmc`) to a UDP socket of the benchmark's, whose thread counts
+//! the datagrams: the load of VMC on, beside the same counts without.
+//!
 //! Each session count runs several times in a row (`--repeats`), each run a
 //! fresh set of sessions. A run *passes* when its p99 lateness is under
 //! [`LATENESS_TARGET_MS`] with every frame delivered; a count is
@@ -26,8 +30,10 @@
 //! run; every count up to it, because a count that passes above counts
 //! that fail is luck, not capacity.
 
+use std::net::{SocketAddr, UdpSocket};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -72,6 +78,9 @@ pub struct LoadRun {
     /// server.
     pub client_send_late_p99_ms: f64,
     pub errors: usize,
+    /// With `--vmc`: the VMC datagrams received during the run (one per
+    /// frame of each session is all of them; UDP may drop some).
+    pub vmc_datagrams: Option<u64>,
 }
 
 impl LoadRun {
@@ -107,10 +116,57 @@ impl Drop for ServerProcess {
     }
 }
 
-fn spawn_server(exe: &Path, max_sessions: usize) -> Result<ServerProcess, BenchError> {
+/// A loopback UDP socket whose thread counts the datagrams it receives.
+struct VmcCounter {
+    addr: SocketAddr,
+    received: Arc<AtomicU64>,
+    stop: Arc<AtomicBool>,
+}
+
+impl VmcCounter {
+    fn bind() -> Result<Self, BenchError> {
+        let socket = UdpSocket::bind("127.0.0.1:0")?;
+        socket.set_read_timeout(Some(Duration::from_millis(100)))?;
+        let addr = socket.local_addr()?;
+        let (received, stop) = (
+            Arc::new(AtomicU64::new(0)),
+            Arc::new(AtomicBool::new(false)),
+        );
+        let (count, stopped) = (received.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 2048];
+            while !stopped.load(Ordering::Relaxed) {
+                if socket.recv(&mut buf).is_ok() {
+                    count.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        });
+        Ok(VmcCounter {
+            addr,
+            received,
+            stop,
+        })
+    }
+}
+
+impl Drop for VmcCounter {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+}
+
+fn spawn_server(
+    exe: &Path,
+    max_sessions: usize,
+    vmc: Option<SocketAddr>,
+) -> Result<ServerProcess, BenchError> {
     use std::io::BufRead;
-    let mut child = Command::new(exe)
-        .args(["serve", "--listen", "127.0.0.1:0"])
+    let mut command = Command::new(exe);
+    command.args(["serve", "--listen", "127.0.0.1:0"]);
+    if let Some(target) = vmc {
+        command.args(["--vmc", &target.to_string()]);
+    }
+    let mut child = command
         .env("GESTUS_MAX_SESSIONS", max_sessions.to_string())
         .env_remove("GESTUS_TOKEN")
         .stdin(Stdio::null())
@@ -301,8 +357,10 @@ async fn run_sessions(
     n: usize,
     run: usize,
     seconds: f64,
+    vmc: Option<&VmcCounter>,
 ) -> LoadRun {
     let pid = server.child.id().to_string();
+    let vmc_before = vmc.map(|v| v.received.load(Ordering::Relaxed));
     let tally = Arc::new(Mutex::new(Tally::default()));
     // Each run its own phases and offsets.
     let mut rng = SeededRng::new(n as u64 ^ ((run as u64) << 32));
@@ -339,6 +397,14 @@ async fn run_sessions(
     for t in tasks {
         let _ = t.await;
     }
+    // The last datagrams left with the last frames; loopback delivers them
+    // within this.
+    if vmc.is_some() {
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    let vmc_datagrams = vmc
+        .zip(vmc_before)
+        .map(|(v, before)| v.received.load(Ordering::Relaxed) - before);
     let mut tally = std::mem::take(&mut *tally.lock().unwrap_or_else(|p| p.into_inner()));
     tally.lateness_ms.sort_by(f64::total_cmp);
     tally.send_late_ms.sort_by(f64::total_cmp);
@@ -356,12 +422,13 @@ async fn run_sessions(
         client_cpu_pct: 100.0 * (self1 - self0) as f64 / TICKS_PER_S / wall,
         client_send_late_p99_ms: percentile(&tally.send_late_ms, 99.0),
         errors: tally.errors,
+        vmc_datagrams,
     }
 }
 
 /// `gestus bench load`: checks the flags and runs [`run_load`] against this
 /// executable.
-pub fn load(sessions: &[usize], seconds: f64, repeats: usize) -> anyhow::Result<()> {
+pub fn load(sessions: &[usize], seconds: f64, repeats: usize, vmc: bool) -> anyhow::Result<()> {
     if sessions.is_empty()
         || sessions.contains(&0)
         || seconds.is_nan()
@@ -373,22 +440,24 @@ pub fn load(sessions: &[usize], seconds: f64, repeats: usize) -> anyhow::Result<
         );
     }
     let exe = std::env::current_exe().context("cannot find the gestus executable")?;
-    run_load(&exe, sessions, seconds, repeats)?;
+    run_load(&exe, sessions, seconds, repeats, vmc)?;
     Ok(())
 }
 
 /// Runs each session count `repeats` times, in order, printing each run,
 /// until a count is not sustained (no larger count can then be the
-/// answer); returns every run.
+/// answer); returns every run. `vmc`: every session also sends VMC.
 pub fn run_load(
     exe: &Path,
     sessions: &[usize],
     seconds: f64,
     repeats: usize,
+    vmc: bool,
 ) -> Result<Vec<LoadRun>, BenchError> {
     let repeats = repeats.max(1);
     let max = sessions.iter().copied().max().unwrap_or(1);
-    let server = spawn_server(exe, max.max(1))?;
+    let counter = if vmc { Some(VmcCounter::bind()?) } else { None };
+    let server = spawn_server(exe, max.max(1), counter.as_ref().map(|c| c.addr))?;
     let speech = synthesise(10.0, &Voice::default(), &[], 1).samples;
     let audio = Bytes::from(
         speech
@@ -399,20 +468,41 @@ pub fn run_load(
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
+    let with_vmc = match &counter {
+        Some(c) => format!(", every frame also sent as VMC to {}", c.addr),
+        None => String::new(),
+    };
     println!(
-        "load: realtime sessions of 16 kHz speech in {CHUNK_MS} ms chunks, lag 250 ms, one subscriber each, {seconds} s per run, {repeats} runs per session count; server {}",
+        "load: realtime sessions of 16 kHz speech in {CHUNK_MS} ms chunks, lag 250 ms, one subscriber each{with_vmc}, {seconds} s per run, {repeats} runs per session count; server {}",
         server.addr
     );
-    println!("sessions | run | frames received/expected | lateness p50 / p99 / max (ms) | server CPU per session (% of a core) | server RSS per session (KiB) | load generator CPU (%) | generator send lateness p99 (ms) | errors | passed");
+    let vmc_column = if vmc {
+        " | VMC datagrams received/frames"
+    } else {
+        ""
+    };
+    println!("sessions | run | frames received/expected | lateness p50 / p99 / max (ms) | server CPU per session (% of a core) | server RSS per session (KiB) | load generator CPU (%) | generator send lateness p99 (ms) | errors | passed{vmc_column}");
     // Before any session: the allocator keeps what a run frees, so a
     // baseline taken between runs would hide the memory of the sessions.
     let rss_idle_kib = rss_kib(&server.child.id().to_string());
     let mut runs = Vec::new();
     for &n in sessions {
         for run in 1..=repeats {
-            let s = runtime.block_on(run_sessions(&server, rss_idle_kib, &audio, n, run, seconds));
+            let s = runtime.block_on(run_sessions(
+                &server,
+                rss_idle_kib,
+                &audio,
+                n,
+                run,
+                seconds,
+                counter.as_ref(),
+            ));
+            let vmc_cell = match s.vmc_datagrams {
+                Some(d) => format!(" | {d}/{}", s.frames_expected / 2),
+                None => String::new(),
+            };
             println!(
-                "{:>8} | {:>3} | {:>10}/{:<10} | {:>6.2} / {:>7.2} / {:>8.2} | {:>6.2} | {:>8.0} | {:>6.1} | {:>6.2} | {} | {}",
+                "{:>8} | {:>3} | {:>10}/{:<10} | {:>6.2} / {:>7.2} / {:>8.2} | {:>6.2} | {:>8.0} | {:>6.1} | {:>6.2} | {} | {}{vmc_cell}",
                 s.sessions,
                 s.run,
                 s.frames_received,
@@ -460,6 +550,7 @@ mod tests {
             client_cpu_pct: 30.0,
             client_send_late_p99_ms: 2.0,
             errors: 0,
+            vmc_datagrams: None,
         }
     }
 

@@ -316,6 +316,45 @@ fn the_load_benchmark_delivers_every_frame_of_a_small_step() {
     );
 }
 
+/// `gestus bench load --vmc`: the server also sends every session's frames
+/// as VMC to the benchmark, which counts one datagram per frame.
+#[test]
+fn the_load_benchmark_with_vmc_receives_a_bundle_per_frame() {
+    let (code, stdout, stderr) = gestus(&[
+        "bench",
+        "load",
+        "--sessions",
+        "2",
+        "--seconds",
+        "2",
+        "--repeats",
+        "1",
+        "--vmc",
+    ]);
+    assert_eq!(code, 0, "stderr: {stderr}");
+    assert!(stdout.contains("also sent as VMC to 127.0.0.1:"), "{stdout}");
+    let header: Vec<&str> = stdout
+        .lines()
+        .find(|l| l.starts_with("sessions |"))
+        .unwrap_or_else(|| panic!("no header: {stdout}"))
+        .split('|')
+        .map(str::trim)
+        .collect();
+    let vmc = header
+        .iter()
+        .position(|h| *h == "VMC datagrams received/frames")
+        .unwrap_or_else(|| panic!("no VMC column: {header:?}"));
+    let row: Vec<&str> = stdout
+        .lines()
+        .find(|l| l.trim_start().starts_with("2 |"))
+        .unwrap_or_else(|| panic!("no row: {stdout}"))
+        .split('|')
+        .map(str::trim)
+        .collect();
+    // 2 sessions × 2 s × 40 fps, over loopback.
+    assert_eq!(row[vmc], "160/160", "{row:?}");
+}
+
 #[test]
 fn the_load_benchmark_refuses_a_zero_session_count() {
     let (code, _, stderr) = gestus(&["bench", "load", "--sessions", "0"]);
