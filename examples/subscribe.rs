@@ -11,8 +11,9 @@
 //! ```
 //!
 //! Options after the id: `--url ws://HOST:PORT` (default the server's
-//! default address), `--token T` (when the server has one). The first line
-//! names the session's skeleton profile and its bones.
+//! default address), `--token T` (when the server has one), `--skeleton P`
+//! (the frames on profile `P`: vrm, unity, mixamo, ...; default the
+//! session's). The first line names the skeleton profile and its bones.
 
 use anyhow::{bail, Context, Result};
 use futures_util::StreamExt;
@@ -20,21 +21,36 @@ use serde_json::Value;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
-fn parse_args() -> Result<(String, String, Option<String>)> {
+const USAGE: &str = "usage: subscribe SESSION_ID [--url ws://HOST:PORT] [--token T] [--skeleton P]";
+
+struct Args {
+    id: String,
+    url: String,
+    token: Option<String>,
+    skeleton: Option<String>,
+}
+
+fn parse_args() -> Result<Args> {
     let mut id = None;
     let mut url = "ws://127.0.0.1:8040".to_string();
-    let mut token = None;
+    let (mut token, mut skeleton) = (None, None);
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "--url" => url = args.next().context("--url needs a value")?,
             "--token" => token = Some(args.next().context("--token needs a value")?),
+            "--skeleton" => skeleton = Some(args.next().context("--skeleton needs a value")?),
             _ if id.is_none() => id = Some(arg),
-            _ => bail!("usage: subscribe SESSION_ID [--url ws://HOST:PORT] [--token T]"),
+            _ => bail!(USAGE),
         }
     }
-    let id = id.context("usage: subscribe SESSION_ID [--url ws://HOST:PORT] [--token T]")?;
-    Ok((id, url, token))
+    let id = id.context(USAGE)?;
+    Ok(Args {
+        id,
+        url,
+        token,
+        skeleton,
+    })
 }
 
 /// `[x, y, z, w]` to four decimals.
@@ -53,8 +69,16 @@ fn quaternion(q: &Value) -> String {
 
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> Result<()> {
-    let (id, url, token) = parse_args()?;
-    let address = format!("{}/v1/sessions/{id}/frames", url.trim_end_matches('/'));
+    let Args {
+        id,
+        url,
+        token,
+        skeleton,
+    } = parse_args()?;
+    let mut address = format!("{}/v1/sessions/{id}/frames", url.trim_end_matches('/'));
+    if let Some(p) = &skeleton {
+        address.push_str(&format!("?skeleton={p}"));
+    }
     let mut request = address.as_str().into_client_request()?;
     if let Some(token) = &token {
         request

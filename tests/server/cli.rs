@@ -332,7 +332,10 @@ fn the_load_benchmark_with_vmc_receives_a_bundle_per_frame() {
         "--vmc",
     ]);
     assert_eq!(code, 0, "stderr: {stderr}");
-    assert!(stdout.contains("also sent as VMC to 127.0.0.1:"), "{stdout}");
+    assert!(
+        stdout.contains("also sent as VMC to 127.0.0.1:"),
+        "{stdout}"
+    );
     let header: Vec<&str> = stdout
         .lines()
         .find(|l| l.starts_with("sessions |"))

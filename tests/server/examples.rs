@@ -118,8 +118,9 @@ async fn the_python_client_writes_the_frames_synth_writes() {
     server.shutdown().await;
 }
 
-/// `examples/subscribe.rs` follows a live session: the session's profile,
-/// then one line per frame with the frame's bones, to the end.
+/// `examples/subscribe.rs` follows a live session on a profile of its own
+/// (`--skeleton mixamo`): the profile, then one line per frame with the
+/// frame's bones (`gestus synth --skeleton mixamo`'s), to the end.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_subscriber_prints_every_frame_of_a_live_session() {
     let server = TestServer::start(ServerParams::default()).await;
@@ -132,6 +133,7 @@ async fn the_subscriber_prints_every_frame_of_a_live_session() {
     let run = tokio::task::spawn_blocking(move || {
         Command::new(subscriber)
             .args([sub_id.as_str(), "--url", base.trim_end_matches('/')])
+            .args(["--skeleton", "mixamo"])
             .output()
             .unwrap()
     });
@@ -150,6 +152,10 @@ async fn the_subscriber_prints_every_frame_of_a_live_session() {
         tokio::time::sleep(std::time::Duration::from_millis(20)).await;
     }
     let samples = speech(3.0, 2);
+    let dir = tempfile::tempdir().unwrap();
+    let wav = dir.path().join("in.wav");
+    gestus::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
+    let mixamo = synth_frames_with(&wav, &["--lag-ms", "500", "--skeleton", "mixamo"]);
     send_pcm(&mut ws, s16le(&samples)).await;
     send_json(&mut ws, json!({"type":"stop"})).await;
     let (texts, close) = drain(&mut ws).await;
@@ -164,13 +170,18 @@ async fn the_subscriber_prints_every_frame_of_a_live_session() {
     let stdout = String::from_utf8(run.stdout).unwrap();
     let lines: Vec<&str> = stdout.lines().collect();
     assert!(
-        lines[0].starts_with(&format!("session {id} profile model bones ")),
+        lines[0].starts_with(&format!("session {id} profile mixamo bones ")),
         "{}",
         lines[0]
     );
-    assert!(lines[0].contains("leftUpperArm=LeftArm"), "{}", lines[0]);
-    assert_eq!(lines.len(), 1 + frames.len(), "a line per frame");
-    for (line, frame) in lines[1..].iter().zip(&frames) {
+    assert!(
+        lines[0].contains("leftUpperArm=mixamorig:LeftArm"),
+        "{}",
+        lines[0]
+    );
+    assert_eq!(frames.len(), mixamo.len());
+    assert_eq!(lines.len(), 1 + mixamo.len(), "a line per frame");
+    for (line, frame) in lines[1..].iter().zip(&mixamo) {
         let f: Value = serde_json::from_str(frame).unwrap();
         let q = &f["bones"]["leftUpperArm"];
         let want = format!(
