@@ -3,7 +3,7 @@
 //! → [`AffectEstimator`] (or the client's affect) → for a model trained on
 //! relative affect, [`AffectReference`] → the structure's
 //! [`EmissionModel`] → [`FixedLagDecoder`] → [`StreamingAnimator`] →
-//! [`Frame`], one frame per 25 ms of audio.
+//! [`Wander`] → [`Frame`], one frame per 25 ms of audio.
 //!
 //! Delay: the prosody look-ahead plus the decoder's lag `L`; frame `k`
 //! leaves when prosody frame `k + L` is decoded. With `L` at least the
@@ -40,7 +40,8 @@ use std::sync::{Arc, Mutex};
 use crate::affect::reference::AffectReference;
 use crate::affect::{AffectError, AffectEstimator, SharedAffect};
 use crate::animation::{
-    predicted_remaining_frames, AnimationError, AnimatorInput, Frame, StreamingAnimator, UnitPool,
+    identity_pose, predicted_remaining_frames, AnimationError, AnimatorInput, Frame, Pose,
+    StreamingAnimator, UnitPool, Wander, WANDER_RMS_RAD,
 };
 use crate::audio::{AudioError, AudioInput};
 use crate::hsmm::decode::{Committed, DecodeError, DecoderTables, FixedLagDecoder, MinimumRun};
@@ -131,6 +132,9 @@ struct Stages {
     decoder: FixedLagDecoder,
     run: MinimumRun,
     animator: StreamingAnimator,
+    wander: Wander,
+    /// The animator's pose with the wander on it.
+    pose: Pose,
     frame: Frame,
     scores: Vec<f64>,
     pending: Vec<Pending>,
@@ -227,6 +231,8 @@ impl Pipeline {
                 run: MinimumRun::from_duration_pmfs(&model.hsmm.duration),
                 decoder: FixedLagDecoder::with_tables(shared.decoder.clone(), config.lag_frames),
                 animator: StreamingAnimator::new(shared.pool.clone()),
+                wander: Wander::new(&model.skeleton, WANDER_RMS_RAD),
+                pose: identity_pose(),
                 frame: Frame::new(&model.skeleton)?,
                 emission,
                 pending: vec![Pending::default(); config.lag_frames.saturating_add(1).min(1 << 20)],
@@ -366,7 +372,9 @@ impl Stages {
             speech_active: p.speech,
             affect: p.affect.map(f64::from),
         })?;
-        self.frame.fill(c.frame as u64, c.class, pose);
+        self.pose = *pose;
+        self.wander.apply(&mut self.pose, c.frame as u64, p.speech);
+        self.frame.fill(c.frame as u64, c.class, &self.pose);
         emit(
             &self.frame,
             &FrameContext {

@@ -17,6 +17,9 @@
 //!   out, no allocation per frame. Delay: 0 frames (it adds none to the
 //!   decoder's lag: the blend is causal and a unit starts on its first
 //!   committed frame).
+//! - [`Wander`] ([`wander`]): a slow wander of the shoulders and elbows on
+//!   top, so that holds and rest are never frozen (beyond the paper).
+//!   Delay: 0 frames.
 //! - [`Frame`] ([`frame`]): the pose as the server sends it.
 //!
 //! A pose is a [`Pose`]: one local rotation per arm bone in
@@ -37,6 +40,7 @@ pub mod resample;
 pub mod select;
 pub mod smooth;
 pub mod streaming;
+pub mod wander;
 
 pub use error::AnimationError;
 pub use frame::{BonePose, Frame};
@@ -46,6 +50,7 @@ pub use pose::{geodesic_rad, identity_pose, Pose, MAX_BONES};
 pub use select::{fill_transition_bounds, select_units, LabelTarget};
 pub use smooth::{min_jerk, BlendWindow, MAX_JOINT_SPEED_DEG_PER_S};
 pub use streaming::{predicted_remaining_frames, AnimatorInput, StreamingAnimator};
+pub use wander::{Wander, WANDER_RMS_RAD};
 
 #[cfg(test)]
 mod tests;

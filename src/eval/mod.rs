@@ -72,7 +72,7 @@ use rayon::prelude::*;
 use crate::affect::metrics::{mse, pearson};
 use crate::affect::reference::relative_affect;
 use crate::animation::pool::DEFAULT_MAX_CANDIDATES_PER_CLASS;
-use crate::animation::{animate_offline, identity_pose, Pose, UnitPool};
+use crate::animation::{animate_offline, identity_pose, Pose, UnitPool, Wander, WANDER_RMS_RAD};
 use crate::clock::FPS;
 use crate::cluster::GestureSegment;
 use crate::corpus::Corpus;
@@ -512,7 +512,12 @@ fn run_fold(
                 let rows: Vec<[f32; 3]> = (0..frames)
                     .map(|t| std::array::from_fn(|j| affect[[t, j]]))
                     .collect();
-                let animation = animate_offline(&pool, &path.segments, &rows, &speech)?;
+                let mut animation = animate_offline(&pool, &path.segments, &rows, &speech)?;
+                // As served: the pipeline's wander on top.
+                let mut wander = Wander::new(&model.skeleton, WANDER_RMS_RAD);
+                for (k, (pose, &active)) in animation.poses.iter_mut().zip(&speech).enumerate() {
+                    wander.apply(pose, k as u64, active);
+                }
                 let starts: Vec<usize> = path.segments.iter().map(|g| g.start_frame).collect();
                 let proxies = proxies::proxies(&animation.poses, bones, &starts, &intensity);
                 let speeds = Speeds::from_tracks(&ArmTracks::from_poses(
