@@ -1,8 +1,13 @@
 // The gestus browser demo: streams the microphone (getUserMedia + an
 // AudioWorklet) or a WAV file (decodeAudioData) to WS /v1/stream as f32le
-// PCM, paced in real time, and draws the skeleton's arms from the server's
-// `session` (skeleton) and `frame` (local quaternions) messages, with the
-// gesture class and the affect gauges. Protocol: proto/stream-v1.md.
+// PCM, paced in real time, and shows the server's `session` (skeleton) and
+// `frame` (local quaternions) messages in a view: 3-D (view3d.js: a
+// mannequin or a dropped `.vrm` avatar) where WebGL 2 works, else 2-D
+// (view2d.js); with the gesture class and the affect gauges. Sessions start
+// on the `vrm` skeleton profile, the 3-D view's conventions. Protocol:
+// proto/stream-v1.md.
+
+import { View2D } from "/assets/view2d.js";
 
 const CHUNK_S = 0.02; // PCM message length, seconds
 const token = new URLSearchParams(location.search).get("token");
@@ -16,7 +21,10 @@ const ui = {
   watch: $("watch"),
   error: $("error"),
   status: $("status"),
+  scene: $("scene"),
   canvas: $("skeleton"),
+  avatar: $("avatar"),
+  vrm: $("vrm"),
   klass: $("class"),
   frames: $("frames"),
   time: $("time"),
@@ -25,176 +33,38 @@ const ui = {
   gauges: [...document.querySelectorAll(".gauge")],
 };
 
-// ---------------------------------------------------------------- quaternions
-// [x, y, z, w], Hamilton product, acting on column vectors (BVH convention).
-
-function qmul(a, b) {
-  const [ax, ay, az, aw] = a;
-  const [bx, by, bz, bw] = b;
-  return [
-    aw * bx + ax * bw + ay * bz - az * by,
-    aw * by - ax * bz + ay * bw + az * bx,
-    aw * bz + ax * by - ay * bx + az * bw,
-    aw * bw - ax * bx - ay * by - az * bz,
-  ];
-}
-
-function qrotate(q, v) {
-  const [x, y, z, w] = q;
-  // v + 2w(u×v) + 2u×(u×v), u = (x, y, z)
-  const tx = 2 * (y * v[2] - z * v[1]);
-  const ty = 2 * (z * v[0] - x * v[2]);
-  const tz = 2 * (x * v[1] - y * v[0]);
-  return [
-    v[0] + w * tx + (y * tz - z * ty),
-    v[1] + w * ty + (z * tx - x * tz),
-    v[2] + w * tz + (x * ty - y * tx),
-  ];
-}
-
-const IDENTITY = [0, 0, 0, 1];
-
-// ------------------------------------------------------------------- skeleton
-
-// The session's skeleton: joints in BVH order (each parent before its
-// children), offsets from the parent, and the VRM bones the frames rotate.
-class Skeleton {
-  constructor(spec) {
-    this.joints = spec.joints;
-    this.up = { x: 0, y: 1, z: 2 }[spec.up_axis] ?? 1;
-    // Front view: across is x (or y when x is up), depth is the remaining axis.
-    this.across = this.up === 0 ? 1 : 0;
-    this.depth = 3 - this.up - this.across;
-    this.boneOfJoint = new Map();
-    for (const [vrm, b] of Object.entries(spec.bones)) this.boneOfJoint.set(b.index, vrm);
-    // Arm bones (and what hangs off them, e.g. fingers) in the arm's colour.
-    this.side = [];
-    this.joints.forEach((j, i) => {
-      const vrm = this.boneOfJoint.get(i);
-      const parentSide = j.parent === null || j.parent === undefined ? "body" : this.side[j.parent];
-      this.side[i] = vrm ? sideOf(vrm) : parentSide;
-    });
-    const rest = this.positions(new Map());
-    this.frame = bounds(rest, this);
-  }
-
-  // World positions for the local rotations `bones` (VRM name → quaternion);
-  // other joints stay at rest (identity).
-  positions(bones) {
-    const rot = new Array(this.joints.length);
-    const pos = new Array(this.joints.length);
-    this.joints.forEach((j, i) => {
-      const local = bones.get(this.boneOfJoint.get(i)) ?? IDENTITY;
-      if (j.parent === null || j.parent === undefined) {
-        rot[i] = local;
-        pos[i] = j.offset.slice();
-      } else {
-        const o = qrotate(rot[j.parent], j.offset);
-        const p = pos[j.parent];
-        pos[i] = [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
-        rot[i] = qmul(rot[j.parent], local);
-      }
-    });
-    return pos;
-  }
-}
-
-function sideOf(vrm) {
-  if (vrm.startsWith("left")) return "left";
-  if (vrm.startsWith("right")) return "right";
-  return "body";
-}
-
-// A square-ish box around the rest pose, wide enough for the arms' reach.
-function bounds(pos, sk) {
-  const lo = [Infinity, Infinity, Infinity];
-  const hi = [-Infinity, -Infinity, -Infinity];
-  for (const p of pos) for (let a = 0; a < 3; a++) {
-    lo[a] = Math.min(lo[a], p[a]);
-    hi[a] = Math.max(hi[a], p[a]);
-  }
-  const height = hi[sk.up] - lo[sk.up] || 1;
-  const centre = [0, 1, 2].map((a) => (lo[a] + hi[a]) / 2);
-  return { centre, half: Math.max(height, hi[sk.across] - lo[sk.across]) * 0.58 };
-}
-
-// --------------------------------------------------------------------- drawing
-
-const COLOURS = { left: "#2563eb", right: "#ea580c", body: "#9ca3af" };
-
-function draw(sk, bones) {
-  const ctx = ui.canvas.getContext("2d");
-  const { width, height } = ui.canvas;
-  ctx.clearRect(0, 0, width, height);
-  if (!sk) {
-    ctx.fillStyle = "#9ca3af";
-    ctx.font = "16px system-ui, sans-serif";
-    ctx.textAlign = "center";
-    ctx.fillText("start the microphone or drop a WAV file", width / 2, height / 2);
-    return;
-  }
-  const pos = sk.positions(bones);
-  const frontW = Math.round(width * 0.64);
-  view(ctx, sk, pos, { x: 0, w: frontW, h: height, horizontal: sk.across, sign: 1, title: "front" });
-  view(ctx, sk, pos, { x: frontW, w: width - frontW, h: height, horizontal: sk.depth, sign: 1, title: "side" });
-}
-
-function view(ctx, sk, pos, v) {
-  const { centre, half } = sk.frame;
-  const scale = (Math.min(v.w, v.h) / 2 / half) * 0.95;
-  const cx = v.x + v.w / 2;
-  const cy = v.h / 2;
-  const at = (p) => [cx + v.sign * (p[v.horizontal] - centre[v.horizontal]) * scale, cy - (p[sk.up] - centre[sk.up]) * scale];
-
-  ctx.save();
-  ctx.beginPath();
-  ctx.rect(v.x, 0, v.w, v.h);
-  ctx.clip();
-  if (v.x > 0) {
-    ctx.strokeStyle = "#e5e3dc";
-    ctx.beginPath();
-    ctx.moveTo(v.x + 0.5, 12);
-    ctx.lineTo(v.x + 0.5, v.h - 12);
-    ctx.stroke();
-  }
-  ctx.fillStyle = "#9ca3af";
-  ctx.font = "13px system-ui, sans-serif";
-  ctx.textAlign = "left";
-  ctx.fillText(v.title, v.x + 12, 22);
-  ctx.lineCap = "round";
-  // Body first, arms on top. The segment parent → joint moves with the
-  // parent's rotation, so it takes the parent's colour.
-  for (const pass of ["body", "arms"]) {
-    sk.joints.forEach((j, i) => {
-      if (j.parent === null || j.parent === undefined) return;
-      const side = sk.side[j.parent];
-      if ((side === "body") !== (pass === "body")) return;
-      const [x0, y0] = at(pos[j.parent]);
-      const [x1, y1] = at(pos[i]);
-      ctx.strokeStyle = COLOURS[side];
-      ctx.lineWidth = pass === "body" ? 5 : 7;
-      ctx.beginPath();
-      ctx.moveTo(x0, y0);
-      ctx.lineTo(x1, y1);
-      ctx.stroke();
-    });
-  }
-  sk.joints.forEach((j, i) => {
-    const [x, y] = at(pos[i]);
-    const isBone = sk.boneOfJoint.has(i);
-    ctx.fillStyle = isBone ? COLOURS[sk.side[i]] : "#6b7280";
-    ctx.beginPath();
-    ctx.arc(x, y, isBone ? 6 : 3.5, 0, 2 * Math.PI);
-    ctx.fill();
-  });
-  ctx.restore();
-}
-
 // ------------------------------------------------------------------- sessions
 
 let current = null; // the running Session
-let skeleton = null;
-let pose = new Map();
+
+function webgl2() {
+  try {
+    return Boolean(document.createElement("canvas").getContext("webgl2"));
+  } catch {
+    return false;
+  }
+}
+
+// three.js needs WebGL 2; without it (or if the 3-D view fails to load) the
+// 2-D drawing stands in, and the avatar control goes.
+async function makeView() {
+  if (webgl2()) {
+    try {
+      const { View3D } = await import("/assets/view3d.js");
+      ui.scene.hidden = false;
+      return new View3D(ui.scene);
+    } catch (e) {
+      console.warn(`the 3-D view failed, drawing in 2-D: ${e.message ?? e}`);
+    }
+  }
+  ui.avatar.hidden = true;
+  ui.canvas.hidden = false;
+  return new View2D(ui.canvas);
+}
+
+const view = await makeView();
+// For the browser test (and the curious): frame count, view kind, avatar.
+window.gestusView = view;
 
 function wsUrl(path) {
   const u = new URL(path, location.href);
@@ -256,15 +126,15 @@ class Session {
     }
     switch (m.type) {
       case "session":
-        skeleton = new Skeleton(m.skeleton);
-        pose = new Map();
+        view.session(m.skeleton);
         ui.latency.textContent = `${m.latency_ms} ms`;
         setStatus(`session ${m.id}: ${m.structure}, lag ${m.lag_ms} ms, audio sent at ${m.sample_rate} Hz`);
+        if (view.vrm && !view.avatarDriven) setStatus(`${ui.status.textContent}; the avatar rests: these frames are on the ${m.skeleton.profile} skeleton`);
         this.onSession?.(m);
         break;
       case "frame":
         this.frames += 1;
-        pose = new Map(Object.entries(m.bones));
+        view.frame(m.bones);
         ui.frames.textContent = String(this.frames);
         ui.frames.dataset.count = String(this.frames);
         ui.klass.textContent = String(m.class);
@@ -352,6 +222,7 @@ async function startMic() {
     format: "f32le",
     channels: 1,
     pace: "realtime",
+    skeleton: "vrm",
   });
   begin(session);
   node.port.onmessage = (e) => session.send(e.data);
@@ -407,6 +278,7 @@ async function playFile(file) {
     format: "f32le",
     channels: 1,
     pace: "realtime",
+    skeleton: "vrm",
   });
   begin(session);
   // The browser decodes to its own rate; the file's is in its header.
@@ -425,12 +297,12 @@ async function playFile(file) {
 
 // The sample rate in a WAV file's `fmt ` chunk (undefined if not a WAV).
 function wavSampleRate(bytes) {
-  const view = new DataView(bytes);
+  const data = new DataView(bytes);
   const tag = (at) => String.fromCharCode(...new Uint8Array(bytes, at, 4));
   if (bytes.byteLength < 12 || tag(0) !== "RIFF" || tag(8) !== "WAVE") return undefined;
   for (let at = 12; at + 8 <= bytes.byteLength; ) {
-    const size = view.getUint32(at + 4, true);
-    if (tag(at) === "fmt " && at + 16 <= bytes.byteLength) return view.getUint32(at + 12, true);
+    const size = data.getUint32(at + 4, true);
+    if (tag(at) === "fmt " && at + 16 <= bytes.byteLength) return data.getUint32(at + 12, true);
     at += 8 + size + (size % 2);
   }
   return undefined;
@@ -455,22 +327,50 @@ function paceOut(session, samples, rate, done) {
   tick();
 }
 
-ui.file.addEventListener("change", () => {
-  const f = ui.file.files?.[0];
-  if (f) playFile(f);
-  ui.file.value = "";
-});
-ui.drop.addEventListener("dragover", (e) => {
-  e.preventDefault();
-  ui.drop.classList.add("over");
-});
-ui.drop.addEventListener("dragleave", () => ui.drop.classList.remove("over"));
-ui.drop.addEventListener("drop", (e) => {
-  e.preventDefault();
-  ui.drop.classList.remove("over");
-  const f = e.dataTransfer?.files?.[0];
-  if (f) playFile(f);
-});
+// ------------------------------------------------------------------- avatar
+
+async function loadAvatar(file) {
+  showError("");
+  if (!view.loadVrm) {
+    showError("an avatar needs the 3-D view, and this browser gives no WebGL 2");
+    return;
+  }
+  try {
+    const vrm = await view.loadVrm(await file.arrayBuffer());
+    const name = vrm.meta?.name ?? vrm.meta?.title ?? file.name;
+    setStatus(`avatar ${name} (VRM ${vrm.meta?.metaVersion === "0" ? "0.x" : "1.0"}) loaded: its arms follow the frames`);
+  } catch (e) {
+    showError(`${file.name}: not a VRM avatar (${e.message ?? e})`);
+  }
+}
+
+// A dropped file is an avatar if it is binary glTF (a .vrm), else audio.
+async function openFile(file) {
+  const magic = new TextDecoder().decode(await file.slice(0, 4).arrayBuffer());
+  if (magic === "glTF") loadAvatar(file);
+  else playFile(file);
+}
+
+for (const input of [ui.file, ui.vrm]) {
+  input.addEventListener("change", () => {
+    const f = input.files?.[0];
+    if (f) openFile(f);
+    input.value = "";
+  });
+}
+for (const zone of [ui.drop, ui.avatar]) {
+  zone.addEventListener("dragover", (e) => {
+    e.preventDefault();
+    zone.classList.add("over");
+  });
+  zone.addEventListener("dragleave", () => zone.classList.remove("over"));
+  zone.addEventListener("drop", (e) => {
+    e.preventDefault();
+    zone.classList.remove("over");
+    const f = e.dataTransfer?.files?.[0];
+    if (f) openFile(f);
+  });
+}
 
 // ------------------------------------------------------------ watch a session
 
@@ -497,15 +397,11 @@ ui.watch.addEventListener("click", () => {
   const id = ui.sessions.value;
   if (!id) return listSessions();
   stopMic();
-  begin(new Session(`/v1/sessions/${encodeURIComponent(id)}/frames`, null));
+  // Servers that let a subscriber choose its profile give `vrm` frames, as
+  // the page's own sessions are; others give the session's, which the
+  // mannequin shows as well.
+  begin(new Session(`/v1/sessions/${encodeURIComponent(id)}/frames?skeleton=vrm`, null));
   setStatus(`watching ${id}…`);
 });
 
-// ------------------------------------------------------------------------ loop
-
-function loop() {
-  draw(skeleton, pose);
-  requestAnimationFrame(loop);
-}
 listSessions();
-loop();
