@@ -9,6 +9,8 @@ const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
 /// Folders that are not the project's own text.
 const SKIP_DIRS: &[&str] = &["target", ".git", "node_modules"];
+/// Libraries copied in as published (their comments name their own paths).
+const VENDORED: &[&str] = &["web/vendor/three", "web/vendor/three-vrm"];
 /// Top-level folders whose paths the check follows.
 const TOP: &[&str] = &[
     "src/",
@@ -36,7 +38,8 @@ fn text_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for path in entries {
         let name = path.file_name().unwrap().to_string_lossy().into_owned();
         if path.is_dir() {
-            if !SKIP_DIRS.contains(&name.as_str()) {
+            let rel = path.strip_prefix(ROOT).unwrap().to_string_lossy();
+            if !SKIP_DIRS.contains(&name.as_str()) && !VENDORED.contains(&rel.as_ref()) {
                 text_files(&path, out);
             }
         } else {
