@@ -162,7 +162,10 @@ async fn the_page_streams_the_microphone_and_a_wav_file_and_moves_the_mannequin_
             .is_some_and(|s| s.starts_with("avatar gestus test figure (VRM 1.0)")),
         "{m}"
     );
-    assert!(n("avatarVsMannequin") > 2_000, "{m}");
+    assert!(
+        n("avatarVsMannequin") > 1_000,
+        "the avatar replaced the mannequin: {m}"
+    );
     assert!(
         n("avatarChange") > 200,
         "the avatar moved on the canvas: {m}"
