@@ -16,7 +16,8 @@ use std::time::Duration;
 use criterion::{criterion_group, BatchSize, Criterion, Throughput};
 use gestus::affect::AffectEstimator;
 use gestus::animation::{
-    predicted_remaining_frames, AnimatorInput, Frame, Pose, StreamingAnimator, UnitPool,
+    identity_pose, predicted_remaining_frames, AnimatorInput, Frame, Pose, StreamingAnimator,
+    UnitPool, Wander, WANDER_RMS_RAD,
 };
 use gestus::audio::AudioInput;
 use gestus::corpus::speech::{synthesise, Voice};
@@ -301,6 +302,23 @@ fn stages() -> Vec<Stage> {
         stage(
             "animator, shared pool",
             Box::new(|d, laps| animate(d, Arc::clone(d.shared.pool()), laps)),
+        ),
+        stage(
+            "wander",
+            Box::new(|d, laps| {
+                let mut wander = Wander::new(&d.model.skeleton, WANDER_RMS_RAD);
+                let mut pose = identity_pose();
+                laps.start();
+                for (k, (_, p)) in d.poses.iter().enumerate() {
+                    pose = *p;
+                    wander.apply(&mut pose, k as u64, true);
+                    std::hint::black_box(&pose);
+                    block_end(k, laps);
+                }
+                laps.end();
+                std::hint::black_box(pose);
+                d.poses.len()
+            }),
         ),
         stage(
             "frame fill",
