@@ -340,6 +340,13 @@ impl Skeleton {
         }
     }
 
+    /// The `HIERARCHY` section as written (what precedes `MOTION`).
+    pub fn hierarchy_text(&self) -> String {
+        let mut out = String::new();
+        self.write_hierarchy(&mut out);
+        out
+    }
+
     /// Writes the `HIERARCHY` section.
     fn write_hierarchy(&self, out: &mut String) {
         out.push_str("HIERARCHY\n");
@@ -561,44 +568,20 @@ impl Bvh {
     /// The whole file as BVH text: 6 decimals for values (1e-6° ≈ 2e-8 rad,
     /// far below mocap noise), 8 for the frame time.
     pub fn to_bvh_string(&self) -> String {
-        let mut out = String::new();
-        self.skeleton.write_hierarchy(&mut out);
+        let mut out = self.skeleton.hierarchy_text();
         let _ = write!(
             out,
             "MOTION\nFrames: {}\nFrame Time: {:.8}\n",
             self.frames, self.frame_time_s
         );
-        let mut values = vec![0.0f64; self.skeleton.channel_count];
-        let mut prev: Vec<Option<[f64; 3]>> = vec![None; self.skeleton.len()];
+        let mut lines = MotionWriter::new(&self.skeleton);
         for f in 0..self.frames {
-            for (j, lay) in self.skeleton.layout.iter().enumerate() {
-                if let Some((order, idx)) = lay.rotation {
-                    let q = &self.rotations[f * self.skeleton.len() + j];
-                    let angles = match prev[j] {
-                        Some(p) => order.from_quaternion_near(q, p),
-                        None => order.from_quaternion(q),
-                    };
-                    prev[j] = Some(angles);
-                    for (i, a) in idx.into_iter().zip(angles) {
-                        values[i] = a.to_degrees();
-                    }
-                }
-                if lay.translation_slot.is_some() {
-                    let t = self.local_translation(f, j);
-                    for (axis, slot) in lay.position.iter().enumerate() {
-                        if let Some(i) = slot {
-                            values[*i] = t[axis];
-                        }
-                    }
-                }
-            }
-            for (i, v) in values.iter().enumerate() {
-                if i > 0 {
-                    out.push(' ');
-                }
-                let _ = write!(out, "{v:.6}");
-            }
-            out.push('\n');
+            lines.write_line(
+                &self.skeleton,
+                self.rotations(f),
+                |j| self.local_translation(f, j),
+                &mut out,
+            );
         }
         out
     }
@@ -611,6 +594,67 @@ impl Bvh {
     /// Writes a BVH file.
     pub fn write_file(&self, path: impl AsRef<Path>) -> std::io::Result<()> {
         std::fs::write(path, self.to_bvh_string())
+    }
+}
+
+/// Writes motion lines one frame at a time, exactly as
+/// [`Bvh::to_bvh_string`] does (Euler angles unwrapped against the previous
+/// line's, 6 decimals): a file written line by line as frames arrive (the
+/// server's recordings) reads back the same as one written whole. Allocates
+/// in `new` only.
+#[derive(Clone, Debug)]
+pub struct MotionWriter {
+    values: Vec<f64>,
+    prev: Vec<Option<[f64; 3]>>,
+}
+
+impl MotionWriter {
+    /// A writer for `skeleton`'s motion lines, before its first frame.
+    pub fn new(skeleton: &Skeleton) -> Self {
+        MotionWriter {
+            values: vec![0.0; skeleton.channel_count],
+            prev: vec![None; skeleton.len()],
+        }
+    }
+
+    /// Appends the next frame's line (with its `\n`) to `out`: `rotations`
+    /// one per joint, `translation(j)` the local translation of each joint
+    /// with position channels. `skeleton` is the one given to `new`.
+    pub fn write_line(
+        &mut self,
+        skeleton: &Skeleton,
+        rotations: &[UnitQuaternion<f64>],
+        translation: impl Fn(usize) -> Vector3<f64>,
+        out: &mut impl std::fmt::Write,
+    ) {
+        for (j, lay) in skeleton.layout.iter().enumerate() {
+            if let Some((order, idx)) = lay.rotation {
+                let q = &rotations[j];
+                let angles = match self.prev[j] {
+                    Some(p) => order.from_quaternion_near(q, p),
+                    None => order.from_quaternion(q),
+                };
+                self.prev[j] = Some(angles);
+                for (i, a) in idx.into_iter().zip(angles) {
+                    self.values[i] = a.to_degrees();
+                }
+            }
+            if lay.translation_slot.is_some() {
+                let t = translation(j);
+                for (axis, slot) in lay.position.iter().enumerate() {
+                    if let Some(i) = slot {
+                        self.values[*i] = t[axis];
+                    }
+                }
+            }
+        }
+        for (i, v) in self.values.iter().enumerate() {
+            if i > 0 {
+                let _ = out.write_char(' ');
+            }
+            let _ = write!(out, "{v:.6}");
+        }
+        let _ = out.write_char('\n');
     }
 }
 

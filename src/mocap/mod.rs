@@ -23,7 +23,7 @@ pub mod smplx;
 
 use std::path::Path;
 
-pub use bvh::{Bvh, BvhError, Channel, EndSite, Joint, Skeleton};
+pub use bvh::{Bvh, BvhError, Channel, EndSite, Joint, MotionWriter, Skeleton};
 pub use features::{ArmFeatures, FEATURE_BONES, FEATURE_DIM};
 pub use joints::{ArmBone, JointMap, JointMapError, JointMapSpec};
 pub use rotation::{Axis, EulerOrder};
