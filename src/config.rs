@@ -7,7 +7,9 @@
 //! command-line flags; [`ServerConfig::check`] turns it into the valid
 //! [`ServerParams`] the server runs with. The `[vmc]` table (off unless
 //! `target` is set; `gestus serve --vmc`, `--vmc-session`) is checked by
-//! [`VmcConfig::check`] into [`ServerParams::vmc`].
+//! [`VmcConfig::check`] into [`ServerParams::vmc`]. The `[record]` table
+//! (off unless `dir` is set) is [`crate::server::record`]'s, checked into
+//! [`ServerParams::record`].
 
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
@@ -17,6 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::hsmm::structure::Structure;
 use crate::prosody::ProsodyConfig;
+use crate::server::record::config::{RecordConfig, RecordParams};
 
 /// The whole configuration.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -25,6 +28,8 @@ pub struct Config {
     pub prosody: ProsodyConfig,
     pub server: ServerConfig,
     pub vmc: VmcConfig,
+    /// `[record]`: recordings of live sessions (`docs/recording.md`).
+    pub record: RecordConfig,
 }
 
 /// The `[vmc]` table: frames sent to a VMC receiver over UDP (see
@@ -138,6 +143,8 @@ pub struct ServerParams {
     pub allowed_origins: Vec<String>,
     /// Where frames also go as VMC bundles; `None`: nowhere.
     pub vmc: Option<VmcParams>,
+    /// Where recordings go and their limits (`[record]`).
+    pub record: RecordParams,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -312,6 +319,7 @@ impl ServerConfig {
             token: (!self.token.is_empty()).then(|| self.token.clone()),
             allowed_origins: self.allowed_origins.clone(),
             vmc: None,
+            record: RecordParams::default(),
         })
     }
 }

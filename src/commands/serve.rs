@@ -1,7 +1,7 @@
 //! `gestus serve`: the streaming server, its `[server]` settings merged
 //! from the defaults, a configuration file, the environment and the flags
 //! (in that order, the later winning); likewise the `[vmc]` table and
-//! `--vmc`/`--vmc-session`.
+//! `--vmc`/`--vmc-session`, and the `[record]` table.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -52,6 +52,7 @@ pub fn run(options: ServeOptions) -> Result<()> {
     }
     let mut params = config.server.check()?;
     params.vmc = config.vmc.check()?;
+    params.record = config.record.check()?;
     serve(params, options.mic_device)
 }
 

@@ -3,7 +3,8 @@
 //! Delay: the pipeline's (prosody look-ahead + decoder lag); the engine adds
 //! none. It allocates in `new` (the pipeline) and then only serialises: one
 //! `String` per outgoing message, and with VMC on one copy of each frame's
-//! bundle ([`super::vmc`]).
+//! bundle ([`super::vmc`]); a recording writes each block of audio and
+//! each frame as it goes ([`super::record`]).
 //!
 //! [`Pipeline`]: crate::pipeline::Pipeline
 
@@ -11,6 +12,7 @@ use super::protocol::{
     to_json, AffectMessage, EndMessage, ErrorCode, Failure, SampleFormat, SegmentMessage,
     SessionMessage, SkeletonMessage, StreamSettings,
 };
+use super::record::{RecordSlot, Recording};
 use super::vmc::{VmcPacket, VmcStream};
 use crate::animation::Frame;
 use crate::audio::AudioError;
@@ -53,6 +55,7 @@ struct Tracker {
     open: Option<OpenSegment>,
     frames: u64,
     vmc: Option<VmcStream>,
+    record: Recording,
 }
 
 #[derive(Clone, Copy)]
@@ -123,6 +126,7 @@ impl Engine {
                 open: None,
                 frames: 0,
                 vmc: None,
+                record: Recording::default(),
             },
             retarget,
         })
@@ -131,6 +135,12 @@ impl Engine {
     /// Also turns every frame into a VMC bundle (`None`: stops).
     pub fn set_vmc(&mut self, vmc: Option<VmcStream>) {
         self.tracker.vmc = vmc;
+    }
+
+    /// Records the session when `slot` is handed a recorder
+    /// ([`super::record`]).
+    pub fn set_recording(&mut self, slot: std::sync::Arc<RecordSlot>) {
+        self.tracker.record.attach(slot);
     }
 
     /// Audio seconds in `bytes` of PCM.
@@ -157,6 +167,10 @@ impl Engine {
         bytes: &[u8],
         emit: &mut impl FnMut(Outgoing),
     ) -> Result<(), Failure> {
+        let seq = self.tracker.frames;
+        self.tracker
+            .record
+            .audio_bytes(bytes, self.format, seq, &mut |t| emit(notice(seq, t)));
         let mut pcm = std::mem::take(&mut self.pcm);
         pcm.clear();
         match self.format {
@@ -171,7 +185,7 @@ impl Engine {
                     .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
             ),
         }
-        let result = self.push_f32(&pcm, emit);
+        let result = self.run(&pcm, emit);
         self.pcm = pcm;
         result
     }
@@ -181,6 +195,14 @@ impl Engine {
         pcm: &[f32],
         emit: &mut impl FnMut(Outgoing),
     ) -> Result<(), Failure> {
+        let seq = self.tracker.frames;
+        self.tracker
+            .record
+            .audio_f32(pcm, seq, &mut |t| emit(notice(seq, t)));
+        self.run(pcm, emit)
+    }
+
+    fn run(&mut self, pcm: &[f32], emit: &mut impl FnMut(Outgoing)) -> Result<(), Failure> {
         let Engine {
             pipeline,
             tracker,
@@ -210,6 +232,9 @@ impl Engine {
             .finish_with(&mut |f, cx| tracker.on_frame(f, retargeted(retarget, f), cx, emit))
             .map_err(pipeline_failure)?;
         let seq = tracker.frames.saturating_sub(1);
+        tracker
+            .record
+            .finish(tracker.frames, &mut |t| emit(notice(seq, t)));
         if let Some(open) = tracker.open.take() {
             emit(tracker.segment(open, tracker.frames - open.start, true, seq));
         }
@@ -244,6 +269,16 @@ impl Engine {
                 None => SkeletonMessage::new(&model.skeleton, Profile::Model),
             },
         })
+    }
+}
+
+/// A message that is not a frame's, e.g. a `record` notice.
+fn notice(seq: u64, text: String) -> Outgoing {
+    Outgoing {
+        seq,
+        is_frame: false,
+        text,
+        vmc: None,
     }
 }
 
@@ -309,12 +344,19 @@ impl Tracker {
                 emit(self.segment(open, open.predicted_frames, false, seq));
             }
         }
-        emit(Outgoing {
+        let frame = Outgoing {
             seq,
             is_frame: true,
             text: to_json(f),
             vmc: self.vmc.as_mut().map(|v| v.packet(model)),
-        });
+        };
+        let mut stopped = None;
+        self.record
+            .frame(f, &frame.text, &mut |t| stopped = Some(notice(seq, t)));
+        emit(frame);
+        if let Some(m) = stopped {
+            emit(m);
+        }
         if seq % AFFECT_EVERY_FRAMES == 0 {
             emit(Outgoing {
                 seq,

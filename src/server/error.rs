@@ -11,4 +11,6 @@ pub enum ServerError {
     Model(#[from] PipelineError),
     #[error(transparent)]
     Vmc(#[from] super::vmc::VmcError),
+    #[error("recordings: {0}")]
+    Record(#[from] super::record::RecordError),
 }

@@ -9,6 +9,8 @@
 //! | `WS /v1/stream` | [`stream`]: a client streams PCM, gets its session's messages |
 //! | `WS /v1/sessions/{id}/frames` | [`subscribe`]: any number of subscribers per session |
 //! | `GET /v1/sessions` | the live sessions ([`Sessions::list`]) |
+//! | `POST /v1/sessions/{id}/record` | [`record`]: records a live session |
+//! | `GET /v1/recordings` | the recordings ([`record::Recordings::list`]) |
 //! | `GET /healthz`, `GET /metrics` | liveness; Prometheus text ([`metrics`]) |
 //!
 //! The async side only moves bytes: the streams' pipelines run on a pool of
@@ -39,6 +41,7 @@ mod error;
 pub mod metrics;
 pub mod mic;
 pub mod protocol;
+pub mod record;
 pub mod session;
 mod signal;
 pub mod stream;
@@ -56,7 +59,7 @@ use axum::extract::{ConnectInfo, Path, Request, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
+use axum::routing::{get, post};
 use axum::serve::{ListenerExt, TapIo};
 use axum::{Json, Router};
 use tokio::net::{TcpListener, TcpStream};
@@ -215,6 +218,8 @@ fn router(app: App) -> Router {
         .route("/v1/stream", get(stream_route))
         .route("/v1/sessions", get(list_route))
         .route("/v1/sessions/{id}/frames", get(subscribe_route))
+        .route("/v1/sessions/{id}/record", post(record_route))
+        .route("/v1/recordings", get(recordings_route))
         .route_layer(middleware::from_fn_with_state(app.clone(), guard));
     Router::new()
         .merge(v1)
@@ -344,6 +349,57 @@ async fn subscribe_route(
 
 async fn list_route(State(app): State<App>) -> Json<serde_json::Value> {
     Json(serde_json::json!({ "type": "sessions", "sessions": app.sessions.list() }))
+}
+
+/// Starts recording session `id`: 201 and the recording's
+/// [`record::RecordingInfo`], or an `error` (`docs/recording.md`).
+async fn record_route(State(app): State<App>, Path(id): Path<String>) -> Response {
+    let sessions = app.sessions.clone();
+    let started = tokio::task::spawn_blocking(move || {
+        let entry = sessions
+            .entry(&id)
+            .ok_or(record::RecordError::UnknownSession { id })?;
+        record::start(
+            sessions.recordings(),
+            sessions.model(),
+            &entry.record,
+            &entry.id,
+            &entry.settings,
+        )
+    })
+    .await;
+    match started {
+        Ok(Ok(info)) => (
+            StatusCode::CREATED,
+            Json(serde_json::json!({ "type": "recording", "recording": info })),
+        )
+            .into_response(),
+        Ok(Err(e)) => {
+            let f = e.failure();
+            app.sessions.metrics().error(f.code);
+            let status =
+                StatusCode::from_u16(e.http_status()).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR);
+            refuse(status, f)
+        }
+        Err(e) => refuse(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            Failure::new(ErrorCode::Internal, e.to_string()),
+        ),
+    }
+}
+
+async fn recordings_route(State(app): State<App>) -> Response {
+    let sessions = app.sessions.clone();
+    match tokio::task::spawn_blocking(move || sessions.recordings().list()).await {
+        Ok(Ok(list)) => {
+            Json(serde_json::json!({ "type": "recordings", "recordings": list })).into_response()
+        }
+        Ok(Err(e)) => refuse(StatusCode::INTERNAL_SERVER_ERROR, e.failure()),
+        Err(e) => refuse(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            Failure::new(ErrorCode::Internal, e.to_string()),
+        ),
+    }
 }
 
 async fn metrics_route(State(app): State<App>) -> impl IntoResponse {

@@ -52,6 +52,12 @@ pub enum ErrorCode {
     Unauthorized,
     /// A browser Origin that is not allowed (HTTP 403).
     ForbiddenOrigin,
+    /// A recording was asked for and the server has no `[record] dir`.
+    RecordingOff,
+    /// The recording directory holds `max_recordings`.
+    RecordLimit,
+    /// The session is already being recorded (HTTP 409).
+    AlreadyRecording,
     /// The server failed; the session is gone.
     Internal,
 }
@@ -73,6 +79,9 @@ impl ErrorCode {
             ErrorCode::ShuttingDown => "shutting_down",
             ErrorCode::Unauthorized => "unauthorized",
             ErrorCode::ForbiddenOrigin => "forbidden_origin",
+            ErrorCode::RecordingOff => "recording_off",
+            ErrorCode::RecordLimit => "record_limit",
+            ErrorCode::AlreadyRecording => "already_recording",
             ErrorCode::Internal => "internal",
         }
     }
@@ -84,9 +93,9 @@ impl ErrorCode {
     pub fn close_code(self) -> u16 {
         match self {
             ErrorCode::BadJson | ErrorCode::BadPcm | ErrorCode::BadSamples => 1007,
-            ErrorCode::Unsupported => 1003,
+            ErrorCode::Unsupported | ErrorCode::RecordingOff => 1003,
             ErrorCode::TooBig => 1009,
-            ErrorCode::TooManySessions | ErrorCode::ShuttingDown => 1013,
+            ErrorCode::TooManySessions | ErrorCode::ShuttingDown | ErrorCode::RecordLimit => 1013,
             ErrorCode::UnknownSession => 4404,
             ErrorCode::Internal => 1011,
             ErrorCode::BadMessage
@@ -94,7 +103,8 @@ impl ErrorCode {
             | ErrorCode::RateExceeded
             | ErrorCode::Timeout
             | ErrorCode::Unauthorized
-            | ErrorCode::ForbiddenOrigin => 1008,
+            | ErrorCode::ForbiddenOrigin
+            | ErrorCode::AlreadyRecording => 1008,
         }
     }
 }
@@ -160,6 +170,9 @@ pub struct StartRequest {
     pub affect: Option<[f32; 3]>,
     /// A retargeting profile (`docs/retargeting.md`).
     pub skeleton: Option<String>,
+    /// Record the session (`docs/recording.md`).
+    #[serde(default)]
+    pub record: bool,
 }
 
 fn one() -> u16 {

@@ -16,6 +16,7 @@ use super::engine::{Engine, Outgoing};
 use super::error::ServerError;
 use super::metrics::Metrics;
 use super::protocol::{ErrorCode, Failure, Pace, SampleFormat, StreamSettings};
+use super::record::{RecordSlot, Recordings};
 use super::vmc::{VmcSender, VmcStream};
 use super::workers::Workers;
 use crate::clock::frame_centre_s;
@@ -34,6 +35,8 @@ pub(crate) struct Entry {
     pub subscribers: AtomicUsize,
     pub broadcast: broadcast::Sender<Utf8Bytes>,
     pub session_message: Utf8Bytes,
+    /// Where a record request hands the engine its recorder.
+    pub record: Arc<RecordSlot>,
 }
 
 /// A live session, as `GET /v1/sessions` lists it.
@@ -63,6 +66,7 @@ pub struct Sessions {
     emptied: Notify,
     /// `None` unless VMC is on (`ServerParams::vmc`).
     vmc: Option<Arc<VmcSender>>,
+    recordings: Arc<Recordings>,
 }
 
 /// Removes its session from the registry when dropped.
@@ -110,6 +114,7 @@ impl Sessions {
         };
         Ok(Sessions {
             vmc,
+            recordings: Arc::new(Recordings::new(params.record.clone())?),
             workers: Workers::new(threads, metrics.clone())?,
             shared,
             model,
@@ -150,6 +155,16 @@ impl Sessions {
     /// The VMC sender, if VMC is on.
     pub fn vmc(&self) -> Option<&Arc<VmcSender>> {
         self.vmc.as_ref()
+    }
+
+    /// The recordings (`[record]`).
+    pub fn recordings(&self) -> &Arc<Recordings> {
+        &self.recordings
+    }
+
+    /// The live session `id`.
+    pub(crate) fn entry(&self, id: &str) -> Option<Arc<Entry>> {
+        self.lock().get(id).cloned()
     }
 
     /// Session `id`'s VMC output, if VMC is on and for this session.
@@ -198,6 +213,7 @@ impl Sessions {
             subscribers: AtomicUsize::new(0),
             broadcast,
             session_message: session_message.into(),
+            record: Arc::default(),
         });
         {
             let mut live = self.lock();
@@ -300,6 +316,7 @@ impl Sessions {
         engine.set_vmc(self.vmc_stream(name));
         let message = engine.session_message(name, &settings, &self.model);
         let registration = self.register(name.to_string(), "local", settings, message)?;
+        engine.set_recording(registration.entry.record.clone());
         tracing::info!(
             id = %name,
             peer = "local",

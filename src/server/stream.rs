@@ -209,6 +209,18 @@ async fn open(
     engine.set_vmc(sessions.vmc_stream(&id));
     let message = engine.session_message(&id, &settings, sessions.model());
     let registration = sessions.register(id, "stream", settings.clone(), message)?;
+    engine.set_recording(registration.entry.record.clone());
+    if request.record {
+        let entry = &registration.entry;
+        super::record::start(
+            sessions.recordings(),
+            sessions.model(),
+            &entry.record,
+            &entry.id,
+            &entry.settings,
+        )
+        .map_err(|e| e.failure())?;
+    }
     socket
         .send(Message::Text(registration.entry.session_message.clone()))
         .await
