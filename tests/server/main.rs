@@ -15,6 +15,7 @@ mod default_model;
 mod demo_browser;
 mod examples;
 mod motion_stats;
+mod record;
 mod server;
 mod server_errors;
 mod server_timeouts;
