@@ -2,7 +2,8 @@
 //! WebSocket and finished by SIGTERM's drain reads back through the BVH
 //! reader with every frame and equals `gestus synth` on its own WAV; record
 //! a server killed outright leaves valid files missing at most the last
-//! second; record requests without the token, past `max_recordings` or
+//! second; a write error stops the recording, not the session; record
+//! requests without the token, past `max_recordings` or
 //! twice are refused
 //! with their `error` while the session streams on; `max_bytes` stops a
 //! recording with valid files; a mid-session recording is aligned with its
@@ -185,22 +186,44 @@ struct Signalled {
     log: String,
 }
 
-/// Runs `gestus serve` with a `[record] dir`, streams `examples/speech.wav`
-/// with `"record": true` in `realtime` (100 ms messages), and sends
-/// `signal` to the server after 3 of its 6 seconds.
-async fn record_until_signal(signal: &str) -> Signalled {
-    let tmp = tempfile::tempdir().unwrap();
-    let rec = tmp.path().join("rec");
-    let config = tmp.path().join("gestus.toml");
-    std::fs::write(&config, format!("[record]\ndir = {:?}\n", rec.display())).unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_gestus"))
+/// `gestus serve` on a free port with the configuration file `config`
+/// (and, with `file_size_limit`, RLIMIT_FSIZE at that many bytes and
+/// SIGXFSZ ignored, so that a write past it fails with EFBIG as on a full
+/// disk): the child, its address, and a thread collecting its log.
+fn serve(
+    config: &Path,
+    file_size_limit: Option<u64>,
+) -> (
+    std::process::Child,
+    String,
+    std::thread::JoinHandle<Vec<String>>,
+) {
+    use std::os::unix::process::CommandExt;
+    let mut command = Command::new(env!("CARGO_BIN_EXE_gestus"));
+    command
         .args(["serve", "--listen", "127.0.0.1:0", "--config"])
-        .arg(&config)
+        .arg(config)
         .env_remove("GESTUS_TOKEN")
         .env_remove("RUST_LOG")
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+        .stderr(Stdio::piped());
+    if let Some(limit) = file_size_limit {
+        let rlimit = libc::rlimit {
+            rlim_cur: limit as libc::rlim_t,
+            rlim_max: limit as libc::rlim_t,
+        };
+        // SAFETY: setrlimit and signal are async-signal-safe, and the
+        // closure touches nothing else.
+        unsafe {
+            command.pre_exec(move || {
+                if libc::setrlimit(libc::RLIMIT_FSIZE, &rlimit) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+                Ok(())
+            });
+        }
+    }
+    let mut child = command.spawn().unwrap();
     let mut stderr = BufReader::new(child.stderr.take().unwrap()).lines();
     let first = stderr.next().unwrap().unwrap();
     let addr = first
@@ -209,6 +232,18 @@ async fn record_until_signal(signal: &str) -> Signalled {
         .unwrap_or_else(|| panic!("{first}"))
         .to_string();
     let log = std::thread::spawn(move || stderr.map_while(Result::ok).collect::<Vec<_>>());
+    (child, addr, log)
+}
+
+/// Runs `gestus serve` with a `[record] dir`, streams `examples/speech.wav`
+/// with `"record": true` in `realtime` (100 ms messages), and sends
+/// `signal` to the server after 3 of its 6 seconds.
+async fn record_until_signal(signal: &str) -> Signalled {
+    let tmp = tempfile::tempdir().unwrap();
+    let rec = tmp.path().join("rec");
+    let config = tmp.path().join("gestus.toml");
+    std::fs::write(&config, format!("[record]\ndir = {:?}\n", rec.display())).unwrap();
+    let (mut child, addr, log) = serve(&config, None);
 
     let (spec, speech) = wav_i16(Path::new(common::SPEECH_WAV));
     assert_eq!((spec.sample_rate, spec.channels), (16_000, 1));
@@ -341,6 +376,59 @@ async fn a_crash_leaves_every_file_valid_but_for_the_last_second() {
     let (_, audio) = wav_i16(&wav);
     assert!(audio.len() >= 16_000, "{} samples", audio.len());
     assert_eq!(audio[..], killed.speech[..audio.len()]);
+}
+
+/// A write that fails (here EFBIG past the server's file size limit, as on
+/// a full disk) stops the recording, not the session: the client gets every
+/// frame and `end`, and a `record` message says `write_error`; the server
+/// logs one line; the files written so far read back.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_write_error_stops_the_recording_not_the_session() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rec = tmp.path().join("rec");
+    let config = tmp.path().join("gestus.toml");
+    std::fs::write(&config, format!("[record]\ndir = {:?}\n", rec.display())).unwrap();
+    let (mut child, addr, log) = serve(&config, Some(60_000));
+    let samples = speech(4.0, 51);
+    let wav = tmp.path().join("in.wav");
+    gestus::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
+    let expected = common::synth_frames(&wav, 250);
+    let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/v1/stream"))
+        .await
+        .unwrap();
+    let mut s = start_s16(16_000, "asap", 250);
+    s["record"] = json!(true);
+    start(&mut ws, s).await;
+    send_all(&mut ws, &s16le(&samples)).await;
+    send_json(&mut ws, json!({"type":"stop"})).await;
+    let (texts, close) = drain(&mut ws).await;
+    assert_eq!(close, 1000);
+    assert_eq!(frames_of(&texts), expected, "the session lost nothing");
+    let notices = record_messages(&texts);
+    assert_eq!(notices.len(), 2, "{notices:?}");
+    assert_eq!(
+        (&notices[1]["state"], &notices[1]["reason"]),
+        (&json!("stopped"), &json!("write_error"))
+    );
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    assert!(child.wait().unwrap().success());
+    let log = log.join().unwrap().join("\n");
+    assert_eq!(
+        log.matches("cannot write").count(),
+        1,
+        "one line for the failure: {log}"
+    );
+    assert!(log.contains("File too large"), "{log}");
+    let [bvh] = files(&rec, "bvh").try_into().unwrap();
+    let recorded = Bvh::from_file(&bvh).unwrap();
+    assert!(recorded.frames() < expected.len());
+    let [wav] = files(&rec, "wav").try_into().unwrap();
+    let (_, audio) = wav_i16(&wav);
+    assert_eq!(audio[..], i16_of(&s16le(&samples))[..audio.len()]);
 }
 
 /// A session that streams, and must get every frame `gestus synth` makes
