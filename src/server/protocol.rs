@@ -52,6 +52,9 @@ pub enum ErrorCode {
     Unauthorized,
     /// A browser Origin that is not allowed (HTTP 403).
     ForbiddenOrigin,
+    /// A request the server's configuration does not allow: a `start`
+    /// whose `vmc` receiver is not on `[vmc] allow`.
+    Forbidden,
     /// A recording was asked for and the server has no `[record] dir`.
     RecordingOff,
     /// The recording directory holds `max_recordings`.
@@ -79,6 +82,7 @@ impl ErrorCode {
             ErrorCode::ShuttingDown => "shutting_down",
             ErrorCode::Unauthorized => "unauthorized",
             ErrorCode::ForbiddenOrigin => "forbidden_origin",
+            ErrorCode::Forbidden => "forbidden",
             ErrorCode::RecordingOff => "recording_off",
             ErrorCode::RecordLimit => "record_limit",
             ErrorCode::AlreadyRecording => "already_recording",
@@ -104,7 +108,8 @@ impl ErrorCode {
             | ErrorCode::Timeout
             | ErrorCode::Unauthorized
             | ErrorCode::ForbiddenOrigin
-            | ErrorCode::AlreadyRecording => 1008,
+            | ErrorCode::Forbidden => 1008,
+            ErrorCode::AlreadyRecording => 1008,
         }
     }
 }
@@ -170,6 +175,8 @@ pub struct StartRequest {
     pub affect: Option<[f32; 3]>,
     /// A retargeting profile (`docs/retargeting.md`).
     pub skeleton: Option<String>,
+    /// This session's own VMC receiver, `HOST:PORT` (`docs/vmc.md`).
+    pub vmc: Option<String>,
     /// Record the session (`docs/recording.md`).
     #[serde(default)]
     pub record: bool,

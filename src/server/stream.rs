@@ -32,6 +32,7 @@ use super::signal::Signal;
 use super::vmc::VmcPacket;
 use super::workers::{Input, Output, INPUT_CREDITS};
 use crate::clock::frame_centre_s;
+use crate::retarget::Profile;
 
 /// `realtime` messages held for their time before output is paused.
 pub const MAX_HELD: usize = 2048;
@@ -192,6 +193,10 @@ async fn open(
         )
     })??;
     let settings = request.check(params.lag_ms, params.structure)?;
+    let vmc_target = match &request.vmc {
+        Some(t) => Some(vmc_target(t, &params.vmc_allow).await?),
+        None => None,
+    };
     if sessions.full() {
         return Err(Failure::new(
             ErrorCode::TooManySessions,
@@ -206,9 +211,17 @@ async fn open(
     // make tokio start (and later stop) a thread for each.
     let mut engine = Engine::new(sessions.model(), sessions.shared(), &settings)?;
     let id = sessions.new_id();
-    engine.set_vmc(sessions.vmc_stream(&id));
+    engine.set_vmc(match vmc_target {
+        Some(target) => Some(sessions.vmc_stream_to(target)?),
+        None => sessions.vmc_stream(&id),
+    });
     let message = engine.session_message(&id, &settings, sessions.model());
     let registration = sessions.register(id, "stream", settings.clone(), message)?;
+    engine.set_views(
+        registration.entry.views.clone(),
+        &sessions.model().skeleton,
+        settings.skeleton,
+    );
     engine.set_recording(registration.entry.record.clone());
     if request.record {
         let entry = &registration.entry;
@@ -228,6 +241,31 @@ async fn open(
     Ok((registration, engine, settings))
 }
 
+/// A `start`'s own VMC receiver, `HOST:PORT`, if its address is one the
+/// configuration allows (`[vmc] allow`).
+async fn vmc_target(target: &str, allow: &[std::net::IpAddr]) -> Result<SocketAddr, Failure> {
+    let addr = tokio::net::lookup_host(target)
+        .await
+        .ok()
+        .and_then(|mut a| a.next())
+        .ok_or_else(|| {
+            Failure::new(
+                ErrorCode::Unsupported,
+                format!("vmc {target:?}: not a HOST:PORT that resolves"),
+            )
+        })?;
+    if !allow.contains(&addr.ip()) {
+        return Err(Failure::new(
+            ErrorCode::Forbidden,
+            format!(
+                "vmc {target:?}: {} is not on the server's [vmc] allow list",
+                addr.ip()
+            ),
+        ));
+    }
+    Ok(addr)
+}
+
 fn too_big(limit: usize) -> Failure {
     Failure::new(
         ErrorCode::TooBig,
@@ -241,6 +279,8 @@ struct Held {
     is_frame: bool,
     text: Utf8Bytes,
     vmc: Option<VmcPacket>,
+    /// The frame on other profiles ([`super::views`]).
+    alt: Vec<(Profile, Utf8Bytes)>,
 }
 
 async fn run(
@@ -467,6 +507,7 @@ fn take(
                 is_frame: m.is_frame,
                 text: m.text.into(),
                 vmc: m.vmc,
+                alt: m.alt.into_iter().map(|(p, t)| (p, t.into())).collect(),
             });
         }
         Output::Credit(c) => drop(c),
@@ -517,6 +558,7 @@ async fn send(
     if let Some(p) = h.vmc {
         p.send();
     }
+    entry.views.send(h.is_frame, &h.text, &h.alt);
     let _ = entry.broadcast.send(h.text.clone());
     let started = std::time::Instant::now();
     socket.feed(Message::Text(h.text)).await?;
