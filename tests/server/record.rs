@@ -723,3 +723,48 @@ async fn a_mixamo_session_records_mixamo_joints() {
     assert_same_motion(&recorded, &synth_bvh);
     server.shutdown().await;
 }
+
+/// The in-process (microphone) session records too: a record request
+/// mid-session, `f32` audio kept as 32-bit float from the next frame
+/// boundary, the session's frames from `first_seq` to its end.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_local_session_is_recorded_as_float_from_a_record_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = TestServer::start(params(dir.path(), 1 << 30, 10)).await;
+    let samples = speech(3.0, 61);
+    let mut local = server.sessions.open_local("mic", 16_000, 1).unwrap();
+    let (first, rest) = samples.split_at(16_000);
+    for block in first.chunks(160) {
+        local.push_f32(block).unwrap();
+    }
+    let (status, started) = record(&server, "mic").await;
+    assert_eq!(status, 201, "{started}");
+    for block in rest.chunks(160) {
+        local.push_f32(block).unwrap();
+    }
+    local.finish().unwrap();
+    let [info] = recordings(&server).await.try_into().unwrap();
+    assert_eq!(
+        (&info["session"], &info["format"], &info["stopped"]),
+        (&json!("mic"), &json!("f32le"), &json!("end"))
+    );
+    let first_seq = info["first_seq"].as_u64().unwrap();
+    assert!(first_seq > 0);
+    assert_eq!(info["frames"], frames_in(3.0) - first_seq);
+    let mut wav = hound::WavReader::open(info["files"]["wav"].as_str().unwrap()).unwrap();
+    let spec = wav.spec();
+    assert_eq!(
+        (spec.sample_format, spec.bits_per_sample),
+        (hound::SampleFormat::Float, 32)
+    );
+    let audio: Vec<f32> = wav.samples::<f32>().map(Result::unwrap).collect();
+    let from = (first_seq * 400) as usize;
+    assert_eq!(
+        audio,
+        samples[from..],
+        "the audio from frame first_seq's window"
+    );
+    let bvh = Bvh::from_file(info["files"]["bvh"].as_str().unwrap()).unwrap();
+    assert_eq!(bvh.frames() as u64, frames_in(3.0) - first_seq);
+    server.shutdown().await;
+}
