@@ -3,7 +3,8 @@
 //! Delay: the pipeline's (prosody look-ahead + decoder lag); the engine adds
 //! none. It allocates in `new` (the pipeline) and then only serialises: one
 //! `String` per outgoing message, and with VMC on one copy of each frame's
-//! bundle ([`super::vmc`]).
+//! bundle ([`super::vmc`]); a recording writes each block of audio and
+//! each frame as it goes ([`super::record`]).
 //!
 //! [`Pipeline`]: crate::pipeline::Pipeline
 
@@ -13,6 +14,7 @@ use super::protocol::{
     to_json, AffectMessage, EndMessage, ErrorCode, Failure, SampleFormat, SegmentMessage,
     SessionMessage, SkeletonMessage, StreamSettings,
 };
+use super::record::{RecordSlot, Recording};
 use super::views::Views;
 use super::vmc::{VmcPacket, VmcStream};
 use crate::animation::Frame;
@@ -60,6 +62,7 @@ struct Tracker {
     open: Option<OpenSegment>,
     frames: u64,
     vmc: Option<VmcStream>,
+    record: Recording,
 }
 
 #[derive(Clone, Copy)]
@@ -130,6 +133,7 @@ impl Engine {
                 open: None,
                 frames: 0,
                 vmc: None,
+                record: Recording::default(),
             },
             retarget,
             alternatives: None,
@@ -150,6 +154,12 @@ impl Engine {
     /// Also turns every frame into a VMC bundle (`None`: stops).
     pub fn set_vmc(&mut self, vmc: Option<VmcStream>) {
         self.tracker.vmc = vmc;
+    }
+
+    /// Records the session when `slot` is handed a recorder
+    /// ([`super::record`]).
+    pub fn set_recording(&mut self, slot: std::sync::Arc<RecordSlot>) {
+        self.tracker.record.attach(slot);
     }
 
     /// Audio seconds in `bytes` of PCM.
@@ -176,6 +186,10 @@ impl Engine {
         bytes: &[u8],
         emit: &mut impl FnMut(Outgoing),
     ) -> Result<(), Failure> {
+        let seq = self.tracker.frames;
+        self.tracker
+            .record
+            .audio_bytes(bytes, self.format, seq, &mut |t| emit(notice(seq, t)));
         let mut pcm = std::mem::take(&mut self.pcm);
         pcm.clear();
         match self.format {
@@ -190,7 +204,7 @@ impl Engine {
                     .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
             ),
         }
-        let result = self.push_f32(&pcm, emit);
+        let result = self.run(&pcm, emit);
         self.pcm = pcm;
         result
     }
@@ -200,6 +214,14 @@ impl Engine {
         pcm: &[f32],
         emit: &mut impl FnMut(Outgoing),
     ) -> Result<(), Failure> {
+        let seq = self.tracker.frames;
+        self.tracker
+            .record
+            .audio_f32(pcm, seq, &mut |t| emit(notice(seq, t)));
+        self.run(pcm, emit)
+    }
+
+    fn run(&mut self, pcm: &[f32], emit: &mut impl FnMut(Outgoing)) -> Result<(), Failure> {
         let Engine {
             pipeline,
             tracker,
@@ -235,6 +257,9 @@ impl Engine {
             })
             .map_err(pipeline_failure)?;
         let seq = tracker.frames.saturating_sub(1);
+        tracker
+            .record
+            .finish(tracker.frames, &mut |t| emit(notice(seq, t)));
         if let Some(open) = tracker.open.take() {
             emit(tracker.segment(open, tracker.frames - open.start, true, seq));
         }
@@ -270,6 +295,17 @@ impl Engine {
                 None => SkeletonMessage::new(&model.skeleton, Profile::Model),
             },
         })
+    }
+}
+
+/// A message that is not a frame's, e.g. a `record` notice.
+fn notice(seq: u64, text: String) -> Outgoing {
+    Outgoing {
+        seq,
+        is_frame: false,
+        text,
+        vmc: None,
+        alt: Vec::new(),
     }
 }
 
@@ -379,13 +415,20 @@ impl Tracker {
                 emit(self.segment(open, open.predicted_frames, false, seq));
             }
         }
-        emit(Outgoing {
+        let frame = Outgoing {
             seq,
             is_frame: true,
             text: to_json(f),
             vmc: self.vmc.as_mut().map(|v| v.packet(model)),
             alt,
-        });
+        };
+        let mut stopped = None;
+        self.record
+            .frame(f, &frame.text, &mut |t| stopped = Some(notice(seq, t)));
+        emit(frame);
+        if let Some(m) = stopped {
+            emit(m);
+        }
         if seq % AFFECT_EVERY_FRAMES == 0 {
             emit(Outgoing {
                 seq,

@@ -55,6 +55,12 @@ pub enum ErrorCode {
     /// A request the server's configuration does not allow: a `start`
     /// whose `vmc` receiver is not on `[vmc] allow`.
     Forbidden,
+    /// A recording was asked for and the server has no `[record] dir`.
+    RecordingOff,
+    /// The recording directory holds `max_recordings`.
+    RecordLimit,
+    /// The session is already being recorded (HTTP 409).
+    AlreadyRecording,
     /// The server failed; the session is gone.
     Internal,
 }
@@ -77,6 +83,9 @@ impl ErrorCode {
             ErrorCode::Unauthorized => "unauthorized",
             ErrorCode::ForbiddenOrigin => "forbidden_origin",
             ErrorCode::Forbidden => "forbidden",
+            ErrorCode::RecordingOff => "recording_off",
+            ErrorCode::RecordLimit => "record_limit",
+            ErrorCode::AlreadyRecording => "already_recording",
             ErrorCode::Internal => "internal",
         }
     }
@@ -88,9 +97,9 @@ impl ErrorCode {
     pub fn close_code(self) -> u16 {
         match self {
             ErrorCode::BadJson | ErrorCode::BadPcm | ErrorCode::BadSamples => 1007,
-            ErrorCode::Unsupported => 1003,
+            ErrorCode::Unsupported | ErrorCode::RecordingOff => 1003,
             ErrorCode::TooBig => 1009,
-            ErrorCode::TooManySessions | ErrorCode::ShuttingDown => 1013,
+            ErrorCode::TooManySessions | ErrorCode::ShuttingDown | ErrorCode::RecordLimit => 1013,
             ErrorCode::UnknownSession => 4404,
             ErrorCode::Internal => 1011,
             ErrorCode::BadMessage
@@ -100,6 +109,7 @@ impl ErrorCode {
             | ErrorCode::Unauthorized
             | ErrorCode::ForbiddenOrigin
             | ErrorCode::Forbidden => 1008,
+            ErrorCode::AlreadyRecording => 1008,
         }
     }
 }
@@ -167,6 +177,9 @@ pub struct StartRequest {
     pub skeleton: Option<String>,
     /// This session's own VMC receiver, `HOST:PORT` (`docs/vmc.md`).
     pub vmc: Option<String>,
+    /// Record the session (`docs/recording.md`).
+    #[serde(default)]
+    pub record: bool,
 }
 
 fn one() -> u16 {

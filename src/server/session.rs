@@ -19,6 +19,7 @@ use super::metrics::Metrics;
 use super::protocol::{
     to_json, ErrorCode, Failure, Pace, SampleFormat, SkeletonMessage, StreamSettings,
 };
+use super::record::{RecordSlot, Recordings};
 use super::views::{View, Views};
 use super::vmc::{VmcSender, VmcStream};
 use super::workers::Workers;
@@ -40,6 +41,8 @@ pub(crate) struct Entry {
     pub session_message: Utf8Bytes,
     /// Channels for subscribers on other skeleton profiles.
     pub views: Arc<Views>,
+    /// Where a record request hands the engine its recorder.
+    pub record: Arc<RecordSlot>,
 }
 
 /// What [`Sessions::subscribe`] hands a subscriber.
@@ -78,6 +81,7 @@ pub struct Sessions {
     emptied: Notify,
     /// `None` unless VMC is on (`ServerParams::vmc`).
     vmc: Option<Arc<VmcSender>>,
+    recordings: Arc<Recordings>,
 }
 
 /// Removes its session from the registry when dropped.
@@ -125,6 +129,7 @@ impl Sessions {
         };
         Ok(Sessions {
             vmc,
+            recordings: Arc::new(Recordings::new(params.record.clone())?),
             workers: Workers::new(threads, metrics.clone())?,
             shared,
             model,
@@ -165,6 +170,16 @@ impl Sessions {
     /// The VMC sender, if VMC is on.
     pub fn vmc(&self) -> Option<&Arc<VmcSender>> {
         self.vmc.as_ref()
+    }
+
+    /// The recordings (`[record]`).
+    pub fn recordings(&self) -> &Arc<Recordings> {
+        &self.recordings
+    }
+
+    /// The live session `id`.
+    pub(crate) fn entry(&self, id: &str) -> Option<Arc<Entry>> {
+        self.lock().get(id).cloned()
     }
 
     /// Session `id`'s VMC output, if VMC is on and for this session.
@@ -228,6 +243,7 @@ impl Sessions {
             broadcast,
             session_message: session_message.into(),
             views: Arc::default(),
+            record: Arc::default(),
         });
         {
             let mut live = self.lock();
@@ -368,6 +384,7 @@ impl Sessions {
         let own = settings.skeleton;
         let registration = self.register(name.to_string(), "local", settings, message)?;
         engine.set_views(registration.entry.views.clone(), &self.model.skeleton, own);
+        engine.set_recording(registration.entry.record.clone());
         tracing::info!(
             id = %name,
             peer = "local",

@@ -222,6 +222,18 @@ async fn open(
         &sessions.model().skeleton,
         settings.skeleton,
     );
+    engine.set_recording(registration.entry.record.clone());
+    if request.record {
+        let entry = &registration.entry;
+        super::record::start(
+            sessions.recordings(),
+            sessions.model(),
+            &entry.record,
+            &entry.id,
+            &entry.settings,
+        )
+        .map_err(|e| e.failure())?;
+    }
     socket
         .send(Message::Text(registration.entry.session_message.clone()))
         .await
