@@ -1,0 +1,8 @@
+//! Any text as a corpus's `corpus.toml`.
+#![no_main]
+use gestus::corpus::manifest::Manifest;
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|text: &str| {
+    let _ = Manifest::parse(text);
+});
