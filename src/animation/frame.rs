@@ -17,6 +17,7 @@
 //! are unwrapped against the previous frame's (no 360° jumps), so a stream of
 //! frames writes a clean BVH.
 
+use nalgebra::{Quaternion, UnitQuaternion};
 use serde::ser::{Serialize, SerializeMap, Serializer};
 
 use super::error::AnimationError;
@@ -40,6 +41,19 @@ pub struct BonePose {
     pub euler_deg: [f32; 3],
     /// The last Euler angles in radians (f64), to unwrap the next against.
     near_rad: [f64; 3],
+}
+
+/// A frame's `[x, y, z, w]` rotation as the `f64` quaternion it was made from.
+pub fn quaternion_from_xyzw(xyzw: [f32; 4]) -> UnitQuaternion<f64> {
+    let [x, y, z, w] = xyzw.map(f64::from);
+    UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))
+}
+
+impl BonePose {
+    /// The bone's local rotation ([`BonePose::rotation_xyzw`]) in `f64`.
+    pub fn rotation(&self) -> UnitQuaternion<f64> {
+        quaternion_from_xyzw(self.rotation_xyzw)
+    }
 }
 
 /// One output frame; see the module doc.

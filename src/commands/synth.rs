@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 
 use super::output::too_short;
+use crate::animation::frame::quaternion_from_xyzw;
 use crate::animation::Frame;
 use crate::audio::wav::WavSource;
 use crate::clock::{frame_centre_s, frames_for_ms, frames_in, FPS};
@@ -178,10 +179,9 @@ pub fn run(model: &Model, options: &SynthOptions) -> Result<()> {
 fn arm_poses_to_bvh(skeleton: Skeleton, poses: &[(usize, BonePoses)]) -> Result<Bvh> {
     let mut bvh = Bvh::rest(skeleton, 1.0 / FPS as f64, poses.len())?;
     for (k, (_, bones)) in poses.iter().enumerate() {
-        for (joint, [x, y, z, w]) in bones {
+        for (joint, xyzw) in bones {
             if let Some(j) = bvh.skeleton().index_of(joint) {
-                let q = nalgebra::Quaternion::new(*w as f64, *x as f64, *y as f64, *z as f64);
-                bvh.rotations_mut(k)[j] = nalgebra::UnitQuaternion::from_quaternion(q);
+                bvh.rotations_mut(k)[j] = quaternion_from_xyzw(*xyzw);
             }
         }
     }

@@ -171,8 +171,7 @@ impl Retargeter {
         }
         let mut model_pose = identity_pose();
         for (q, bone) in model_pose.iter_mut().zip(&model.bones) {
-            let [x, y, z, w] = bone.rotation_xyzw.map(f64::from);
-            *q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+            *q = bone.rotation();
         }
         let mut pose = identity_pose();
         self.convert_into(&model_pose, &mut pose);

@@ -57,7 +57,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::SystemTime;
 
-use nalgebra::{Quaternion, UnitQuaternion};
+use nalgebra::UnitQuaternion;
 use serde::{Deserialize, Serialize};
 
 use super::protocol::{to_json, ErrorCode, Failure, SampleFormat, StreamSettings};
@@ -605,8 +605,7 @@ impl Recorder {
         }
         for (bone, j) in f.bones.iter().zip(&self.bone_joints) {
             if let Some(j) = *j {
-                let [x, y, z, w] = bone.rotation_xyzw.map(f64::from);
-                self.rotations[j] = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+                self.rotations[j] = bone.rotation();
             }
         }
         let before = self.bvh_lines.len();
