@@ -196,9 +196,7 @@ impl Sessions {
         };
         let sender = VmcSender::new(&params, &self.model.skeleton, self.metrics.clone())
             .map_err(|e| Failure::new(ErrorCode::Internal, e.to_string()))?;
-        Ok(Arc::new(sender)
-            .stream_for("")
-            .expect("a sender for every session"))
+        Ok(Arc::new(sender).stream())
     }
 
     /// Live sessions.

@@ -127,10 +127,15 @@ impl VmcSender {
         if self.session.as_deref().is_some_and(|s| s != id) {
             return None;
         }
-        Some(VmcStream {
+        Some(self.stream())
+    }
+
+    /// A session's VMC output through this sender, whatever its id.
+    pub(crate) fn stream(self: &Arc<Self>) -> VmcStream {
+        VmcStream {
             encoder: self.prototype.clone(),
             sender: self.clone(),
-        })
+        }
     }
 
     fn send(&self, bytes: &[u8]) {
