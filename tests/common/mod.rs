@@ -72,6 +72,20 @@ pub fn synth_frames(wav: &std::path::Path, lag_ms: u64) -> Vec<String> {
 /// The frame lines `gestus synth WAV --frames` writes with the further
 /// options `args` (`--lag-ms`, `--skeleton`, …).
 pub fn synth_frames_with(wav: &std::path::Path, args: &[&str]) -> Vec<String> {
+    let out = synth_files(wav, args);
+    lines_of(&out.frames)
+}
+
+/// What `gestus synth` wrote, in a directory that lives as long as this.
+pub struct SynthFiles {
+    pub bvh: std::path::PathBuf,
+    pub frames: std::path::PathBuf,
+    _dir: tempfile::TempDir,
+}
+
+/// Runs `gestus synth WAV --out … --frames …` with the further options
+/// `args`; fails the test if it fails.
+pub fn synth_files(wav: &std::path::Path, args: &[&str]) -> SynthFiles {
     let dir = tempfile::tempdir().unwrap();
     let frames = dir.path().join("frames.jsonl");
     let out = dir.path().join("out.bvh");
@@ -86,7 +100,11 @@ pub fn synth_frames_with(wav: &std::path::Path, args: &[&str]) -> Vec<String> {
     all.extend_from_slice(args);
     let (code, _, err) = gestus(&all);
     assert_eq!(code, 0, "{err}");
-    lines_of(&frames)
+    SynthFiles {
+        bvh: out,
+        frames,
+        _dir: dir,
+    }
 }
 
 /// A text file's lines.

@@ -118,9 +118,15 @@ impl TestServer {
 
     /// A plain HTTP GET: (status, body).
     pub async fn get(&self, path: &str, headers: &str) -> (u16, String) {
+        self.request("GET", path, headers).await
+    }
+
+    /// A plain HTTP request with no body and `headers` (each ending in
+    /// `\r\n`): (status, body).
+    pub async fn request(&self, method: &str, path: &str, headers: &str) -> (u16, String) {
         let mut s = TcpStream::connect(self.addr).await.unwrap();
         let req = format!(
-            "GET {path} HTTP/1.1\r\nHost: {}\r\n{headers}Connection: close\r\n\r\n",
+            "{method} {path} HTTP/1.1\r\nHost: {}\r\n{headers}Content-Length: 0\r\nConnection: close\r\n\r\n",
             self.addr
         );
         s.write_all(req.as_bytes()).await.unwrap();
@@ -130,6 +136,26 @@ impl TestServer {
         let body = out.split_once("\r\n\r\n").map(|(_, b)| b).unwrap_or("");
         (status, body.to_string())
     }
+}
+
+/// The address a `gestus serve` child (stderr piped) says it listens on in
+/// its first line, and the rest of its stderr.
+pub fn listening(
+    child: &mut std::process::Child,
+) -> (
+    String,
+    std::io::Lines<std::io::BufReader<std::process::ChildStderr>>,
+) {
+    use std::io::BufRead;
+    let stderr = child.stderr.take().expect("the child's stderr is piped");
+    let mut lines = std::io::BufReader::new(stderr).lines();
+    let first = lines.next().unwrap().unwrap();
+    let addr = first
+        .strip_prefix("gestus: listening on ")
+        .and_then(|r| r.split_whitespace().next())
+        .unwrap_or_else(|| panic!("{first}"))
+        .to_string();
+    (addr, lines)
 }
 
 pub fn url(addr: SocketAddr, path: &str) -> String {

@@ -3,10 +3,10 @@
 //! `serve --help` shows the defaults; the server logs sessions and its
 //! shutdown, and exits 0 on SIGTERM; the README's outputs are ignored.
 
-use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 
 use crate::common::gestus;
+use crate::server_common::listening;
 
 #[test]
 fn a_missing_input_names_the_file_and_the_cause_once() {
@@ -96,13 +96,7 @@ impl Served {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        let mut stderr = BufReader::new(child.stderr.take().unwrap()).lines();
-        let first = stderr.next().unwrap().unwrap();
-        let addr = first
-            .strip_prefix("gestus: listening on ")
-            .and_then(|r| r.split_whitespace().next())
-            .unwrap_or_else(|| panic!("{first}"))
-            .to_string();
+        let (addr, stderr) = listening(&mut child);
         let (tx, lines) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
             for line in stderr.map_while(Result::ok) {

@@ -40,6 +40,19 @@ fn example(name: &str) -> PathBuf {
     path
 }
 
+/// Runs a client to its end off the runtime (the server under test is on
+/// it); fails the test with its stderr if it fails.
+async fn run_to_success(mut command: Command) {
+    let run = tokio::task::spawn_blocking(move || command.output().unwrap())
+        .await
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stream_wav_writes_the_frames_synth_writes() {
     let server = TestServer::start(ServerParams::default()).await;
@@ -47,20 +60,9 @@ async fn stream_wav_writes_the_frames_synth_writes() {
     let out = dir.path().join("frames.jsonl");
     let url = server.url("/v1/stream");
     let client = example("stream_wav");
-    let out_arg = out.clone();
-    let run = tokio::task::spawn_blocking(move || {
-        Command::new(client)
-            .args([SPEECH_WAV, out_arg.to_str().unwrap(), "--url", &url])
-            .output()
-            .unwrap()
-    })
-    .await
-    .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    let mut command = Command::new(client);
+    command.args([SPEECH_WAV, out.to_str().unwrap(), "--url", &url]);
+    run_to_success(command).await;
     let got = lines_of(&out);
     // The server's default lag is synth's default, 1 s.
     let expected = synth_frames(std::path::Path::new(SPEECH_WAV), 1000);
@@ -89,28 +91,17 @@ async fn the_python_client_writes_the_frames_synth_writes() {
     let out = dir.path().join("frames.jsonl");
     let url = server.url("/v1/stream");
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/python/stream_wav.py");
-    let out_arg = out.clone();
-    let run = tokio::task::spawn_blocking(move || {
-        Command::new("python3")
-            .args([
-                script,
-                SPEECH_WAV,
-                out_arg.to_str().unwrap(),
-                "--url",
-                &url,
-                "--skeleton",
-                "vrm",
-            ])
-            .output()
-            .unwrap()
-    })
-    .await
-    .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    let mut command = Command::new("python3");
+    command.args([
+        script,
+        SPEECH_WAV,
+        out.to_str().unwrap(),
+        "--url",
+        &url,
+        "--skeleton",
+        "vrm",
+    ]);
+    run_to_success(command).await;
     let got = lines_of(&out);
     let expected = synth_frames_with(std::path::Path::new(SPEECH_WAV), &["--skeleton", "vrm"]);
     assert_eq!(got.len(), 240, "one frame per 25 ms of the 6 s sample");

@@ -10,7 +10,6 @@
 //! audio; `GET /v1/recordings` lists them; a `mixamo` session records
 //! Mixamo joints.
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -23,7 +22,6 @@ use gestus::config::ServerParams;
 use gestus::mocap::Bvh;
 use gestus::server::record::RecordParams;
 use serde_json::{json, Value};
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio_tungstenite::tungstenite::Message;
 
 const TOKEN: &str = "rec-t0ken";
@@ -45,39 +43,20 @@ fn stream_path() -> String {
     format!("/v1/stream?token={TOKEN}")
 }
 
-/// A plain HTTP request with `headers`: (status, body).
-async fn http(server: &TestServer, method: &str, path: &str, headers: &str) -> (u16, String) {
-    let mut s = tokio::net::TcpStream::connect(server.addr).await.unwrap();
-    let req = format!(
-        "{method} {path} HTTP/1.1\r\nHost: {}\r\n{headers}Content-Length: 0\r\nConnection: close\r\n\r\n",
-        server.addr
-    );
-    s.write_all(req.as_bytes()).await.unwrap();
-    let mut out = String::new();
-    s.read_to_string(&mut out).await.unwrap();
-    let status = out[9..12].parse().unwrap();
-    let body = out.split_once("\r\n\r\n").map(|(_, b)| b).unwrap_or("");
-    (status, body.to_string())
-}
-
 fn bearer() -> String {
     format!("Authorization: Bearer {TOKEN}\r\n")
 }
 
 /// `POST /v1/sessions/{id}/record` with the token: (status, body, validated).
 async fn record(server: &TestServer, id: &str) -> (u16, Value) {
-    let (status, body) = http(
-        server,
-        "POST",
-        &format!("/v1/sessions/{id}/record"),
-        &bearer(),
-    )
-    .await;
+    let (status, body) = server
+        .request("POST", &format!("/v1/sessions/{id}/record"), &bearer())
+        .await;
     (status, validated(&body))
 }
 
 async fn recordings(server: &TestServer) -> Vec<Value> {
-    let (status, body) = http(server, "GET", "/v1/recordings", &bearer()).await;
+    let (status, body) = server.get("/v1/recordings", &bearer()).await;
     assert_eq!(status, 200, "{body}");
     validated(&body)["recordings"].as_array().unwrap().clone()
 }
@@ -128,20 +107,11 @@ fn bvh_counts(path: &Path) -> (usize, usize) {
 
 /// Runs `gestus synth` on `wav` with `args`: its BVH and frame lines.
 fn synth(wav: &Path, args: &[&str]) -> (Bvh, Vec<String>) {
-    let dir = tempfile::tempdir().unwrap();
-    let (bvh, frames) = (dir.path().join("s.bvh"), dir.path().join("s.jsonl"));
-    let mut all = vec![
-        "synth",
-        wav.to_str().unwrap(),
-        "--out",
-        bvh.to_str().unwrap(),
-        "--frames",
-        frames.to_str().unwrap(),
-    ];
-    all.extend_from_slice(args);
-    let (code, _, err) = common::gestus(&all);
-    assert_eq!(code, 0, "{err}");
-    (Bvh::from_file(&bvh).unwrap(), common::lines_of(&frames))
+    let out = common::synth_files(wav, args);
+    (
+        Bvh::from_file(&out.bvh).unwrap(),
+        common::lines_of(&out.frames),
+    )
 }
 
 /// Every rotation of `a` equals `b`'s to well within the BVH's printed
@@ -224,13 +194,7 @@ fn serve(
         }
     }
     let mut child = command.spawn().unwrap();
-    let mut stderr = BufReader::new(child.stderr.take().unwrap()).lines();
-    let first = stderr.next().unwrap().unwrap();
-    let addr = first
-        .strip_prefix("gestus: listening on ")
-        .and_then(|r| r.split_whitespace().next())
-        .unwrap_or_else(|| panic!("{first}"))
-        .to_string();
+    let (addr, stderr) = listening(&mut child);
     let log = std::thread::spawn(move || stderr.map_while(Result::ok).collect::<Vec<_>>());
     (child, addr, log)
 }
@@ -509,7 +473,7 @@ async fn a_record_request_without_the_token_is_refused_and_the_session_streams_o
         (String::new(), "missing"),
         ("Authorization: Bearer rec-t0keN\r\n".to_string(), "wrong"),
     ] {
-        let (status, body) = http(&server, "POST", &path, &headers).await;
+        let (status, body) = server.request("POST", &path, &headers).await;
         assert_eq!(status, 401, "{body}");
         let e = validated(&body);
         assert_eq!(e["code"], "unauthorized");

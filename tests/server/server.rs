@@ -670,19 +670,14 @@ fn print_config_merges_file_environment_and_flags() {
 
 #[test]
 fn gestus_serve_on_port_0_logs_its_address_and_stops_on_sigterm() {
-    use std::io::{BufRead, Read, Write};
+    use std::io::{Read, Write};
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_gestus"))
         .args(["serve", "--listen", "127.0.0.1:0"])
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
-    let line = lines.next().unwrap().unwrap();
-    let addr = line
-        .strip_prefix("gestus: listening on ")
-        .and_then(|r| r.split_whitespace().next())
-        .unwrap_or_else(|| panic!("{line}"))
-        .to_string();
+    // Held open to the end: a closed pipe would fail the server's log writes.
+    let (addr, _stderr) = listening(&mut child);
     let mut s = std::net::TcpStream::connect(&addr).unwrap();
     s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
         .unwrap();
