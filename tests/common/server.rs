@@ -363,12 +363,22 @@ pub fn s16le(samples: &[f32]) -> Vec<u8> {
 
 /// The error a client got: (code, close code).
 pub async fn error_and_close(ws: &mut Ws) -> (String, u16) {
-    let code = match next(ws).await {
-        Seen::Json(v) if v["type"] == "error" => v["code"].as_str().unwrap().to_string(),
+    let (code, _, close) = error_message_and_close(ws).await;
+    (code, close)
+}
+
+/// The next message is an `error` and then the close: its code, its
+/// message and the close code.
+pub async fn error_message_and_close(ws: &mut Ws) -> (String, String, u16) {
+    let (code, message) = match next(ws).await {
+        Seen::Json(v) if v["type"] == "error" => (
+            v["code"].as_str().unwrap().to_string(),
+            v["message"].as_str().unwrap().to_string(),
+        ),
         other => panic!("expected an error, got {other:?}"),
     };
     match next(ws).await {
-        Seen::Close(c) => (code, c),
+        Seen::Close(c) => (code, message, c),
         other => panic!("expected a close after the error, got {other:?}"),
     }
 }

@@ -121,17 +121,12 @@ async fn unknown_skeleton_profile() {
             json!({"type":"start","sample_rate":16000,"format":"s16le","skeleton":"blender"}),
         )
         .await;
-        match next(&mut ws).await {
-            Seen::Json(v) if v["code"] == "unsupported" => {
-                let text = v["message"].as_str().unwrap();
-                assert!(
-                    text.contains("blender") && text.contains("mixamo"),
-                    "{text}"
-                );
-            }
-            other => panic!("expected error unsupported, got {other:?}"),
-        }
-        assert_eq!(next(&mut ws).await, Seen::Close(1003));
+        let (code, text, close) = error_message_and_close(&mut ws).await;
+        assert_eq!((code.as_str(), close), ("unsupported", 1003));
+        assert!(
+            text.contains("blender") && text.contains("mixamo"),
+            "{text}"
+        );
     })
     .await;
 }
@@ -214,14 +209,9 @@ async fn a_subscriber_on_an_unknown_skeleton_profile() {
         let mut ws = s
             .connect(&format!("/v1/sessions/{id}/frames?skeleton=blender"))
             .await;
-        match next(&mut ws).await {
-            Seen::Json(v) if v["code"] == "unsupported" => {
-                let text = v["message"].as_str().unwrap();
-                assert!(text.contains("blender") && text.contains("ue5"), "{text}");
-            }
-            other => panic!("expected error unsupported, got {other:?}"),
-        }
-        assert_eq!(next(&mut ws).await, Seen::Close(1003));
+        let (code, text, close) = error_message_and_close(&mut ws).await;
+        assert_eq!((code.as_str(), close), ("unsupported", 1003));
+        assert!(text.contains("blender") && text.contains("ue5"), "{text}");
     })
     .await;
 }
@@ -249,14 +239,9 @@ async fn a_vmc_receiver_not_on_the_allow_list() {
             let mut start_message = start_s16(16_000, "asap", 250);
             start_message["vmc"] = json!(target);
             send_json(&mut ws, start_message).await;
-            match next(&mut ws).await {
-                Seen::Json(v) if v["code"] == code => {
-                    let text = v["message"].as_str().unwrap();
-                    assert!(text.contains(says), "{target}: {text}");
-                }
-                other => panic!("{target}: expected error {code}, got {other:?}"),
-            }
-            assert_eq!(next(&mut ws).await, Seen::Close(close), "{target}");
+            let got = error_message_and_close(&mut ws).await;
+            assert_eq!((got.0.as_str(), got.2), (code, close), "{target}");
+            assert!(got.1.contains(says), "{target}: {}", got.1);
         }
     })
     .await;
