@@ -82,6 +82,8 @@ pub struct Wander {
     slots: Vec<Option<[Component; 3]>>,
     /// The envelope's two lag stages; the second is the amplitude factor.
     envelope: [f64; 2],
+    /// Each lag's step per frame, from [`ENVELOPE_TIME_S`].
+    envelope_alpha: f64,
 }
 
 impl Wander {
@@ -121,6 +123,7 @@ impl Wander {
             slots,
             // A stream starts at rest.
             envelope: [REST_FRACTION; 2],
+            envelope_alpha: 1.0 - (-1.0 / (ENVELOPE_TIME_S * f64::from(FPS))).exp(),
         }
     }
 
@@ -128,7 +131,7 @@ impl Wander {
     /// next frame of the stream (`speech_active`: whether it speaks).
     pub fn apply(&mut self, pose: &mut Pose, frame: u64, speech_active: bool) {
         let target = if speech_active { 1.0 } else { REST_FRACTION };
-        let alpha = 1.0 - (-1.0 / (ENVELOPE_TIME_S * f64::from(FPS))).exp();
+        let alpha = self.envelope_alpha;
         self.envelope[0] += alpha * (target - self.envelope[0]);
         self.envelope[1] += alpha * (self.envelope[0] - self.envelope[1]);
         let gain = self.envelope[1];
