@@ -20,7 +20,7 @@ use super::vmc::{VmcPacket, VmcStream};
 use crate::animation::Frame;
 use crate::audio::AudioError;
 use crate::clock::{frame_centre_s, frames_for_ms, FPS, HOP_S};
-use crate::model::{Model, SkeletonSpec};
+use crate::model::Model;
 use crate::pipeline::{
     ClientAffect, FrameContext, Pipeline, PipelineConfig, PipelineError, SharedModel,
 };
@@ -141,12 +141,12 @@ impl Engine {
     }
 
     /// Serialises each frame also on every profile of `views` that has
-    /// subscribers; `skeleton` is the model's.
-    pub fn set_views(&mut self, views: Arc<Views>, skeleton: &SkeletonSpec, own: Profile) {
+    /// subscribers; `model` is the session's.
+    pub fn set_views(&mut self, views: Arc<Views>, model: Arc<Model>, own: Profile) {
         self.alternatives = Some(Alternatives {
             views,
             own,
-            skeleton: skeleton.clone(),
+            model,
             made: Vec::new(),
         });
     }
@@ -326,7 +326,9 @@ fn retargeted<'a>(retarget: &'a mut Option<(Retargeter, Frame)>, f: &'a Frame) -
 struct Alternatives {
     views: Arc<Views>,
     own: Profile,
-    skeleton: SkeletonSpec,
+    /// Whose skeleton the retargetings start from, shared (a session that
+    /// never has such a subscriber copies nothing).
+    model: Arc<Model>,
     /// `None`: the profile cannot take this skeleton (logged once).
     made: Vec<(Profile, Option<(Retargeter, Frame)>)>,
 }
@@ -342,7 +344,7 @@ impl Alternatives {
             let i = match self.made.iter().position(|(q, _)| *q == p) {
                 Some(i) => i,
                 None => {
-                    let made = Retargeter::new(&self.skeleton, p).and_then(|r| {
+                    let made = Retargeter::new(&self.model.skeleton, p).and_then(|r| {
                         let f = r.frame()?;
                         Ok((r, f))
                     });

@@ -289,11 +289,12 @@ impl Sessions {
                 entry,
             });
         };
-        let session_message = self.session_message_on(&entry.session_message, p)?;
-        let view = entry.views.channel(p, || View {
-            broadcast: broadcast::channel(self.params.subscriber_queue).0,
-            session_message,
-        });
+        let view = entry.views.channel(p, || {
+            Ok::<_, Failure>(View {
+                broadcast: broadcast::channel(self.params.subscriber_queue).0,
+                session_message: self.session_message_on(&entry.session_message, p)?,
+            })
+        })?;
         let rx = view.broadcast.subscribe();
         let session_message = view.session_message.clone();
         entry.views.count(p, true);
@@ -381,7 +382,7 @@ impl Sessions {
         let message = engine.session_message(name, &settings, &self.model);
         let own = settings.skeleton;
         let registration = self.register(name.to_string(), "local", settings, message)?;
-        engine.set_views(registration.entry.views.clone(), &self.model.skeleton, own);
+        engine.set_views(registration.entry.views.clone(), self.model.clone(), own);
         engine.set_recording(registration.entry.record.clone());
         tracing::info!(
             id = %name,

@@ -219,7 +219,7 @@ async fn open(
     let registration = sessions.register(id, "stream", settings.clone(), message)?;
     engine.set_views(
         registration.entry.views.clone(),
-        &sessions.model().skeleton,
+        sessions.model().clone(),
         settings.skeleton,
     );
     engine.set_recording(registration.entry.record.clone());

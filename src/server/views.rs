@@ -42,9 +42,19 @@ fn index(p: Profile) -> usize {
 }
 
 impl Views {
-    /// The profile's channel, made by `make` on the first call.
-    pub fn channel(&self, p: Profile, make: impl FnOnce() -> View) -> &View {
-        self.channels[index(p)].get_or_init(make)
+    /// The profile's channel, made by `make` on the first call (`make`'s
+    /// error, and no channel, if it fails).
+    pub fn channel<E>(
+        &self,
+        p: Profile,
+        make: impl FnOnce() -> Result<View, E>,
+    ) -> Result<&View, E> {
+        let cell = &self.channels[index(p)];
+        if let Some(view) = cell.get() {
+            return Ok(view);
+        }
+        let made = make()?;
+        Ok(cell.get_or_init(|| made))
     }
 
     /// Counts a subscriber in (`joined`) or out.
