@@ -29,6 +29,11 @@ use crate::retarget::{Profile, Retargeter};
 /// An `affect` message goes out every this many frames (5 per second).
 const AFFECT_EVERY_FRAMES: u64 = 8;
 
+/// PCM that makes a test build's engine panic, to test that a panicking
+/// session ends alone (`super::workers`); not in other builds.
+#[cfg(test)]
+pub(crate) const TEST_PANIC_PCM: &[u8] = b"gestus test: panic";
+
 /// One outgoing message: the `seq` of the frame it belongs to and its JSON
 /// (and, for a frame of a session sending VMC, its bundle; for a frame
 /// with subscribers on other profiles, its JSON on each of those).
@@ -186,6 +191,11 @@ impl Engine {
         bytes: &[u8],
         emit: &mut impl FnMut(Outgoing),
     ) -> Result<(), Failure> {
+        #[cfg(test)]
+        assert!(
+            !bytes.starts_with(TEST_PANIC_PCM),
+            "the test's planted panic"
+        );
         let seq = self.tracker.frames;
         self.tracker
             .record

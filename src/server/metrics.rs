@@ -32,6 +32,8 @@ pub struct Metrics {
     /// VMC datagrams sent and dropped (`super::vmc`); 0 with VMC off.
     pub vmc_datagrams_sent: Counter,
     pub vmc_datagrams_dropped: Counter,
+    /// Sessions ended by a panic in their pipeline (`super::workers`).
+    pub session_panics: Counter,
     errors: Family<Vec<(String, String)>, Counter>,
     pub pipeline_chunk_seconds: Histogram,
     pub frame_queue_seconds: Histogram,
@@ -58,6 +60,7 @@ impl Metrics {
             messages_dropped: Counter::default(),
             vmc_datagrams_sent: Counter::default(),
             vmc_datagrams_dropped: Counter::default(),
+            session_panics: Counter::default(),
             errors: Family::default(),
             pipeline_chunk_seconds: latency_histogram(),
             frame_queue_seconds: latency_histogram(),
@@ -100,6 +103,11 @@ impl Metrics {
             m.vmc_datagrams_dropped.clone(),
         );
         registry.register("gestus_errors", "Errors sent, by code", m.errors.clone());
+        registry.register(
+            "gestus_session_panics",
+            "Sessions ended by a panic in their pipeline",
+            m.session_panics.clone(),
+        );
         registry.register(
             "gestus_pipeline_chunk_seconds",
             "The pipeline's time on one PCM message",

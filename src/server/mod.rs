@@ -423,7 +423,15 @@ async fn metrics_route(State(app): State<App>) -> impl IntoResponse {
 
 #[cfg(test)]
 mod tests {
+    use std::time::{Duration, Instant};
+
     use axum::serve::Listener;
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::Message;
+
+    use crate::clock::{frame_centre_s, frames_in};
+    use crate::config::ServerParams;
+    use crate::model::Model;
 
     /// Regression: subscribers' frames were delayed by Nagle's algorithm.
     #[tokio::test]
@@ -434,5 +442,130 @@ mod tests {
         let _client = tokio::net::TcpStream::connect(addr).await.unwrap();
         let (io, _) = listener.accept().await;
         assert!(io.nodelay().unwrap());
+    }
+
+    /// `seconds` of a 150 Hz tone, s16le at 16 kHz.
+    fn tone_s16le(seconds: f64) -> Vec<u8> {
+        (0..(seconds * 16_000.0) as usize)
+            .flat_map(|n| {
+                let x = 0.3 * (2.0 * std::f64::consts::PI * 150.0 * n as f64 / 16_000.0).sin();
+                ((x * 32767.0) as i16).to_le_bytes()
+            })
+            .collect()
+    }
+
+    async fn start(
+        addr: std::net::SocketAddr,
+        pace: &str,
+    ) -> (
+        tokio_tungstenite::WebSocketStream<
+            tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>,
+        >,
+        serde_json::Value,
+    ) {
+        let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/v1/stream"))
+            .await
+            .unwrap();
+        let start = format!(
+            r#"{{"type":"start","sample_rate":16000,"format":"s16le","channels":1,"pace":"{pace}"}}"#
+        );
+        ws.send(Message::text(start)).await.unwrap();
+        let Some(Ok(Message::Text(t))) = ws.next().await else {
+            panic!("no session message")
+        };
+        let session = serde_json::from_str(&t).unwrap();
+        (ws, session)
+    }
+
+    /// A pipeline that panics (planted: `engine::TEST_PANIC_PCM`) ends its
+    /// own session with `error` `internal`, is counted, and a realtime
+    /// session beside it gets every frame on time.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_panicking_session_gets_internal_and_its_neighbour_every_frame() {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let server = super::Server::new(
+            ServerParams::default(),
+            std::sync::Arc::new(Model::default_model().unwrap()),
+        )
+        .unwrap();
+        let metrics = server.sessions().metrics().clone();
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let serving = tokio::spawn(server.run(listener, async {
+            let _ = stopped.await;
+        }));
+
+        let audio_s = 4.0;
+        let (neighbour, session) = start(addr, "realtime").await;
+        let latency_s = session["latency_ms"].as_f64().unwrap() / 1000.0;
+        let receiving = tokio::spawn(async move {
+            let pcm = tone_s16le(audio_s);
+            let t0 = Instant::now();
+            let (mut tx, mut rx) = neighbour.split();
+            let sending = tokio::spawn(async move {
+                for (i, chunk) in pcm.chunks(3200).enumerate() {
+                    tokio::time::sleep_until((t0 + Duration::from_millis(100 * i as u64)).into())
+                        .await;
+                    tx.send(Message::binary(chunk.to_vec())).await.unwrap();
+                }
+                tx.send(Message::text(r#"{"type":"stop"}"#)).await.unwrap();
+                tx
+            });
+            let mut late_ms = Vec::new();
+            while let Some(Ok(Message::Text(t))) = rx.next().await {
+                let m: serde_json::Value = serde_json::from_str(&t).unwrap();
+                match m["type"].as_str() {
+                    Some("frame") => {
+                        let seq = m["seq"].as_u64().unwrap();
+                        let due = frame_centre_s(seq) + latency_s;
+                        late_ms.push((t0.elapsed().as_secs_f64() - due).max(0.0) * 1000.0);
+                    }
+                    Some("end") => break,
+                    Some("error") => panic!("the neighbour got {t}"),
+                    _ => {}
+                }
+            }
+            drop(sending.await.unwrap());
+            late_ms
+        });
+
+        // The panicking session, while the neighbour streams.
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let (mut bad, _) = start(addr, "asap").await;
+        bad.send(Message::binary(tone_s16le(0.5))).await.unwrap();
+        bad.send(Message::binary(super::engine::TEST_PANIC_PCM.to_vec()))
+            .await
+            .unwrap();
+        let mut error = None;
+        let mut close = None;
+        let within = Duration::from_secs(10);
+        while let Some(Ok(m)) = tokio::time::timeout(within, bad.next())
+            .await
+            .expect("the panicking session is answered")
+        {
+            match m {
+                Message::Text(t) if t.contains(r#""type":"error""#) => error = Some(t),
+                Message::Close(c) => close = c.map(|c| u16::from(c.code)),
+                _ => {}
+            }
+        }
+        let error: serde_json::Value = serde_json::from_str(&error.expect("an error")).unwrap();
+        assert_eq!(error["code"], "internal", "{error}");
+        assert_eq!(close, Some(1011));
+
+        let mut late_ms = receiving.await.unwrap();
+        assert_eq!(
+            late_ms.len() as u64,
+            frames_in(audio_s),
+            "the neighbour's frames"
+        );
+        late_ms.sort_by(f64::total_cmp);
+        let p99 = late_ms[(late_ms.len() * 99 / 100).min(late_ms.len() - 1)];
+        println!("neighbour of a panicking session: lateness p99 {p99:.1} ms");
+        assert!(p99 < 1000.0, "lateness p99 {p99} ms");
+        assert_eq!(metrics.session_panics.get(), 1);
+        assert!(metrics.render().contains("gestus_session_panics_total 1"));
+        stop.send(()).unwrap();
+        serving.await.unwrap().unwrap();
     }
 }

@@ -19,8 +19,14 @@
 //! client and comes back only once the connection has taken that message's
 //! output, so a slow client stops the reading of its own socket (TCP slows
 //! the sender) and holds at most that many messages' output in memory.
+//!
+//! A turn that panics (a bug) ends only its own session: the worker catches
+//! it, the session's connection gets `error` `internal`, the panic is logged
+//! and counted (`gestus_session_panics`), and the worker goes on with the
+//! next job; without that, each panic would take a worker from the pool.
 
 use std::collections::VecDeque;
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::Instant;
 
@@ -29,7 +35,7 @@ use tokio::sync::{mpsc, OwnedSemaphorePermit};
 
 use super::engine::{Engine, Outgoing};
 use super::metrics::Metrics;
-use super::protocol::Failure;
+use super::protocol::{ErrorCode, Failure};
 use crate::pipeline::ClientAffect;
 
 /// Messages a connection may have in flight (read, and their output not
@@ -165,7 +171,9 @@ impl Shared {
                     ready.idle -= 1;
                 }
             };
-            job.turn(&self.metrics);
+            if let Err(panic) = catch_unwind(AssertUnwindSafe(|| job.clone().turn(&self.metrics))) {
+                job.panicked(panic.as_ref(), &self.metrics);
+            }
         }
     }
 
@@ -261,6 +269,30 @@ impl Job {
         } else {
             // The connection left during the turn.
             s.scheduled = false;
+        }
+    }
+
+    /// Ends a session whose turn panicked: its engine went with the
+    /// unwinding; its input is dropped and its connection told.
+    fn panicked(&self, panic: &(dyn std::any::Any + Send), metrics: &Metrics) {
+        let what = panic
+            .downcast_ref::<&str>()
+            .copied()
+            .or_else(|| panic.downcast_ref::<String>().map(String::as_str))
+            .unwrap_or("a panic without a message");
+        tracing::error!(
+            "a session's pipeline panicked ({what}): that session ends, the others go on"
+        );
+        metrics.session_panics.inc();
+        let mut s = lock(&self.state);
+        s.inputs.clear();
+        s.engine = None;
+        s.scheduled = false;
+        if let Some(output) = s.output.take() {
+            let _ = output.send(Output::Failed(Failure::new(
+                ErrorCode::Internal,
+                "the session's pipeline failed (a bug, logged by the server); the session is over",
+            )));
         }
     }
 
@@ -423,5 +455,57 @@ mod tests {
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
         panic!("the engine was not freed");
+    }
+
+    #[test]
+    fn a_panicking_session_ends_alone_and_the_worker_goes_on() {
+        let model = Model::default_model().unwrap();
+        let shared = SharedModel::new(&model).unwrap();
+        let metrics = Metrics::new();
+        // One worker: the session after the panic must still be run by it.
+        let workers = Workers::new(1, metrics.clone()).unwrap();
+        let (bad, mut bad_rx) = workers.start(engine(&model, &shared));
+        let (good, mut good_rx) = workers.start(engine(&model, &shared));
+        good.push(Input::Pcm(pcm(2.0)), None);
+        let mut planted = crate::server::engine::TEST_PANIC_PCM.to_vec();
+        planted.resize(planted.len().next_multiple_of(4), 0);
+        bad.push(Input::Pcm(pcm(0.5)), None);
+        bad.push(Input::Pcm(planted.into()), None);
+        bad.push(Input::Pcm(pcm(0.5)), None);
+        good.push(Input::Pcm(pcm(2.0)), None);
+        good.push(Input::Stop, None);
+        let mut failure = None;
+        while let Some(o) = bad_rx.blocking_recv() {
+            if let Output::Failed(f) = o {
+                failure = Some(f);
+            }
+        }
+        let f = failure.expect("the panicking session is told");
+        assert_eq!(f.code, ErrorCode::Internal);
+        let texts = drain(&mut good_rx);
+        let frames = texts
+            .iter()
+            .filter(|t| t.starts_with(r#"{"type":"frame""#))
+            .count();
+        assert_eq!(frames as u64, crate::clock::frames_in(4.0));
+        assert!(texts.last().unwrap().starts_with(r#"{"type":"end""#));
+        assert_eq!(metrics.session_panics.get(), 1);
+        // The worker survived: a session started after the panic finishes.
+        let (after, mut after_rx) = workers.start(engine(&model, &shared));
+        after.push(Input::Pcm(pcm(0.5)), None);
+        after.push(Input::Stop, None);
+        assert!(drain(&mut after_rx)
+            .last()
+            .unwrap()
+            .starts_with(r#"{"type":"end""#));
+        // The panicking session's engine was freed with the unwinding.
+        drop((bad, good, after));
+        for _ in 0..1000 {
+            if Arc::strong_count(&shared) == 1 {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        panic!("an engine was not freed");
     }
 }
