@@ -3,7 +3,7 @@
 //! same path the server's PCM takes.
 
 use std::fs::File;
-use std::io::BufReader;
+use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
 use super::{AudioError, AudioInput, ANALYSIS_RATE_HZ};
@@ -41,7 +41,7 @@ pub enum WavError {
 /// An open WAV file, read in blocks.
 pub struct WavSource {
     path: PathBuf,
-    reader: hound::WavReader<BufReader<File>>,
+    reader: hound::WavReader<Box<dyn Read + Send>>,
     spec: hound::WavSpec,
     block: Vec<f32>,
 }
@@ -55,7 +55,18 @@ impl WavSource {
             path: path.clone(),
             source,
         })?;
-        let reader = hound::WavReader::new(BufReader::new(file)).map_err(|e| match e {
+        Self::from_reader(path, BufReader::new(file))
+    }
+
+    /// Reads a WAV file held in memory; `name` only names it in errors.
+    /// Checks as [`WavSource::open`] does.
+    pub fn from_bytes(name: impl Into<PathBuf>, bytes: Vec<u8>) -> Result<Self, WavError> {
+        Self::from_reader(name.into(), std::io::Cursor::new(bytes))
+    }
+
+    fn from_reader(path: PathBuf, reader: impl Read + Send + 'static) -> Result<Self, WavError> {
+        let boxed: Box<dyn Read + Send> = Box::new(reader);
+        let reader = hound::WavReader::new(boxed).map_err(|e| match e {
             hound::Error::Unsupported => WavError::Unsupported {
                 path: path.clone(),
                 what: "only 8/16/24/32-bit integer PCM and 32-bit float are read".into(),
@@ -153,6 +164,15 @@ impl WavSource {
         input.finish(emit).map_err(audio_err)
     }
 
+    /// Every sample, as mono 16 kHz.
+    pub fn analysis_samples(mut self) -> Result<Vec<f32>, WavError> {
+        let mut input = self.audio_input()?;
+        let n = (self.duration_s() * ANALYSIS_RATE_HZ as f64).ceil() as usize;
+        let mut out = Vec::with_capacity(n);
+        self.stream_into(&mut input, &mut |s| out.extend_from_slice(s))?;
+        Ok(out)
+    }
+
     /// Hands the file's interleaved samples, as `f32` in [-1, 1], to `emit`
     /// block by block (for a caller with its own [`AudioInput`]).
     pub fn stream_pcm(&mut self, emit: &mut impl FnMut(&[f32])) -> Result<(), WavError> {
@@ -202,12 +222,7 @@ impl WavSource {
 
 /// Reads a whole WAV file as mono 16 kHz samples.
 pub fn read_analysis(path: impl AsRef<Path>) -> Result<Vec<f32>, WavError> {
-    let mut src = WavSource::open(path)?;
-    let mut input = src.audio_input()?;
-    let n = (src.duration_s() * ANALYSIS_RATE_HZ as f64).ceil() as usize;
-    let mut out = Vec::with_capacity(n);
-    src.stream_into(&mut input, &mut |s| out.extend_from_slice(s))?;
-    Ok(out)
+    WavSource::open(path)?.analysis_samples()
 }
 
 /// Writes mono `f32` samples as a 16-bit PCM WAV (tests, examples, tools).

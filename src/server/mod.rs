@@ -38,6 +38,8 @@
 
 mod engine;
 mod error;
+#[cfg(fuzzing)]
+pub mod fuzzing;
 pub mod metrics;
 pub mod mic;
 pub mod protocol;

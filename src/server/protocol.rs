@@ -215,6 +215,21 @@ impl SampleFormat {
             SampleFormat::F32le => "f32le",
         }
     }
+
+    /// A binary message of `len` bytes holds whole samples (`bad_pcm` if not).
+    pub fn check_message(self, len: usize) -> Result<(), Failure> {
+        if len % self.bytes() == 0 {
+            return Ok(());
+        }
+        Err(Failure::new(
+            ErrorCode::BadPcm,
+            format!(
+                "{len} bytes is not a whole number of {} samples ({} bytes each)",
+                self.as_str(),
+                self.bytes()
+            ),
+        ))
+    }
 }
 
 /// When frames leave.

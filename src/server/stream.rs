@@ -297,7 +297,6 @@ async fn run(
     let latency = Duration::from_millis(engine.latency_ms);
     let bytes_per_s =
         settings.format.bytes() as f64 * settings.channels as f64 * settings.sample_rate_hz as f64;
-    let sample_bytes = settings.format.bytes();
     let (job, mut out_rx) = sessions.workers().start(engine);
     let credits = Arc::new(Semaphore::new(INPUT_CREDITS));
     let mut credit: Option<OwnedSemaphorePermit> = None;
@@ -383,11 +382,7 @@ async fn run(
                 last_heard = Instant::now();
                 match msg {
                     Some(Ok(Message::Binary(bytes))) => {
-                        if bytes.len() % sample_bytes != 0 {
-                            return Err(Some(Failure::new(ErrorCode::BadPcm, format!(
-                                "{} bytes is not a whole number of {} samples ({sample_bytes} bytes each)",
-                                bytes.len(), settings.format.as_str()))));
-                        }
+                        settings.format.check_message(bytes.len())?;
                         let now = Instant::now();
                         let start = *t0.get_or_insert(now);
                         audio_bytes += bytes.len() as u64;
