@@ -32,6 +32,10 @@ pub const MIN_RATE_HZ: u32 = 8_000;
 pub const MAX_RATE_HZ: u32 = 192_000;
 /// Most channels accepted in one stream.
 pub const MAX_CHANNELS: u16 = 64;
+/// Largest magnitude of an `f32` sample accepted (60 dB over full scale):
+/// audio is nominally in [-1, 1], and far larger values overflow the
+/// resampler's FFT (a panic inside rubato, found by fuzzing).
+pub const MAX_SAMPLE_ABS: f32 = 1000.0;
 /// Resampler chunk, seconds of input: the stage's buffering latency (a hint;
 /// rubato rounds it up to a whole period of the rate ratio, e.g. 40 ms at
 /// 11.025 and 22.05 kHz).
@@ -53,6 +57,10 @@ pub enum AudioError {
     /// the stream is unchanged and may go on.
     #[error("sample {index} is not a finite number ({value})")]
     NonFinite { index: u64, value: f32 },
+    /// A sample's magnitude is over [`MAX_SAMPLE_ABS`]; as for `NonFinite`,
+    /// the chunk was rejected whole and the stream may go on.
+    #[error("sample {index} is {value}, beyond ±1000 (audio is nominally in [-1, 1])")]
+    OutOfRange { index: u64, value: f32 },
     /// The resampler failed (an internal error; the stream cannot go on).
     #[error("resampler: {0}")]
     Resampler(#[source] Box<dyn std::error::Error + Send + Sync>),
@@ -61,7 +69,10 @@ pub enum AudioError {
 impl AudioError {
     /// Whether the stream is still usable after this error.
     pub fn is_recoverable(&self) -> bool {
-        matches!(self, AudioError::NonFinite { .. })
+        matches!(
+            self,
+            AudioError::NonFinite { .. } | AudioError::OutOfRange { .. }
+        )
     }
 }
 
@@ -143,17 +154,23 @@ impl AudioInput {
     }
 
     /// Feeds interleaved `f32` samples (nominally in [-1, 1]); `emit` receives
-    /// the 16 kHz mono output as it becomes available. A chunk with a NaN or
-    /// infinite sample is rejected before anything of it is used.
+    /// the 16 kHz mono output as it becomes available. A chunk with a NaN,
+    /// infinite or out-of-range ([`MAX_SAMPLE_ABS`]) sample is rejected
+    /// before anything of it is used.
     pub fn process_f32(
         &mut self,
         interleaved: &[f32],
         emit: &mut impl FnMut(&[f32]),
     ) -> Result<(), AudioError> {
-        if let Some(i) = interleaved.iter().position(|s| !s.is_finite()) {
-            return Err(AudioError::NonFinite {
-                index: self.samples_seen + i as u64,
-                value: interleaved[i],
+        if let Some(i) = interleaved
+            .iter()
+            .position(|s| s.is_nan() || s.abs() > MAX_SAMPLE_ABS)
+        {
+            let (index, value) = (self.samples_seen + i as u64, interleaved[i]);
+            return Err(if value.is_finite() {
+                AudioError::OutOfRange { index, value }
+            } else {
+                AudioError::NonFinite { index, value }
             });
         }
         self.push_interleaved(interleaved, |s| s, emit)

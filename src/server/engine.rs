@@ -79,9 +79,9 @@ struct OpenSegment {
 
 fn pipeline_failure(e: PipelineError) -> Failure {
     match e {
-        PipelineError::Audio(e @ AudioError::NonFinite { .. }) => {
-            Failure::new(ErrorCode::BadSamples, e.to_string())
-        }
+        PipelineError::Audio(
+            e @ (AudioError::NonFinite { .. } | AudioError::OutOfRange { .. }),
+        ) => Failure::new(ErrorCode::BadSamples, e.to_string()),
         e => Failure::new(ErrorCode::Internal, e.to_string()),
     }
 }

@@ -33,7 +33,7 @@ pub enum ErrorCode {
     Unsupported,
     /// A PCM message whose length is not a whole number of samples.
     BadPcm,
-    /// NaN or infinite `f32le` samples.
+    /// NaN, infinite or out-of-range `f32le` samples.
     BadSamples,
     /// A message larger than the server's limit.
     TooBig,

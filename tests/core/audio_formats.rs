@@ -90,3 +90,39 @@ fn every_encoding_rate_and_channel_count_reads_the_same_tone() {
         }
     }
 }
+
+/// Regression (fuzzing, `fuzz/README.md`): a float sample far beyond full
+/// scale overflowed the resampler's FFT and rubato panicked. Now its chunk
+/// is refused whole, recoverably, and the stream goes on as if it had never
+/// come: the output equals the stream without it.
+#[test]
+fn a_chunk_with_a_sample_far_beyond_full_scale_is_refused_and_the_stream_goes_on() {
+    use gestus::audio::{AudioError, AudioInput};
+    let x = crate::common::tone(200.0, 0.5, 1.0, 48_000.0);
+    let (a, b) = x.split_at(20_000);
+    let run = |bad: Option<&[f32]>| {
+        let mut input = AudioInput::new(48_000, 1).unwrap();
+        let mut out = Vec::new();
+        input
+            .process_f32(a, &mut |s| out.extend_from_slice(s))
+            .unwrap();
+        if let Some(bad) = bad {
+            let e = input
+                .process_f32(bad, &mut |s| out.extend_from_slice(s))
+                .unwrap_err();
+            assert!(
+                matches!(e, AudioError::OutOfRange { index: 20_003, .. }),
+                "{e}"
+            );
+            assert!(e.is_recoverable());
+        }
+        input
+            .process_f32(b, &mut |s| out.extend_from_slice(s))
+            .unwrap();
+        input.finish(&mut |s| out.extend_from_slice(s)).unwrap();
+        out
+    };
+    let mut bad = vec![0.1f32; 4_800];
+    bad[3] = 2.5e38;
+    assert_eq!(run(Some(&bad)), run(None));
+}

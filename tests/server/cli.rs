@@ -176,6 +176,18 @@ fn nan_and_infinite_samples_are_clear_errors() {
     }
 }
 
+/// Regression (fuzzing, `fuzz/README.md`): a float sample far beyond full
+/// scale overflowed the resampler's FFT, and rubato panicked.
+#[test]
+fn a_float_sample_far_beyond_full_scale_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = tmp(&dir, "huge.wav");
+    let mut x = tone(200.0, 0.5, 1.0, 48_000.0);
+    x[9_000] = 2.5e38;
+    write_wav(&p, spec(48_000, 32, true), &x);
+    assert_clear_error(&["prosody", p.to_str().unwrap()], &p, "beyond ±1000");
+}
+
 #[test]
 fn bad_settings_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();

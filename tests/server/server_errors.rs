@@ -187,6 +187,26 @@ async fn nan_samples_in_f32le() {
     .await;
 }
 
+/// Regression (fuzzing): a sample far beyond full scale at a resampled
+/// rate panicked inside the resampler.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn f32le_samples_far_beyond_full_scale() {
+    case(params(), async |s| {
+        let mut ws = opened(s).await;
+        start(
+            &mut ws,
+            json!({"type":"start","sample_rate":48000,"format":"f32le","pace":"asap"}),
+        )
+        .await;
+        let mut samples = vec![0.1f32; 4800];
+        samples[400] = 2.5e38;
+        let bytes: Vec<u8> = samples.iter().flat_map(|s| s.to_le_bytes()).collect();
+        send_pcm(&mut ws, bytes).await;
+        assert_eq!(error_and_close(&mut ws).await, ("bad_samples".into(), 1007));
+    })
+    .await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn unknown_session_id() {
     case(params(), async |s| {
