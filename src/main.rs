@@ -254,6 +254,28 @@ enum BenchCommand {
         #[arg(long)]
         vmc: bool,
     },
+    /// A `gestus serve` child under churn for a long time (sessions coming
+    /// and going, clients vanishing, subscribers joining, leaving and
+    /// stalling, the token on): its memory and descriptors over time, the
+    /// errors by code, whether every frame arrived. Fails if memory grows
+    /// 5 % or more after the warm-up, or descriptors do not come back.
+    Soak {
+        /// Minutes of churn.
+        #[arg(long, default_value_t = 30.0)]
+        minutes: f64,
+        /// Sessions live at once (one slot each, sessions back to back).
+        #[arg(long, default_value_t = 100)]
+        sessions: usize,
+        /// Seconds between samples of the server.
+        #[arg(long, default_value_t = 10.0)]
+        sample_s: f64,
+        /// Draw the curves into this SVG.
+        #[arg(long)]
+        svg: Option<PathBuf>,
+        /// Seed of the churn.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
 }
 
 #[derive(Subcommand)]
@@ -479,6 +501,22 @@ fn run(cli: Cli) -> Result<()> {
                     vmc,
                 },
         } => commands::bench::load(&sessions, seconds, repeats, vmc),
+        Command::Bench {
+            command:
+                BenchCommand::Soak {
+                    minutes,
+                    sessions,
+                    sample_s,
+                    svg,
+                    seed,
+                },
+        } => commands::soak::soak(&commands::soak::SoakOptions {
+            minutes,
+            sessions,
+            sample_s,
+            svg,
+            seed,
+        }),
         Command::Serve {
             config,
             model,

@@ -104,9 +104,16 @@ pub enum BenchError {
     Io(#[from] std::io::Error),
 }
 
-struct ServerProcess {
+pub(crate) struct ServerProcess {
     child: Child,
-    addr: String,
+    pub addr: String,
+}
+
+impl ServerProcess {
+    /// The child's process id, as `/proc` names it.
+    pub fn pid(&self) -> String {
+        self.child.id().to_string()
+    }
 }
 
 impl Drop for ServerProcess {
@@ -155,20 +162,23 @@ impl Drop for VmcCounter {
     }
 }
 
-fn spawn_server(
+/// A `gestus serve` child on a free loopback port, with the further
+/// `args` and `env` set (and no token unless `env` sets one).
+pub(crate) fn spawn_server(
     exe: &Path,
-    max_sessions: usize,
-    vmc: Option<SocketAddr>,
+    args: &[String],
+    env: &[(&str, String)],
 ) -> Result<ServerProcess, BenchError> {
     use std::io::BufRead;
     let mut command = Command::new(exe);
-    command.args(["serve", "--listen", "127.0.0.1:0"]);
-    if let Some(target) = vmc {
-        command.args(["--vmc", &target.to_string()]);
+    command
+        .args(["serve", "--listen", "127.0.0.1:0"])
+        .args(args)
+        .env_remove("GESTUS_TOKEN");
+    for (name, value) in env {
+        command.env(name, value);
     }
     let mut child = command
-        .env("GESTUS_MAX_SESSIONS", max_sessions.to_string())
-        .env_remove("GESTUS_TOKEN")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -195,7 +205,7 @@ fn spawn_server(
 }
 
 /// Finds `"seq":N` at the start of a frame message without parsing JSON.
-fn frame_seq(text: &str) -> Option<u64> {
+pub(crate) fn frame_seq(text: &str) -> Option<u64> {
     let rest = text.strip_prefix(r#"{"type":"frame","seq":"#)?;
     let end = rest.find(',')?;
     rest[..end].parse().ok()
@@ -251,6 +261,41 @@ async fn connect(
     let config = tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
         .read_buffer_size(4 * 1024);
     tokio_tungstenite::connect_async_with_config(url, Some(config), true).await
+}
+
+/// [`connect`] with the bearer token in the `Authorization` header.
+pub(crate) async fn connect_with_token(
+    url: &str,
+    token: &str,
+) -> tokio_tungstenite::tungstenite::Result<
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>,
+> {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    let mut request = url.into_client_request()?;
+    let bearer = format!("Bearer {token}").parse().map_err(
+        |e: axum::http::header::InvalidHeaderValue| {
+            tokio_tungstenite::tungstenite::Error::HttpFormat(e.into())
+        },
+    )?;
+    request.headers_mut().insert("authorization", bearer);
+    let config = tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
+        .read_buffer_size(4 * 1024);
+    Ok(
+        tokio_tungstenite::connect_async_with_config(request, Some(config), true)
+            .await?
+            .0,
+    )
+}
+
+/// `seconds` of the synthetic corpus's speech as 16 kHz s16le.
+pub(crate) fn speech_s16le(seconds: f64) -> Bytes {
+    let speech = synthesise(seconds, &Voice::default(), &[], 1).samples;
+    Bytes::from(
+        speech
+            .iter()
+            .flat_map(|&s| ((s.clamp(-1.0, 1.0) * 32767.0).round() as i16).to_le_bytes())
+            .collect::<Vec<u8>>(),
+    )
 }
 
 /// One streaming client and its subscriber.
@@ -359,7 +404,7 @@ async fn run_sessions(
     seconds: f64,
     vmc: Option<&VmcCounter>,
 ) -> LoadRun {
-    let pid = server.child.id().to_string();
+    let pid = server.pid();
     let vmc_before = vmc.map(|v| v.received.load(Ordering::Relaxed));
     let tally = Arc::new(Mutex::new(Tally::default()));
     // Each run its own phases and offsets.
@@ -457,14 +502,16 @@ pub fn run_load(
     let repeats = repeats.max(1);
     let max = sessions.iter().copied().max().unwrap_or(1);
     let counter = if vmc { Some(VmcCounter::bind()?) } else { None };
-    let server = spawn_server(exe, max.max(1), counter.as_ref().map(|c| c.addr))?;
-    let speech = synthesise(10.0, &Voice::default(), &[], 1).samples;
-    let audio = Bytes::from(
-        speech
-            .iter()
-            .flat_map(|&s| ((s.clamp(-1.0, 1.0) * 32767.0).round() as i16).to_le_bytes())
-            .collect::<Vec<u8>>(),
-    );
+    let vmc_args = match &counter {
+        Some(c) => vec!["--vmc".to_string(), c.addr.to_string()],
+        None => Vec::new(),
+    };
+    let server = spawn_server(
+        exe,
+        &vmc_args,
+        &[("GESTUS_MAX_SESSIONS", max.max(1).to_string())],
+    )?;
+    let audio = speech_s16le(10.0);
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
@@ -484,7 +531,7 @@ pub fn run_load(
     println!("sessions | run | frames received/expected | lateness p50 / p99 / max (ms) | server CPU per session (% of a core) | server RSS per session (KiB) | load generator CPU (%) | generator send lateness p99 (ms) | errors | passed{vmc_column}");
     // Before any session: the allocator keeps what a run frees, so a
     // baseline taken between runs would hide the memory of the sessions.
-    let rss_idle_kib = rss_kib(&server.child.id().to_string());
+    let rss_idle_kib = rss_kib(&server.pid());
     let mut runs = Vec::new();
     for &n in sessions {
         for run in 1..=repeats {

@@ -11,5 +11,6 @@ pub mod motion_stats;
 pub mod output;
 pub mod prosody;
 pub mod serve;
+pub mod soak;
 pub mod synth;
 pub mod train;

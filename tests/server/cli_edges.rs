@@ -191,3 +191,49 @@ async fn the_server_logs_a_session_opening_and_its_end() {
         assert!(ended.contains(&field), "{field} in {ended}");
     }
 }
+
+/// `gestus bench soak`, briefly: its churn runs (sessions finish whole,
+/// clients vanish, subscribers come, go and stall), it reports and draws.
+#[test]
+fn a_short_soak_reports_every_session_whole_and_the_descriptors_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("soak.svg");
+    let (_, out, err) = gestus(&[
+        "bench",
+        "soak",
+        "--minutes",
+        "0.4",
+        "--sessions",
+        "4",
+        "--sample-s",
+        "2",
+        "--svg",
+        svg.to_str().unwrap(),
+    ]);
+    let line = |prefix: &str| {
+        out.lines()
+            .find(|l| l.starts_with(prefix))
+            .unwrap_or_else(|| panic!("no {prefix:?} line in:\n{out}\n{err}"))
+            .to_string()
+    };
+    let sessions = line("sessions:");
+    assert!(
+        sessions.contains(" 0 finished with frames missing") && sessions.ends_with(" 0 failed"),
+        "{sessions}"
+    );
+    let complete: u64 = sessions
+        .split(" started, ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    assert!(complete >= 2, "{sessions}");
+    let fds = line("descriptors:");
+    let counts: Vec<&str> = fds
+        .split(|c: char| !c.is_ascii_digit())
+        .filter(|s| !s.is_empty())
+        .collect();
+    assert_eq!(counts[0], counts[1], "{fds}");
+    assert!(line("memory:").contains("MiB at the end"));
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
+}
