@@ -399,3 +399,186 @@ pub fn request(
 pub fn speech(seconds: f64, seed: u64) -> Vec<f32> {
     synthesise(seconds, &Voice::default(), &[], seed).samples
 }
+
+/// 20 ms of 16 kHz s16le: the chunk a [`Neighbour`] sends every 20 ms.
+const NEIGHBOUR_CHUNK_BYTES: usize = 640;
+
+/// A well-behaved `realtime` session that streams next to an attack or a
+/// fault, from [`Neighbour::start`] to [`Neighbour::finish`], and checks
+/// that it did not notice: every frame arrived, the same as `gestus synth`
+/// makes of the audio sent, each within a bound of when it was due.
+///
+/// It sends its audio (16 kHz mono, cycled for as long as it runs) in
+/// 20 ms chunks at real time and reads all along, so it answers pings.
+pub struct Neighbour {
+    /// The session's id (for subscribers, `GET /v1/sessions`).
+    pub id: String,
+    latency_s: f64,
+    started: tokio::time::Instant,
+    done: tokio::sync::watch::Sender<bool>,
+    task: tokio::task::JoinHandle<NeighbourRun>,
+}
+
+/// What the neighbour's task saw.
+struct NeighbourRun {
+    /// Each frame's text and arrival, seconds after the first chunk was sent.
+    frames: Vec<(String, f64)>,
+    close: u16,
+    sent: Vec<f32>,
+}
+
+/// How the neighbour fared.
+#[derive(Debug)]
+pub struct NeighbourReport {
+    pub frames: usize,
+    /// How late frames arrived after `T0 + t_k + latency_ms` (T0: the first
+    /// chunk sent; the server's T0, its arrival, can only be later), ms.
+    pub lateness_p50_ms: f64,
+    pub lateness_p99_ms: f64,
+    pub lateness_max_ms: f64,
+}
+
+/// The p99 lateness a neighbour must stay under: generous, as a loaded
+/// 2-core CI machine runs many tests at once; a starved neighbour is
+/// seconds late.
+pub const NEIGHBOUR_P99_BOUND_MS: f64 = 1000.0;
+
+/// The neighbour streams at least this long, however soon the attack is
+/// over: long enough to have frames to be late.
+const NEIGHBOUR_MIN: Duration = Duration::from_secs(2);
+
+impl Neighbour {
+    /// Opens the session on the server at `addr` and starts streaming
+    /// `samples` (16 kHz mono, cycled).
+    pub async fn start(addr: SocketAddr, samples: Vec<f32>) -> Neighbour {
+        Self::start_at(addr, "/v1/stream", samples).await
+    }
+
+    /// As [`Neighbour::start`], connecting to `path` (e.g. with `?token=…`).
+    pub async fn start_at(addr: SocketAddr, path: &str, samples: Vec<f32>) -> Neighbour {
+        let mut ws = connect(addr, path).await;
+        let session = start(&mut ws, start_s16(16_000, "realtime", 250)).await;
+        let latency_s = session["latency_ms"].as_f64().unwrap() / 1000.0;
+        let (done, mut finish) = tokio::sync::watch::channel(false);
+        let task = tokio::spawn(async move {
+            let bytes = s16le(&samples);
+            let mut chunks = bytes.chunks(NEIGHBOUR_CHUNK_BYTES).cycle();
+            let mut frames = Vec::new();
+            let mut sent_bytes = Vec::new();
+            let period = Duration::from_millis(20);
+            let mut tick = tokio::time::interval(period);
+            let mut t0: Option<tokio::time::Instant> = None;
+            let mut stopped = false;
+            loop {
+                tokio::select! {
+                    biased;
+                    m = ws.next() => match m {
+                        Some(Ok(Message::Text(t))) => {
+                            let arrived = t0.map_or(0.0, |t0| t0.elapsed().as_secs_f64());
+                            let v = validated(&t);
+                            assert_ne!(v["type"], "error", "the neighbour got {t}");
+                            assert_ne!(v["type"], "dropped", "the neighbour got {t}");
+                            if v["type"] == "frame" {
+                                frames.push((t.to_string(), arrived));
+                            }
+                        }
+                        Some(Ok(Message::Close(c))) => {
+                            let close = c.map_or(1005, |c| c.code.into());
+                            let sent = sent_bytes
+                                .chunks(2)
+                                .map(|b: &[u8]| i16::from_le_bytes([b[0], b[1]]) as f32 / 32767.0)
+                                .collect();
+                            return NeighbourRun { frames, close, sent };
+                        }
+                        Some(Ok(_)) => {}
+                        Some(Err(e)) => panic!("the neighbour's connection broke: {e}"),
+                        None => panic!("the neighbour's connection ended without a close"),
+                    },
+                    _ = finish.changed(), if !stopped => {
+                        send_json(&mut ws, serde_json::json!({"type":"stop"})).await;
+                        stopped = true;
+                    }
+                    _ = tick.tick(), if !stopped => {
+                        let chunk = chunks.next().unwrap();
+                        send_pcm(&mut ws, chunk.to_vec()).await;
+                        // The clock starts once the first chunk has left.
+                        t0.get_or_insert_with(tokio::time::Instant::now);
+                        sent_bytes.extend_from_slice(chunk);
+                    }
+                }
+            }
+        });
+        Neighbour {
+            id: session["id"].as_str().unwrap().to_string(),
+            latency_s,
+            started: tokio::time::Instant::now(),
+            done,
+            task,
+        }
+    }
+
+    /// Stops streaming (once it has streamed for at least two seconds) and
+    /// reads to the close: asserts the session ended
+    /// normally with every frame of the audio sent, byte for byte the frames
+    /// `gestus synth` makes of it, and p99 lateness under
+    /// [`NEIGHBOUR_P99_BOUND_MS`]; prints the lateness.
+    pub async fn finish(self) -> NeighbourReport {
+        tokio::time::sleep_until(self.started + NEIGHBOUR_MIN).await;
+        self.done.send(true).unwrap();
+        let run = tokio::time::timeout(PATIENCE, self.task)
+            .await
+            .expect("the neighbour never ended")
+            .unwrap();
+        assert_eq!(run.close, 1000, "the neighbour's session ended normally");
+        let sent = run.sent;
+        let expected = tokio::task::spawn_blocking(move || {
+            let dir = tempfile::tempdir().unwrap();
+            let wav = dir.path().join("neighbour.wav");
+            gestus::audio::wav::write_mono_i16(&wav, 16_000, &sent).unwrap();
+            crate::common::synth_frames(&wav, 250)
+        })
+        .await
+        .unwrap();
+        let texts: Vec<&String> = run.frames.iter().map(|(t, _)| t).collect();
+        assert_eq!(
+            texts.len(),
+            expected.len(),
+            "the neighbour got every frame of its audio"
+        );
+        assert!(
+            texts.iter().zip(&expected).all(|(a, b)| *a == b),
+            "the neighbour's frames are gestus synth's"
+        );
+        let mut lateness_ms: Vec<f64> = run
+            .frames
+            .iter()
+            .map(|(t, arrived)| {
+                let v: Value = serde_json::from_str(t).unwrap();
+                let due =
+                    gestus::clock::frame_centre_s(v["seq"].as_u64().unwrap()) + self.latency_s;
+                ((arrived - due) * 1e3).max(0.0)
+            })
+            .collect();
+        lateness_ms.sort_by(f64::total_cmp);
+        let p = |q| gestus::eval::stats::percentile(&lateness_ms, q);
+        let report = NeighbourReport {
+            frames: lateness_ms.len(),
+            lateness_p50_ms: p(50.0),
+            lateness_p99_ms: p(99.0),
+            lateness_max_ms: lateness_ms.last().copied().unwrap_or(0.0),
+        };
+        eprintln!(
+            "{}: neighbour got all {} frames; lateness p50 = {:.1} ms, p99 = {:.1} ms, max = {:.1} ms",
+            std::thread::current().name().unwrap_or("?"),
+            report.frames,
+            report.lateness_p50_ms,
+            report.lateness_p99_ms,
+            report.lateness_max_ms
+        );
+        assert!(
+            report.lateness_p99_ms < NEIGHBOUR_P99_BOUND_MS,
+            "the neighbour's frames were late: {report:?}"
+        );
+        report
+    }
+}
