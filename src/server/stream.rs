@@ -11,7 +11,9 @@
 //! connection stops reading the client while it has no input credit left
 //! ([`INPUT_CREDITS`]), and stops taking output while [`MAX_HELD`] messages
 //! wait for their time, so a fast client is slowed by TCP, not by server
-//! memory.
+//! memory. Messages that carry nothing (pings, pongs, empty binary
+//! messages) are limited too ([`CHATTER_PER_S`]): no audio rate limit sees
+//! them.
 
 use std::collections::VecDeque;
 use std::net::SocketAddr;
@@ -38,6 +40,44 @@ use crate::retarget::Profile;
 pub const MAX_HELD: usize = 2048;
 /// Audio a `realtime` client may send ahead of the rate limit, seconds.
 const RATE_BURST_S: f64 = 1.0;
+/// Messages that carry nothing to process (pings, pongs, empty binary
+/// messages) a connection may send per second on average, and in a burst
+/// ahead of that: a client needs at most a pong per server ping.
+pub(crate) const CHATTER_PER_S: f64 = 10.0;
+pub(crate) const CHATTER_BURST: f64 = 50.0;
+
+/// Counts a connection's messages that carry nothing (see [`CHATTER_PER_S`]):
+/// no audio rate limit sees them, yet each costs a read and a wakeup, and a
+/// ping its pong, so a flood of them is refused like audio sent too fast.
+pub(crate) struct Chatter {
+    since: Instant,
+    messages: u64,
+}
+
+impl Chatter {
+    pub(crate) fn new() -> Self {
+        Chatter {
+            since: Instant::now(),
+            messages: 0,
+        }
+    }
+
+    /// Counts one such message: `rate_exceeded` once past the limit.
+    pub(crate) fn count(&mut self) -> Result<(), Failure> {
+        self.messages += 1;
+        let elapsed_s = self.since.elapsed().as_secs_f64();
+        if self.messages as f64 > CHATTER_BURST + CHATTER_PER_S * elapsed_s {
+            return Err(Failure::new(
+                ErrorCode::RateExceeded,
+                format!(
+                    "{} pings, pongs or empty messages in {elapsed_s:.2} s: at most {CHATTER_PER_S} a second (and {CHATTER_BURST} at once)",
+                    self.messages
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
 
 /// How long a closing connection waits for the client's close frame.
 const CLOSE_WAIT: Duration = Duration::from_secs(2);
@@ -162,6 +202,7 @@ async fn open(
     sessions: &Arc<Sessions>,
 ) -> Result<(Registration, Engine, StreamSettings), Failure> {
     let params = sessions.params();
+    let mut chatter = Chatter::new();
     let request = timeout(params.handshake_timeout, async {
         loop {
             match socket.recv().await {
@@ -177,7 +218,7 @@ async fn open(
                 Some(Ok(Message::Binary(_))) => {
                     return Err(Failure::new(ErrorCode::NotStarted, "PCM before `start`"))
                 }
-                Some(Ok(_)) => {}
+                Some(Ok(_)) => chatter.count()?,
                 Some(Err(e)) if is_too_big(&e) => return Err(too_big(params.max_message_bytes)),
                 Some(Err(_)) | None => {
                     return Err(Failure::new(ErrorCode::BadMessage, "closed before `start`"))
@@ -313,6 +354,7 @@ async fn run(
     let mut draining = shutdown.fired();
     let (_waiting, mut drain_signal) = shutdown.register();
     let mut last_heard = Instant::now();
+    let mut chatter = Chatter::new();
     let mut ping =
         tokio::time::interval_at(Instant::now() + params.ping_interval, params.ping_interval);
     let patience = 2 * params.ping_interval;
@@ -400,7 +442,9 @@ async fn run(
                                     (now - start).as_secs_f64(), params.max_rate_factor))));
                             }
                         }
-                        if !bytes.is_empty() {
+                        if bytes.is_empty() {
+                            chatter.count()?;
+                        } else {
                             job.push(Input::Pcm(bytes), credit.take());
                         }
                     }
@@ -409,7 +453,7 @@ async fn run(
                         ClientMessage::Stop => { stopped = true; job.push(Input::Stop, credit.take()); }
                         ClientMessage::Start(_) => return Err(Some(Failure::new(ErrorCode::BadMessage, "`start` twice"))),
                     },
-                    Some(Ok(Message::Ping(_) | Message::Pong(_))) => {}
+                    Some(Ok(Message::Ping(_) | Message::Pong(_))) => chatter.count()?,
                     // The client left: nothing to flush to.
                     Some(Ok(Message::Close(_))) | None => return Ok(End::ClientLeft),
                     Some(Err(e)) if is_too_big(&e) => return Err(Some(too_big(params.max_message_bytes))),

@@ -8,7 +8,9 @@
 //! Each subscriber reads a tokio broadcast channel of the session's
 //! messages with room for `subscriber_queue` of them: the session never
 //! waits for a subscriber; one that falls further behind loses the oldest
-//! messages and gets a `dropped` message saying how many. A peer that
+//! messages and gets a `dropped` message saying how many. A subscriber
+//! sends nothing but control frames: more than 10 a second (after a burst
+//! of 50; `stream::Chatter`) gets `error` `rate_exceeded`. A peer that
 //! answers no ping within two ping intervals gets `error` `timeout`; one
 //! that reads nothing at all blocks the writes, so a write that cannot
 //! finish within two ping intervals drops the connection (nothing can be
@@ -30,7 +32,7 @@ use super::metrics::Metrics;
 use super::protocol::{to_json, DroppedMessage, ErrorCode, Failure};
 use super::session::{Sessions, Subscription};
 use super::signal::Signal;
-use super::stream::{close, fail};
+use super::stream::{close, fail, Chatter};
 use crate::retarget::Profile;
 
 /// Serves one subscriber to the end of its session (`draining`: fired
@@ -72,6 +74,7 @@ pub(crate) async fn serve(
     drop(entry);
     let mut ping = tokio::time::interval_at(Instant::now() + ping_interval, ping_interval);
     let mut last_heard = Instant::now();
+    let mut chatter = Chatter::new();
     let mut outcome = socket.send(Message::Text(session)).await.map(|_| None);
     while let Ok(None) = outcome {
         outcome = tokio::select! {
@@ -87,7 +90,13 @@ pub(crate) async fn serve(
                 Some(Ok(Message::Close(_))) | None | Some(Err(_)) => Ok(Some(0)),
                 Some(Ok(_)) => {
                     last_heard = Instant::now();
-                    Ok(None)
+                    match chatter.count() {
+                        Ok(()) => Ok(None),
+                        Err(f) => {
+                            let _ = timeout(patience, fail(&mut socket, &sessions, &f)).await;
+                            Ok(Some(0))
+                        }
+                    }
                 }
             },
             _ = ping.tick() => {
