@@ -67,6 +67,16 @@ pub struct ServerConfig {
     pub structure: String,
     /// Live sessions at most (streams and local sessions).
     pub max_sessions: usize,
+    /// Streams (`/v1/stream` connections) opened with one bearer token at
+    /// most; 0: no limit but `max_sessions`. With the one `token` it caps
+    /// every client together.
+    pub max_sessions_per_token: usize,
+    /// Subscribers one session may have at most.
+    pub max_subscribers: usize,
+    /// Open connections (HTTP and WebSocket) one peer address may have at
+    /// most; 0: no limit (behind a reverse proxy every client has the
+    /// proxy's address).
+    pub max_connections_per_ip: usize,
     /// Largest WebSocket message accepted, bytes.
     pub max_message_bytes: usize,
     /// A `realtime` stream may send audio at most this many times faster
@@ -74,7 +84,9 @@ pub struct ServerConfig {
     pub max_rate_factor: f64,
     /// Messages a subscriber may fall behind before it loses the oldest.
     pub subscriber_queue: usize,
-    /// From the WebSocket opening to the client's `start`, seconds.
+    /// From a connection's opening (or its last response) to a whole
+    /// request head, and from the WebSocket opening to the client's
+    /// `start`, seconds.
     pub handshake_timeout_s: f64,
     /// A stream with no message from its client for this long is closed, seconds.
     pub idle_timeout_s: f64,
@@ -98,6 +110,9 @@ impl Default for ServerConfig {
             lag_ms: 1000,
             structure: "p|ahat".into(),
             max_sessions: 1000,
+            max_sessions_per_token: 0,
+            max_subscribers: 256,
+            max_connections_per_ip: 64,
             max_message_bytes: 1 << 20,
             max_rate_factor: 4.0,
             subscriber_queue: 256,
@@ -112,13 +127,16 @@ impl Default for ServerConfig {
 }
 
 /// Environment variables that override `[server]` settings: (variable, setting).
-pub const ENV_VARS: [(&str, &str); 8] = [
+pub const ENV_VARS: [(&str, &str); 11] = [
     ("GESTUS_LISTEN", "listen"),
     ("GESTUS_MODEL", "model"),
     ("GESTUS_TOKEN", "token"),
     ("GESTUS_LAG_MS", "lag_ms"),
     ("GESTUS_STRUCTURE", "structure"),
     ("GESTUS_MAX_SESSIONS", "max_sessions"),
+    ("GESTUS_MAX_SESSIONS_PER_TOKEN", "max_sessions_per_token"),
+    ("GESTUS_MAX_SUBSCRIBERS", "max_subscribers"),
+    ("GESTUS_MAX_CONNECTIONS_PER_IP", "max_connections_per_ip"),
     ("GESTUS_MAX_MESSAGE_BYTES", "max_message_bytes"),
     ("GESTUS_ALLOWED_ORIGINS", "allowed_origins"),
 ];
@@ -135,6 +153,11 @@ pub struct ServerParams {
     pub lag_ms: u64,
     pub structure: Structure,
     pub max_sessions: usize,
+    /// `None`: no limit.
+    pub max_sessions_per_token: Option<usize>,
+    pub max_subscribers: usize,
+    /// `None`: no limit.
+    pub max_connections_per_ip: Option<usize>,
     pub max_message_bytes: usize,
     pub max_rate_factor: f64,
     pub subscriber_queue: usize,
@@ -247,6 +270,13 @@ impl ServerConfig {
                 "structure" => self.structure = v,
                 "lag_ms" => self.lag_ms = number(name, &v)?,
                 "max_sessions" => self.max_sessions = number(name, &v)? as usize,
+                "max_sessions_per_token" => {
+                    self.max_sessions_per_token = number(name, &v)? as usize
+                }
+                "max_subscribers" => self.max_subscribers = number(name, &v)? as usize,
+                "max_connections_per_ip" => {
+                    self.max_connections_per_ip = number(name, &v)? as usize
+                }
                 "max_message_bytes" => self.max_message_bytes = number(name, &v)? as usize,
                 _ => {
                     self.allowed_origins = v
@@ -280,6 +310,9 @@ impl ServerConfig {
         }
         if self.max_sessions == 0 {
             return Err(server_error("max_sessions", 0, "must be at least 1"));
+        }
+        if self.max_subscribers == 0 {
+            return Err(server_error("max_subscribers", 0, "must be at least 1"));
         }
         if self.max_message_bytes < 1024 {
             return Err(server_error(
@@ -315,6 +348,11 @@ impl ServerConfig {
             lag_ms: self.lag_ms,
             structure,
             max_sessions: self.max_sessions,
+            max_sessions_per_token: (self.max_sessions_per_token > 0)
+                .then_some(self.max_sessions_per_token),
+            max_subscribers: self.max_subscribers,
+            max_connections_per_ip: (self.max_connections_per_ip > 0)
+                .then_some(self.max_connections_per_ip),
             max_message_bytes: self.max_message_bytes,
             max_rate_factor: self.max_rate_factor,
             subscriber_queue: self.subscriber_queue,
@@ -440,6 +478,11 @@ mod tests {
         assert_eq!(p.listen.port(), 0);
         assert_eq!(p.token.as_deref(), Some("t0k"));
         assert_eq!(p.lag_ms, 500);
+        assert_eq!(p.max_connections_per_ip, Some(64), "the default");
+        let unlimited = |k: &str| (k == "GESTUS_MAX_CONNECTIONS_PER_IP").then(|| "0".to_string());
+        let mut no_limit = s.clone();
+        no_limit.apply_env(unlimited).unwrap();
+        assert_eq!(no_limit.check().unwrap().max_connections_per_ip, None);
         assert_eq!(
             p.allowed_origins,
             ["https://a.example", "https://b.example"]
@@ -487,6 +530,7 @@ mod tests {
             ("lag_ms = 100000", "lag_ms"),
             ("structure = \"q\"", "structure"),
             ("max_rate_factor = 0.5", "max_rate_factor"),
+            ("max_subscribers = 0", "max_subscribers"),
             ("idle_timeout_s = -1.0", "idle_timeout_s"),
         ] {
             let c = Config::parse(&format!("[server]\n{text}\n")).unwrap();

@@ -168,6 +168,9 @@ fn spawn_server(
     }
     let mut child = command
         .env("GESTUS_MAX_SESSIONS", max_sessions.to_string())
+        // The load generator opens two connections per session, all from
+        // one address.
+        .env("GESTUS_MAX_CONNECTIONS_PER_IP", "0")
         .env_remove("GESTUS_TOKEN")
         .stdin(Stdio::null())
         .stdout(Stdio::null())

@@ -24,6 +24,8 @@ use super::protocol::ErrorCode;
 /// The metrics; cheap to share (`Arc`).
 pub struct Metrics {
     registry: Registry,
+    /// Open TCP connections, HTTP and WebSocket (`super::listen`).
+    pub connections: Gauge,
     pub sessions: Gauge,
     pub sessions_opened: Counter,
     pub subscribers: Gauge,
@@ -51,6 +53,7 @@ impl Metrics {
     pub fn new() -> Arc<Self> {
         let mut registry = Registry::default();
         let m = Metrics {
+            connections: Gauge::default(),
             sessions: Gauge::default(),
             sessions_opened: Counter::default(),
             subscribers: Gauge::default(),
@@ -68,6 +71,11 @@ impl Metrics {
             pipeline_ns: AtomicU64::new(0),
             registry: Registry::default(),
         };
+        registry.register(
+            "gestus_connections",
+            "Open TCP connections, HTTP and WebSocket",
+            m.connections.clone(),
+        );
         registry.register("gestus_sessions", "Live sessions", m.sessions.clone());
         registry.register(
             "gestus_sessions_opened",

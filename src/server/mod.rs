@@ -19,6 +19,10 @@
 //! browsers, whose WebSocket API cannot set headers) and the browser's
 //! `Origin` (the server's own, or one in `allowed_origins`) before any
 //! WebSocket opens; refusals are HTTP 401/403 with an `error` body.
+//! Connections are accepted by [`listen`]: a request head must arrive
+//! within `handshake_timeout`, and an address may hold at most
+//! `max_connections_per_ip` connections (HTTP 429 past it). The streams
+//! opened with one token are at most `max_sessions_per_token`.
 //!
 //! With `ServerParams::vmc` set, the chosen sessions' frames also go to a
 //! VMC receiver over UDP ([`vmc`]), as each frame goes to the WebSocket.
@@ -38,6 +42,7 @@
 
 mod engine;
 mod error;
+mod listen;
 pub mod metrics;
 pub mod mic;
 pub mod protocol;
@@ -46,6 +51,7 @@ pub mod session;
 mod signal;
 pub mod stream;
 pub mod subscribe;
+mod tally;
 mod views;
 pub mod vmc;
 pub mod web;
@@ -61,15 +67,15 @@ use axum::http::{header, HeaderMap, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
-use axum::serve::{ListenerExt, TapIo};
-use axum::{Json, Router};
-use tokio::net::{TcpListener, TcpStream};
+use axum::{Extension, Json, Router};
+use tokio::net::TcpListener;
 use tokio_util::task::TaskTracker;
 
 pub use error::ServerError;
 pub use metrics::Metrics;
 pub use protocol::{ErrorCode, Failure};
 pub use session::{LocalSession, SessionInfo, Sessions};
+use tally::Tally;
 
 use crate::config::ServerParams;
 use crate::model::Model;
@@ -91,7 +97,13 @@ struct App {
     connections: TaskTracker,
     /// Fired at the shutdown deadline: drops the connections still open.
     abandon: Arc<Signal>,
+    /// Open `/v1/stream` connections per bearer token presented.
+    streams_per_token: Arc<Tally<String>>,
 }
+
+/// The bearer token a request presented (and the guard accepted).
+#[derive(Clone)]
+struct Credential(String);
 
 impl Server {
     pub fn new(params: ServerParams, model: Arc<Model>) -> Result<Self, ServerError> {
@@ -126,6 +138,7 @@ impl Server {
             draining: draining.clone(),
             connections: TaskTracker::new(),
             abandon: Arc::default(),
+            streams_per_token: Arc::default(),
         };
         let (connections, abandon) = (app.connections.clone(), app.abandon.clone());
         let deadline = self.sessions.params().shutdown_deadline;
@@ -134,12 +147,15 @@ impl Server {
             tracing::info!("shutting down: draining sessions");
             draining.fire();
         };
+        let params = self.sessions.params();
+        let limits = listen::Limits {
+            header_read_timeout: params.handshake_timeout,
+            max_connections_per_ip: params.max_connections_per_ip,
+        };
         // Returns once plain HTTP requests are done; upgraded WebSockets are
         // the connections', waited for below.
-        let service = router(app).into_make_service_with_connect_info::<SocketAddr>();
-        let result = axum::serve(no_delay(listener), service)
-            .with_graceful_shutdown(signal)
-            .await;
+        let metrics = self.sessions.metrics().clone();
+        listen::serve(listener, router(app), limits, metrics, signal).await;
         let sessions = self.sessions;
         let mic = self.mic;
         connections.close();
@@ -162,20 +178,8 @@ impl Server {
             connections.wait().await;
         }
         tracing::info!("shut down");
-        result.map_err(ServerError::Io)
+        Ok(())
     }
-}
-
-/// `listener` with Nagle's algorithm off on every connection: with it on, a
-/// subscriber (which sends nothing, so its ACKs are delayed) has each small
-/// frame held until the previous one is acknowledged.
-fn no_delay(listener: TcpListener) -> TapIo<TcpListener, fn(&mut TcpStream)> {
-    fn set(tcp: &mut TcpStream) {
-        if let Err(e) = tcp.set_nodelay(true) {
-            tracing::warn!("cannot set TCP_NODELAY: {e}");
-        }
-    }
-    listener.tap_io(set)
 }
 
 /// Runs a server on `listener` until `shutdown` resolves (see [`Server`]).
@@ -240,7 +244,7 @@ fn refuse(status: StatusCode, f: Failure) -> Response {
 }
 
 /// Token, Origin and draining checks of every `/v1` request.
-async fn guard(State(app): State<App>, request: Request, next: Next) -> Response {
+async fn guard(State(app): State<App>, mut request: Request, next: Next) -> Response {
     let params = app.sessions.params();
     if let Some(token) = &params.token {
         let headers = request.headers();
@@ -261,6 +265,8 @@ async fn guard(State(app): State<App>, request: Request, next: Next) -> Response
                 Failure::new(ErrorCode::Unauthorized, format!("{problem} bearer token")),
             );
         }
+        let credential = Credential(given.to_string());
+        request.extensions_mut().insert(credential);
     }
     if let Some(origin) = forbidden_origin(request.headers(), &params.allowed_origins) {
         app.sessions.metrics().error(ErrorCode::ForbiddenOrigin);
@@ -325,15 +331,40 @@ impl App {
     }
 }
 
+/// A stream, counted against its token's `max_sessions_per_token` (with
+/// no token configured there is nothing to count by): past it the
+/// WebSocket opens only for `too_many_sessions`.
 async fn stream_route(
     State(app): State<App>,
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    credential: Option<Extension<Credential>>,
     ws: WebSocketUpgrade,
 ) -> Response {
-    let limit = app.sessions.params().max_message_bytes;
+    let params = app.sessions.params();
+    let limit = params.max_message_bytes;
     let ws = ws.max_message_size(limit).max_frame_size(limit);
-    app.upgrade(ws, move |socket, app| {
-        stream::serve(socket, app.sessions, app.draining, peer)
+    let per_token = params.max_sessions_per_token;
+    let slot = match credential {
+        Some(Extension(Credential(token))) => match app.streams_per_token.admit(token, per_token) {
+            Some(slot) => Some(slot),
+            None => {
+                let f = Failure::new(
+                    ErrorCode::TooManySessions,
+                    format!(
+                        "this token has its maximum of {} live sessions",
+                        per_token.unwrap_or(0)
+                    ),
+                );
+                return app.upgrade(ws, move |mut socket, app| async move {
+                    stream::fail(&mut socket, &app.sessions, &f).await
+                });
+            }
+        },
+        None => None,
+    };
+    app.upgrade(ws, move |socket, app| async move {
+        let _counted = slot;
+        stream::serve(socket, app.sessions, app.draining, peer).await
     })
 }
 
@@ -419,20 +450,4 @@ async fn metrics_route(State(app): State<App>) -> impl IntoResponse {
         )],
         app.sessions.metrics().render(),
     )
-}
-
-#[cfg(test)]
-mod tests {
-    use axum::serve::Listener;
-
-    /// Regression: subscribers' frames were delayed by Nagle's algorithm.
-    #[tokio::test]
-    async fn accepted_connections_have_nagle_off() {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let addr = listener.local_addr().unwrap();
-        let mut listener = super::no_delay(listener);
-        let _client = tokio::net::TcpStream::connect(addr).await.unwrap();
-        let (io, _) = listener.accept().await;
-        assert!(io.nodelay().unwrap());
-    }
 }

@@ -41,6 +41,11 @@ pub enum ErrorCode {
     RateExceeded,
     /// The server has as many sessions as it allows.
     TooManySessions,
+    /// The session has `max_subscribers` subscribers.
+    TooManySubscribers,
+    /// The peer's address has `max_connections_per_ip` open connections
+    /// (HTTP 429, before any WebSocket).
+    TooManyConnections,
     /// No live session has this id.
     UnknownSession,
     /// No `start` within the handshake timeout, no message within the idle
@@ -77,6 +82,8 @@ impl ErrorCode {
             ErrorCode::TooBig => "too_big",
             ErrorCode::RateExceeded => "rate_exceeded",
             ErrorCode::TooManySessions => "too_many_sessions",
+            ErrorCode::TooManySubscribers => "too_many_subscribers",
+            ErrorCode::TooManyConnections => "too_many_connections",
             ErrorCode::UnknownSession => "unknown_session",
             ErrorCode::Timeout => "timeout",
             ErrorCode::ShuttingDown => "shutting_down",
@@ -99,7 +106,11 @@ impl ErrorCode {
             ErrorCode::BadJson | ErrorCode::BadPcm | ErrorCode::BadSamples => 1007,
             ErrorCode::Unsupported | ErrorCode::RecordingOff => 1003,
             ErrorCode::TooBig => 1009,
-            ErrorCode::TooManySessions | ErrorCode::ShuttingDown | ErrorCode::RecordLimit => 1013,
+            ErrorCode::TooManySessions
+            | ErrorCode::TooManySubscribers
+            | ErrorCode::TooManyConnections
+            | ErrorCode::ShuttingDown
+            | ErrorCode::RecordLimit => 1013,
             ErrorCode::UnknownSession => 4404,
             ErrorCode::Internal => 1011,
             ErrorCode::BadMessage

@@ -271,7 +271,9 @@ impl Sessions {
     }
 
     /// The `session` message and a receiver of session `id`'s messages,
-    /// its frames on `profile` (`None`: the session's own).
+    /// its frames on `profile` (`None`: the session's own); the subscriber
+    /// is counted in on the session (`too_many_subscribers` past
+    /// `max_subscribers`).
     pub(crate) fn subscribe(
         &self,
         id: &str,
@@ -282,6 +284,7 @@ impl Sessions {
         })?;
         let own = entry.settings.skeleton;
         let Some(p) = profile.filter(|&p| p != own) else {
+            self.count_subscriber(&entry)?;
             return Ok(Subscription {
                 session_message: entry.session_message.clone(),
                 rx: entry.broadcast.subscribe(),
@@ -297,6 +300,7 @@ impl Sessions {
         })?;
         let rx = view.broadcast.subscribe();
         let session_message = view.session_message.clone();
+        self.count_subscriber(&entry)?;
         entry.views.count(p, true);
         Ok(Subscription {
             session_message,
@@ -304,6 +308,27 @@ impl Sessions {
             view: Some(p),
             entry,
         })
+    }
+
+    /// Counts a subscriber in on `entry`, unless it has `max_subscribers`
+    /// (the subscriber counts itself out when it ends).
+    fn count_subscriber(&self, entry: &Entry) -> Result<(), Failure> {
+        let max = self.params.max_subscribers;
+        entry
+            .subscribers
+            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| {
+                (n < max).then_some(n + 1)
+            })
+            .map(|_| ())
+            .map_err(|_| {
+                Failure::new(
+                    ErrorCode::TooManySubscribers,
+                    format!(
+                        "session {:?} has its maximum of {max} subscribers",
+                        entry.id
+                    ),
+                )
+            })
     }
 
     /// A `session` message as it reads on profile `p`: `skeleton` replaced.

@@ -67,7 +67,6 @@ pub(crate) async fn serve(
     let ping_interval = sessions.params().ping_interval;
     // How long a peer may go without answering a ping, or without taking a write.
     let patience = 2 * ping_interval;
-    entry.subscribers.fetch_add(1, Ordering::Relaxed);
     metrics.subscribers.inc();
     // Holding the entry would keep the broadcast sender alive past the session.
     let subscribers = Arc::downgrade(&entry);

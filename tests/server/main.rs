@@ -1,6 +1,7 @@
 //! The `gestus` binary and its server end to end, in one binary: the
-//! commands (`motion-stats` among them), the WebSocket server, its errors
-//! and timeouts, the default model, the browser demo and the usage examples.
+//! commands (`motion-stats` among them), the WebSocket server, its errors,
+//! timeouts and hostile clients, the default model, the browser demo and
+//! the usage examples.
 
 #[path = "../common/mod.rs"]
 mod common;
@@ -14,6 +15,7 @@ mod cli_edges;
 mod default_model;
 mod demo_browser;
 mod examples;
+mod hostile;
 mod motion_stats;
 mod record;
 mod server;
