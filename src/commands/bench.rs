@@ -163,7 +163,8 @@ impl Drop for VmcCounter {
 }
 
 /// A `gestus serve` child on a free loopback port, with the further
-/// `args` and `env` set (and no token unless `env` sets one).
+/// `args` and `env` set (no token unless `env` sets one, no limit of
+/// connections per address).
 pub(crate) fn spawn_server(
     exe: &Path,
     args: &[String],
@@ -174,6 +175,8 @@ pub(crate) fn spawn_server(
     command
         .args(["serve", "--listen", "127.0.0.1:0"])
         .args(args)
+        // A load generator opens all its connections from one address.
+        .env("GESTUS_MAX_CONNECTIONS_PER_IP", "0")
         .env_remove("GESTUS_TOKEN");
     for (name, value) in env {
         command.env(name, value);
