@@ -85,6 +85,9 @@ pub struct ServerConfig {
     pub shutdown_deadline_s: f64,
     /// Bearer token required on every `/v1` route; empty: no authentication.
     pub token: String,
+    /// Bearer token of the admin routes (`POST /v1/admin/reload`), which do
+    /// not take `token`; empty: the admin routes are off (403).
+    pub admin_token: String,
     /// Origins (e.g. `https://app.example`) browsers may connect from besides
     /// the server's own; `"*"` allows any.
     pub allowed_origins: Vec<String>,
@@ -106,16 +109,18 @@ impl Default for ServerConfig {
             ping_interval_s: 15.0,
             shutdown_deadline_s: 5.0,
             token: String::new(),
+            admin_token: String::new(),
             allowed_origins: Vec::new(),
         }
     }
 }
 
 /// Environment variables that override `[server]` settings: (variable, setting).
-pub const ENV_VARS: [(&str, &str); 8] = [
+pub const ENV_VARS: [(&str, &str); 9] = [
     ("GESTUS_LISTEN", "listen"),
     ("GESTUS_MODEL", "model"),
     ("GESTUS_TOKEN", "token"),
+    ("GESTUS_ADMIN_TOKEN", "admin_token"),
     ("GESTUS_LAG_MS", "lag_ms"),
     ("GESTUS_STRUCTURE", "structure"),
     ("GESTUS_MAX_SESSIONS", "max_sessions"),
@@ -143,6 +148,7 @@ pub struct ServerParams {
     pub ping_interval: Duration,
     pub shutdown_deadline: Duration,
     pub token: Option<String>,
+    pub admin_token: Option<String>,
     pub allowed_origins: Vec<String>,
     /// Where frames also go as VMC bundles; `None`: nowhere.
     pub vmc: Option<VmcParams>,
@@ -244,6 +250,7 @@ impl ServerConfig {
                 "listen" => self.listen = v,
                 "model" => self.model = v,
                 "token" => self.token = v,
+                "admin_token" => self.admin_token = v,
                 "structure" => self.structure = v,
                 "lag_ms" => self.lag_ms = number(name, &v)?,
                 "max_sessions" => self.max_sessions = number(name, &v)? as usize,
@@ -298,6 +305,14 @@ impl ServerConfig {
         if self.subscriber_queue == 0 {
             return Err(server_error("subscriber_queue", 0, "must be at least 1"));
         }
+        if !self.admin_token.is_empty() && self.admin_token == self.token {
+            // Else every client could reload the model.
+            return Err(server_error(
+                "admin_token",
+                "(hidden)",
+                "must differ from token",
+            ));
+        }
         let seconds = |name: &'static str, s: f64| {
             if s.is_finite() && s > 0.0 && s < 1e6 {
                 Ok(Duration::from_secs_f64(s))
@@ -323,6 +338,7 @@ impl ServerConfig {
             ping_interval: seconds("ping_interval_s", self.ping_interval_s)?,
             shutdown_deadline: seconds("shutdown_deadline_s", self.shutdown_deadline_s)?,
             token: (!self.token.is_empty()).then(|| self.token.clone()),
+            admin_token: (!self.admin_token.is_empty()).then(|| self.admin_token.clone()),
             allowed_origins: self.allowed_origins.clone(),
             vmc: None,
             vmc_allow: Vec::new(),
@@ -431,6 +447,7 @@ mod tests {
         let env = |k: &str| match k {
             "GESTUS_LISTEN" => Some("0.0.0.0:0".to_string()),
             "GESTUS_TOKEN" => Some("t0k".to_string()),
+            "GESTUS_ADMIN_TOKEN" => Some("adm1n".to_string()),
             "GESTUS_LAG_MS" => Some("500".to_string()),
             "GESTUS_ALLOWED_ORIGINS" => Some("https://a.example, https://b.example".to_string()),
             _ => None,
@@ -439,6 +456,7 @@ mod tests {
         let p = s.check().unwrap();
         assert_eq!(p.listen.port(), 0);
         assert_eq!(p.token.as_deref(), Some("t0k"));
+        assert_eq!(p.admin_token.as_deref(), Some("adm1n"));
         assert_eq!(p.lag_ms, 500);
         assert_eq!(
             p.allowed_origins,
@@ -488,6 +506,7 @@ mod tests {
             ("structure = \"q\"", "structure"),
             ("max_rate_factor = 0.5", "max_rate_factor"),
             ("idle_timeout_s = -1.0", "idle_timeout_s"),
+            ("token = \"t\"\nadmin_token = \"t\"", "admin_token"),
         ] {
             let c = Config::parse(&format!("[server]\n{text}\n")).unwrap();
             let e = c.server.check().unwrap_err().to_string();
