@@ -197,7 +197,8 @@ enum Command {
         #[command(subcommand)]
         command: BenchCommand,
     },
-    /// The streaming server (WebSocket protocol v1, see proto/stream-v1.md).
+    /// The streaming server (WebSocket protocol v1, see proto/stream-v1.md);
+    /// SIGHUP reloads its model file.
     #[command(after_help = serve_defaults())]
     Serve {
         /// A configuration file (see config/default.toml); its [server] table

@@ -1,7 +1,8 @@
 //! `gestus serve`: the streaming server, its `[server]` settings merged
 //! from the defaults, a configuration file, the environment and the flags
 //! (in that order, the later winning); likewise the `[vmc]` table and
-//! `--vmc`/`--vmc-session`, and the `[record]` table.
+//! `--vmc`/`--vmc-session`, and the `[record]` table. SIGHUP reloads the
+//! model file (`crate::server::live`).
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -9,7 +10,8 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 
 use crate::config::{Config, ServerParams};
-use crate::server::{shutdown_signal, Server};
+use crate::server::live::LiveModel;
+use crate::server::{reload_on_hangup, shutdown_signal, Server};
 
 /// The flags of `gestus serve`.
 pub struct ServeOptions {
@@ -27,7 +29,8 @@ pub struct ServeOptions {
     pub vmc_session: Option<String>,
 }
 
-/// Serves until SIGINT or SIGTERM (or prints the configuration).
+/// Serves until SIGINT or SIGTERM, reloading the model on SIGHUP (or prints
+/// the configuration).
 pub fn run(options: ServeOptions) -> Result<()> {
     let mut config = match &options.config {
         Some(path) => Config::load(path)?,
@@ -58,10 +61,15 @@ pub fn run(options: ServeOptions) -> Result<()> {
 }
 
 fn serve(params: ServerParams, mic_device: Option<Option<String>>) -> Result<()> {
-    let model = super::model::load(params.model.as_deref())?;
+    let file = params.model.clone();
+    let (model, hash) = LiveModel::read(file.as_deref()).with_context(|| match &file {
+        Some(f) => f.display().to_string(),
+        None => "the built-in model".into(),
+    })?;
+    let live = LiveModel::new(Arc::new(model), file, Some(hash))?;
     let listen = params.listen;
     let vmc = params.vmc.clone();
-    let mut server = Server::new(params, Arc::new(model))?;
+    let mut server = Server::with_model(params, live)?;
     if let Some(v) = vmc {
         let which = v.session.as_deref().unwrap_or("every session");
         eprintln!("gestus: sending VMC to {} ({which})", v.target);
@@ -76,6 +84,9 @@ fn serve(params: ServerParams, mic_device: Option<Option<String>>) -> Result<()>
             .with_context(|| format!("cannot listen on {listen}"))?;
         let addr = listener.local_addr()?;
         let shutdown = shutdown_signal().context("cannot install the signal handlers")?;
+        let reload = reload_on_hangup(server.sessions().clone())
+            .context("cannot install the SIGHUP handler")?;
+        tokio::spawn(reload);
         eprintln!("gestus: listening on {addr} (http://{addr}/)");
         server.run(listener, shutdown).await?;
         Ok(())

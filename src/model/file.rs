@@ -255,7 +255,7 @@ impl Model {
 /// `gestus corpus synth --out /tmp/synthetic --seed 1 &&
 /// gestus train /tmp/synthetic --out models/default.gmodel` (the default
 /// synthetic corpus; training is seeded).
-const DEFAULT_MODEL_FILE: &[u8] = include_bytes!("../../models/default.gmodel");
+pub const DEFAULT_MODEL_FILE: &[u8] = include_bytes!("../../models/default.gmodel");
 
 impl Model {
     /// The default model (trained on the default synthetic corpus).

@@ -35,6 +35,8 @@ pub struct Metrics {
     /// Sessions ended by a panic in their pipeline (`super::workers`).
     pub session_panics: Counter,
     errors: Family<Vec<(String, String)>, Counter>,
+    /// Model reloads by `result`, `reloaded` or `refused`.
+    reloads: Family<Vec<(String, String)>, Counter>,
     pub pipeline_chunk_seconds: Histogram,
     pub frame_queue_seconds: Histogram,
     pub frame_send_seconds: Histogram,
@@ -62,6 +64,7 @@ impl Metrics {
             vmc_datagrams_dropped: Counter::default(),
             session_panics: Counter::default(),
             errors: Family::default(),
+            reloads: Family::default(),
             pipeline_chunk_seconds: latency_histogram(),
             frame_queue_seconds: latency_histogram(),
             frame_send_seconds: latency_histogram(),
@@ -109,6 +112,11 @@ impl Metrics {
             m.session_panics.clone(),
         );
         registry.register(
+            "gestus_model_reloads",
+            "Model reloads, by result (reloaded, refused)",
+            m.reloads.clone(),
+        );
+        registry.register(
             "gestus_pipeline_chunk_seconds",
             "The pipeline's time on one PCM message",
             m.pipeline_chunk_seconds.clone(),
@@ -139,6 +147,14 @@ impl Metrics {
     pub fn error(&self, code: ErrorCode) {
         self.errors
             .get_or_create(&vec![("code".to_string(), code.as_str().to_string())])
+            .inc();
+    }
+
+    /// Counts a model reload (`reloaded`: it was swapped in).
+    pub fn reload(&self, reloaded: bool) {
+        let result = if reloaded { "reloaded" } else { "refused" };
+        self.reloads
+            .get_or_create(&vec![("result".to_string(), result.to_string())])
             .inc();
     }
 

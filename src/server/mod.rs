@@ -11,6 +11,8 @@
 //! | `GET /v1/sessions` | the live sessions ([`Sessions::list`]) |
 //! | `POST /v1/sessions/{id}/record` | [`record`]: records a live session |
 //! | `GET /v1/recordings` | the recordings ([`record::Recordings::list`]) |
+//! | `GET /v1/model` | the live model ([`live::ModelInfo`]) |
+//! | `POST /v1/admin/reload` | reads the model file again ([`Sessions::reload`]); admin token |
 //! | `GET /healthz`, `GET /metrics` | liveness; Prometheus text ([`metrics`]) |
 //!
 //! The async side only moves bytes: the streams' pipelines run on a pool of
@@ -18,13 +20,23 @@
 //! fair). Every `/v1` route checks the bearer token (`Authorization: Bearer …`, or `?token=…` for
 //! browsers, whose WebSocket API cannot set headers) and the browser's
 //! `Origin` (the server's own, or one in `allowed_origins`) before any
-//! WebSocket opens; refusals are HTTP 401/403 with an `error` body.
+//! WebSocket opens; refusals are HTTP 401/403 with an `error` body. The
+//! admin routes (`/v1/admin/…`) check the admin token instead
+//! (`Authorization: Bearer …` only; none configured: 403 `forbidden`), and
+//! the Origin.
+//!
+//! Model reload ([`live`]): SIGHUP ([`reload_on_hangup`]) or
+//! `POST /v1/admin/reload` reads the model file again; new sessions get the
+//! new model, running ones finish on theirs; a file that is unreadable, not
+//! a model or not servable is refused (one log line) and the old model
+//! stays.
 //!
 //! With `ServerParams::vmc` set, the chosen sessions' frames also go to a
 //! VMC receiver over UDP ([`vmc`]), as each frame goes to the WebSocket.
 //!
 //! Logs (tracing, `info`): each session's opening (id, peer, structure,
-//! lag) and end (frames, duration, reason), and the shutdown.
+//! lag) and end (frames, duration, reason), each model reload (`warn` when
+//! refused), and the shutdown.
 //!
 //! Shutdown: when `shutdown` resolves the server stops accepting and stops
 //! the microphone; every stream flushes its tail and gets `end` (close code
@@ -40,6 +52,7 @@ mod engine;
 mod error;
 #[cfg(fuzzing)]
 pub mod fuzzing;
+pub mod live;
 pub mod metrics;
 pub mod mic;
 pub mod protocol;
@@ -75,6 +88,7 @@ pub use session::{LocalSession, SessionInfo, Sessions};
 
 use crate::config::ServerParams;
 use crate::model::Model;
+use live::LiveModel;
 use signal::Signal;
 
 /// A server before it runs: its sessions can already be opened in-process
@@ -96,7 +110,15 @@ struct App {
 }
 
 impl Server {
+    /// A server of a model handed in-process (no file to reload; its hash is
+    /// of its JSON form, see [`live`]).
     pub fn new(params: ServerParams, model: Arc<Model>) -> Result<Self, ServerError> {
+        Self::with_model(params, LiveModel::new(model, None, None)?)
+    }
+
+    /// A server of `model` (e.g. [`LiveModel::read`] of `params.model`), if
+    /// it can serve it ([`live::check_servable`]).
+    pub fn with_model(params: ServerParams, model: LiveModel) -> Result<Self, ServerError> {
         Ok(Server {
             sessions: Arc::new(Sessions::new(model, Arc::new(params), Metrics::new())?),
             mic: None,
@@ -216,6 +238,35 @@ pub fn shutdown_signal() -> std::io::Result<impl Future<Output = ()> + Send + 's
     })
 }
 
+/// A future that reloads the model ([`Sessions::reload`]) on every SIGHUP,
+/// never resolving: spawn it. As for [`shutdown_signal`], the handler is
+/// installed here, so that a SIGHUP right after `listening on` reloads
+/// rather than kills the process (SIGHUP's default action). Call it within
+/// the runtime.
+#[cfg(unix)]
+pub fn reload_on_hangup(
+    sessions: Arc<Sessions>,
+) -> std::io::Result<impl Future<Output = ()> + Send + 'static> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut hangup = signal(SignalKind::hangup())?;
+    Ok(async move {
+        while hangup.recv().await.is_some() {
+            let sessions = sessions.clone();
+            // Its outcome is logged; reading and building the model are
+            // blocking work, not for a runtime worker.
+            let _ = tokio::task::spawn_blocking(move || sessions.reload()).await;
+        }
+    })
+}
+
+/// Without SIGHUP: never resolves (`POST /v1/admin/reload` still reloads).
+#[cfg(not(unix))]
+pub fn reload_on_hangup(
+    _sessions: Arc<Sessions>,
+) -> std::io::Result<impl Future<Output = ()> + Send + 'static> {
+    Ok(std::future::pending())
+}
+
 fn router(app: App) -> Router {
     let v1 = Router::new()
         .route("/v1/stream", get(stream_route))
@@ -223,9 +274,14 @@ fn router(app: App) -> Router {
         .route("/v1/sessions/{id}/frames", get(subscribe_route))
         .route("/v1/sessions/{id}/record", post(record_route))
         .route("/v1/recordings", get(recordings_route))
+        .route("/v1/model", get(model_route))
         .route_layer(middleware::from_fn_with_state(app.clone(), guard));
+    let admin = Router::new()
+        .route("/v1/admin/reload", post(reload_route))
+        .route_layer(middleware::from_fn_with_state(app.clone(), admin_guard));
     Router::new()
         .merge(v1)
+        .merge(admin)
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/metrics", get(metrics_route))
         .merge(web::router())
@@ -264,6 +320,12 @@ async fn guard(State(app): State<App>, request: Request, next: Next) -> Response
             );
         }
     }
+    origin_and_draining(&app, request, next).await
+}
+
+/// The Origin and draining checks every `/v1` request passes after its token's.
+async fn origin_and_draining(app: &App, request: Request, next: Next) -> Response {
+    let params = app.sessions.params();
     if let Some(origin) = forbidden_origin(request.headers(), &params.allowed_origins) {
         app.sessions.metrics().error(ErrorCode::ForbiddenOrigin);
         return refuse(
@@ -281,6 +343,38 @@ async fn guard(State(app): State<App>, request: Request, next: Next) -> Response
         );
     }
     next.run(request).await
+}
+
+/// The admin routes' checks: the admin token in the `Authorization` header
+/// (not the query: an admin secret does not belong in URLs, which get
+/// logged), then Origin and draining. Without an admin token configured
+/// the admin routes are off: 403 `forbidden`.
+async fn admin_guard(State(app): State<App>, request: Request, next: Next) -> Response {
+    let Some(token) = &app.sessions.params().admin_token else {
+        app.sessions.metrics().error(ErrorCode::Forbidden);
+        return refuse(
+            StatusCode::FORBIDDEN,
+            Failure::new(
+                ErrorCode::Forbidden,
+                "the admin routes are off: the server has no admin_token",
+            ),
+        );
+    };
+    let given = request
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .unwrap_or("");
+    if !same_secret(given.as_bytes(), token.as_bytes()) {
+        app.sessions.metrics().error(ErrorCode::Unauthorized);
+        let problem = if given.is_empty() { "missing" } else { "wrong" };
+        return refuse(
+            StatusCode::UNAUTHORIZED,
+            Failure::new(ErrorCode::Unauthorized, format!("{problem} admin token")),
+        );
+    }
+    origin_and_draining(&app, request, next).await
 }
 
 /// Compares in time independent of where the inputs differ.
@@ -372,7 +466,7 @@ async fn record_route(State(app): State<App>, Path(id): Path<String>) -> Respons
             .ok_or(record::RecordError::UnknownSession { id })?;
         record::start(
             sessions.recordings(),
-            sessions.model(),
+            &entry.model.model,
             &entry.record,
             &entry.id,
             &entry.settings,
@@ -406,6 +500,48 @@ async fn recordings_route(State(app): State<App>) -> Response {
             Json(serde_json::json!({ "type": "recordings", "recordings": list })).into_response()
         }
         Ok(Err(e)) => refuse(StatusCode::INTERNAL_SERVER_ERROR, e.failure()),
+        Err(e) => refuse(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            Failure::new(ErrorCode::Internal, e.to_string()),
+        ),
+    }
+}
+
+/// The live model: `{"type":"model","model":{…}}`.
+async fn model_route(State(app): State<App>) -> Response {
+    let live = app.sessions.model();
+    // The hash of a model handed in-process is computed on first use, from
+    // megabytes of JSON: not on a runtime worker.
+    match tokio::task::spawn_blocking(move || live.info()).await {
+        Ok(info) => Json(serde_json::json!({ "type": "model", "model": info })).into_response(),
+        Err(e) => refuse(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            Failure::new(ErrorCode::Internal, e.to_string()),
+        ),
+    }
+}
+
+/// Reloads the model: 200 and the new one as `GET /v1/model` shows it, or
+/// an `error` `reload_refused` (409: no model file; 422: the file is not
+/// one this server can serve), the old model staying.
+async fn reload_route(State(app): State<App>) -> Response {
+    let sessions = app.sessions.clone();
+    let reloaded = tokio::task::spawn_blocking(move || {
+        sessions
+            .reload()
+            .map(|live| live.info())
+            .map_err(|e| (e.http_status(), sessions.refusal(&e)))
+    })
+    .await;
+    match reloaded {
+        Ok(Ok(info)) => Json(serde_json::json!({ "type": "model", "model": info })).into_response(),
+        Ok(Err((status, message))) => {
+            app.sessions.metrics().error(ErrorCode::ReloadRefused);
+            refuse(
+                StatusCode::from_u16(status).unwrap_or(StatusCode::UNPROCESSABLE_ENTITY),
+                Failure::new(ErrorCode::ReloadRefused, message),
+            )
+        }
         Err(e) => refuse(
             StatusCode::INTERNAL_SERVER_ERROR,
             Failure::new(ErrorCode::Internal, e.to_string()),

@@ -61,6 +61,10 @@ pub enum ErrorCode {
     RecordLimit,
     /// The session is already being recorded (HTTP 409).
     AlreadyRecording,
+    /// A model reload was refused (HTTP 409: the server has no model file;
+    /// 422: the file is unreadable, not a model, or not servable); the
+    /// model served before stays.
+    ReloadRefused,
     /// The server failed; the session is gone.
     Internal,
 }
@@ -86,6 +90,7 @@ impl ErrorCode {
             ErrorCode::RecordingOff => "recording_off",
             ErrorCode::RecordLimit => "record_limit",
             ErrorCode::AlreadyRecording => "already_recording",
+            ErrorCode::ReloadRefused => "reload_refused",
             ErrorCode::Internal => "internal",
         }
     }
@@ -109,7 +114,8 @@ impl ErrorCode {
             | ErrorCode::Unauthorized
             | ErrorCode::ForbiddenOrigin
             | ErrorCode::Forbidden => 1008,
-            ErrorCode::AlreadyRecording => 1008,
+            // HTTP only: never on a WebSocket.
+            ErrorCode::AlreadyRecording | ErrorCode::ReloadRefused => 1008,
         }
     }
 }

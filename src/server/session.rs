@@ -2,11 +2,15 @@
 //! [`LocalSession`] (the microphone's seam). A WebSocket stream's engine
 //! runs on the server's worker pool; a [`LocalSession`] runs its engine on
 //! the caller's thread. Delay: the engine's (none of its own).
+//!
+//! The registry also holds the live model ([`super::live`]): a session
+//! starts on the one live at its opening and keeps it to its end, whatever
+//! [`Sessions::reload`] swaps in meanwhile.
 
 use std::collections::{HashMap, VecDeque};
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex, MutexGuard, RwLock};
 use std::time::{Duration, Instant};
 
 use axum::extract::ws::Utf8Bytes;
@@ -15,6 +19,7 @@ use tokio::sync::{broadcast, Notify};
 
 use super::engine::{Engine, Outgoing};
 use super::error::ServerError;
+use super::live::{check_servable, LiveModel, LoadError};
 use super::metrics::Metrics;
 use super::protocol::{
     to_json, ErrorCode, Failure, Pace, SampleFormat, SkeletonMessage, StreamSettings,
@@ -25,8 +30,6 @@ use super::vmc::{VmcSender, VmcStream};
 use super::workers::Workers;
 use crate::clock::frame_centre_s;
 use crate::config::{ServerParams, VmcParams};
-use crate::model::Model;
-use crate::pipeline::SharedModel;
 use crate::retarget::{Profile, Retargeter};
 
 /// A live session as the registry holds it.
@@ -34,6 +37,8 @@ pub(crate) struct Entry {
     pub id: String,
     pub source: &'static str,
     pub settings: StreamSettings,
+    /// The model it started on, to its end.
+    pub model: Arc<LiveModel>,
     pub opened: Instant,
     pub frames: AtomicU64,
     pub subscribers: AtomicUsize,
@@ -70,9 +75,11 @@ pub struct SessionInfo {
 
 /// The live sessions of one server.
 pub struct Sessions {
-    model: Arc<Model>,
-    /// The model's read-only tables, one copy for every session.
-    shared: Arc<SharedModel>,
+    /// What new sessions start on.
+    current: RwLock<Arc<LiveModel>>,
+    /// Held for a whole reload, so that two (a SIGHUP and a request) do not
+    /// interleave.
+    reloading: Mutex<()>,
     workers: Workers,
     params: Arc<ServerParams>,
     metrics: Arc<Metrics>,
@@ -106,23 +113,16 @@ impl Drop for Registration {
 
 impl Sessions {
     pub(crate) fn new(
-        model: Arc<Model>,
+        model: LiveModel,
         params: Arc<ServerParams>,
         metrics: Arc<Metrics>,
     ) -> Result<Self, ServerError> {
         let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
-        let shared = SharedModel::new(&model)?;
-        // Every class pair's unit-selection bounds, off the start-up path and
-        // off the first sessions' frames; a session that needs one meanwhile
-        // waits for it.
-        let pool = shared.pool().clone();
-        std::thread::Builder::new()
-            .name("gestus-warm".into())
-            .spawn(move || crate::animation::fill_transition_bounds(&pool))?;
+        check_servable(&model.model, &params, None)?;
         let vmc = match &params.vmc {
             Some(v) => Some(Arc::new(VmcSender::new(
                 v,
-                &model.skeleton,
+                &model.model.skeleton,
                 metrics.clone(),
             )?)),
             None => None,
@@ -131,8 +131,8 @@ impl Sessions {
             vmc,
             recordings: Arc::new(Recordings::new(params.record.clone())?),
             workers: Workers::new(threads, metrics.clone())?,
-            shared,
-            model,
+            current: RwLock::new(Arc::new(model)),
+            reloading: Mutex::new(()),
             params,
             metrics,
             live: Mutex::new(HashMap::new()),
@@ -146,12 +146,61 @@ impl Sessions {
         self.live.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    pub(crate) fn model(&self) -> &Arc<Model> {
-        &self.model
+    /// The live model: what a session opened now starts on.
+    pub fn model(&self) -> Arc<LiveModel> {
+        // A panic elsewhere while holding the lock leaves the Arc intact.
+        self.current
+            .read()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
     }
 
-    pub(crate) fn shared(&self) -> &Arc<SharedModel> {
-        &self.shared
+    /// Reads the model file (`[server] model`) again and, if it is a model
+    /// this server can serve ([`check_servable`]), makes it the live one:
+    /// sessions opened from now on start on it, running ones finish on
+    /// theirs. Otherwise the live model stays. Either way one log line says
+    /// which. Blocking (reads and builds the model): not on a runtime worker.
+    pub fn reload(&self) -> Result<Arc<LiveModel>, LoadError> {
+        let _one = self.reloading.lock().unwrap_or_else(|p| p.into_inner());
+        let old = self.model();
+        let result = self.load_again(&old);
+        self.metrics.reload(result.is_ok());
+        match &result {
+            Ok(new) => tracing::info!(
+                "model reloaded: {} ({}, {})",
+                new.file_name(),
+                new.short_hash(),
+                new.model.description
+            ),
+            Err(e) => tracing::warn!("model reload refused: {}", self.refusal(e)),
+        }
+        result
+    }
+
+    /// What a refused reload says (after `model reload refused: ` in the
+    /// log, and as the error's message to an admin request).
+    pub fn refusal(&self, e: &LoadError) -> String {
+        let live = self.model();
+        let file = self
+            .params
+            .model
+            .as_ref()
+            .map_or_else(|| "built-in".into(), |f| f.display().to_string());
+        format!("{file}: {e}; still serving {}", live.short_hash())
+    }
+
+    fn load_again(&self, old: &LiveModel) -> Result<Arc<LiveModel>, LoadError> {
+        let file = self.params.model.as_ref().ok_or(LoadError::NoFile)?;
+        let (model, hash) = LiveModel::read(Some(file))?;
+        let vmc_skeleton = self.vmc.as_ref().map(|_| &old.model.skeleton);
+        check_servable(&model, &self.params, vmc_skeleton)?;
+        let new = Arc::new(LiveModel::new(
+            Arc::new(model),
+            Some(file.clone()),
+            Some(hash),
+        )?);
+        *self.current.write().unwrap_or_else(|p| p.into_inner()) = new.clone();
+        Ok(new)
     }
 
     pub(crate) fn params(&self) -> &ServerParams {
@@ -188,13 +237,17 @@ impl Sessions {
     }
 
     /// A session's own VMC output to `target` (its `start`'s `vmc`), on a
-    /// socket of its own.
-    pub(crate) fn vmc_stream_to(&self, target: SocketAddr) -> Result<VmcStream, Failure> {
+    /// socket of its own, for frames of `model` (the session's).
+    pub(crate) fn vmc_stream_to(
+        &self,
+        target: SocketAddr,
+        model: &LiveModel,
+    ) -> Result<VmcStream, Failure> {
         let params = VmcParams {
             target,
             session: None,
         };
-        let sender = VmcSender::new(&params, &self.model.skeleton, self.metrics.clone())
+        let sender = VmcSender::new(&params, &model.model.skeleton, self.metrics.clone())
             .map_err(|e| Failure::new(ErrorCode::Internal, e.to_string()))?;
         Ok(Arc::new(sender).stream())
     }
@@ -222,12 +275,13 @@ impl Sessions {
         format!("s{n}-{nanos:08x}")
     }
 
-    /// Registers a session under `id`.
+    /// Registers a session under `id`, running on `model`.
     pub(crate) fn register(
         self: &Arc<Self>,
         id: String,
         source: &'static str,
         settings: StreamSettings,
+        model: Arc<LiveModel>,
         session_message: String,
     ) -> Result<Registration, Failure> {
         let (broadcast, _) = broadcast::channel(self.params.subscriber_queue);
@@ -235,6 +289,7 @@ impl Sessions {
             id: id.clone(),
             source,
             settings,
+            model,
             opened: Instant::now(),
             frames: AtomicU64::new(0),
             subscribers: AtomicUsize::new(0),
@@ -292,7 +347,7 @@ impl Sessions {
         let view = entry.views.channel(p, || {
             Ok::<_, Failure>(View {
                 broadcast: broadcast::channel(self.params.subscriber_queue).0,
-                session_message: self.session_message_on(&entry.session_message, p)?,
+                session_message: session_message_on(&entry, p)?,
             })
         })?;
         let rx = view.broadcast.subscribe();
@@ -304,21 +359,6 @@ impl Sessions {
             view: Some(p),
             entry,
         })
-    }
-
-    /// A `session` message as it reads on profile `p`: `skeleton` replaced.
-    fn session_message_on(&self, message: &str, p: Profile) -> Result<Utf8Bytes, Failure> {
-        let target = Retargeter::new(&self.model.skeleton, p).map_err(|e| {
-            Failure::new(
-                ErrorCode::Unsupported,
-                format!("the model's skeleton cannot be retargeted to {p}: {e}"),
-            )
-        })?;
-        let mut m: serde_json::Value =
-            serde_json::from_str(message).expect("a session message is JSON");
-        m["skeleton"] =
-            serde_json::to_value(SkeletonMessage::new(target.target(), p)).expect("serialises");
-        Ok(to_json(&m).into())
     }
 
     /// The live sessions, oldest first.
@@ -360,7 +400,8 @@ impl Sessions {
     /// Opens a session named `name` fed in-process (the microphone): its
     /// subscribers connect to `/v1/sessions/{name}/frames`. Frames are
     /// paced as a `realtime` stream's ([`LocalSession`]); the server's
-    /// default lag and structure apply.
+    /// default lag and structure apply, and the live model, to the session's
+    /// end.
     pub fn open_local(
         self: &Arc<Self>,
         name: &str,
@@ -377,12 +418,14 @@ impl Sessions {
             affect: None,
             skeleton: Profile::Model,
         };
-        let mut engine = Engine::new(&self.model, &self.shared, &settings)?;
+        let live = self.model();
+        let mut engine = Engine::new(&live.model, &live.shared, &settings)?;
         engine.set_vmc(self.vmc_stream(name));
-        let message = engine.session_message(name, &settings, &self.model);
+        let message = engine.session_message(name, &settings, &live.model);
         let own = settings.skeleton;
-        let registration = self.register(name.to_string(), "local", settings, message)?;
-        engine.set_views(registration.entry.views.clone(), self.model.clone(), own);
+        let model = live.model.clone();
+        let registration = self.register(name.to_string(), "local", settings, live, message)?;
+        engine.set_views(registration.entry.views.clone(), model, own);
         engine.set_recording(registration.entry.record.clone());
         tracing::info!(
             id = %name,
@@ -500,6 +543,22 @@ impl LocalSession {
         }
         Ok(())
     }
+}
+
+/// Session `entry`'s `session` message as it reads on profile `p`:
+/// `skeleton` replaced by its model's retargeted to `p`.
+fn session_message_on(entry: &Entry, p: Profile) -> Result<Utf8Bytes, Failure> {
+    let target = Retargeter::new(&entry.model.model.skeleton, p).map_err(|e| {
+        Failure::new(
+            ErrorCode::Unsupported,
+            format!("the model's skeleton cannot be retargeted to {p}: {e}"),
+        )
+    })?;
+    let mut m: serde_json::Value =
+        serde_json::from_str(&entry.session_message).expect("a session message is JSON");
+    m["skeleton"] =
+        serde_json::to_value(SkeletonMessage::new(target.target(), p)).expect("serialises");
+    Ok(to_json(&m).into())
 }
 
 /// Sends a message to a session's subscribers (none listening is fine).

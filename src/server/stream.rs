@@ -206,20 +206,23 @@ async fn open(
             ),
         ));
     }
+    // The session runs on the model live now to its end, whatever a reload
+    // swaps in meanwhile.
+    let live = sessions.model();
     // Built here, on the runtime: with the model's tables shared a pipeline
     // is cheap to build, and on the blocking pool a burst of openings would
     // make tokio start (and later stop) a thread for each.
-    let mut engine = Engine::new(sessions.model(), sessions.shared(), &settings)?;
+    let mut engine = Engine::new(&live.model, &live.shared, &settings)?;
     let id = sessions.new_id();
     engine.set_vmc(match vmc_target {
-        Some(target) => Some(sessions.vmc_stream_to(target)?),
+        Some(target) => Some(sessions.vmc_stream_to(target, &live)?),
         None => sessions.vmc_stream(&id),
     });
-    let message = engine.session_message(&id, &settings, sessions.model());
-    let registration = sessions.register(id, "stream", settings.clone(), message)?;
+    let message = engine.session_message(&id, &settings, &live.model);
+    let registration = sessions.register(id, "stream", settings.clone(), live, message)?;
     engine.set_views(
         registration.entry.views.clone(),
-        sessions.model().clone(),
+        registration.entry.model.model.clone(),
         settings.skeleton,
     );
     engine.set_recording(registration.entry.record.clone());
@@ -227,7 +230,7 @@ async fn open(
         let entry = &registration.entry;
         super::record::start(
             sessions.recordings(),
-            sessions.model(),
+            &entry.model.model,
             &entry.record,
             &entry.id,
             &entry.settings,
