@@ -1,6 +1,7 @@
 //! The `gestus` binary and its server end to end, in one binary: the
 //! commands (`motion-stats` among them), the WebSocket server, its errors
-//! and timeouts, the default model, the browser demo and the usage examples.
+//! and timeouts, model reload, the default model, the browser demo and the
+//! usage examples.
 
 #[path = "../common/mod.rs"]
 mod common;
@@ -16,6 +17,7 @@ mod demo_browser;
 mod examples;
 mod motion_stats;
 mod record;
+mod reload;
 mod server;
 mod server_errors;
 mod server_timeouts;
