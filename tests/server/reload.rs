@@ -6,7 +6,8 @@
 //! and the model stays; `POST /v1/admin/reload` needs the admin token
 //! (none configured: 403), reloads, and refuses a file that vanished while
 //! running sessions go on and new ones still work; the built-in model has
-//! nothing to reload; the old model is freed with its last session.
+//! nothing to reload; the old model is freed with its last session; with
+//! the server-wide VMC sender on, a model on another skeleton is refused.
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -16,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use crate::common;
 use crate::server_common::*;
-use gestus::config::ServerParams;
+use gestus::config::{ServerParams, VmcParams};
 use gestus::model::{Model, PoolSegment};
 use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
@@ -368,9 +369,9 @@ async fn admin_routes_are_off_without_a_token_and_the_built_in_model_has_nothing
     server.shutdown().await;
 }
 
-/// After a reload, the old model (its tables: pool, decoder, emissions) is
-/// freed once its last session ends: a session keeps its model alive, the
-/// registry does not.
+/// After a reload, the old `LiveModel` (and with it the server's hold on
+/// its tables) is dropped once its last session ends: a session keeps its
+/// model alive, the registry does not.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_old_model_is_freed_with_its_last_session() {
     let models = Models::new();
@@ -395,5 +396,39 @@ async fn the_old_model_is_freed_with_its_last_session() {
         assert!(started.elapsed() < PATIENCE, "the old model was not freed");
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
+    server.shutdown().await;
+}
+
+/// With the server-wide VMC sender on, a model on another skeleton is
+/// refused (the receiver's avatar is bound to the bones it was sent); one on
+/// the same skeleton reloads. In-process.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_vmc_on_a_model_on_another_skeleton_is_refused() {
+    let models = Models::new();
+    let mut other = Model::load(&models.a).unwrap();
+    other.skeleton.joints[1].offset[0] += 1.0;
+    let server = TestServer::start(ServerParams {
+        model: Some(models.live()),
+        vmc: Some(VmcParams {
+            // The discard port: nothing need listen.
+            target: "127.0.0.1:9".parse().unwrap(),
+            session: None,
+        }),
+        ..ServerParams::default()
+    })
+    .await;
+    let reload = |sessions: std::sync::Arc<gestus::server::Sessions>| async move {
+        tokio::task::spawn_blocking(move || sessions.reload().map(|m| m.hash().to_string()))
+            .await
+            .unwrap()
+    };
+    other.save(models.live()).unwrap();
+    let e = reload(server.sessions.clone()).await.unwrap_err();
+    assert!(e.to_string().contains("[vmc]"), "{e}");
+    std::fs::copy(&models.b, models.live()).unwrap();
+    assert_eq!(
+        reload(server.sessions.clone()).await.unwrap(),
+        sha256(&models.b)
+    );
     server.shutdown().await;
 }
