@@ -1,7 +1,7 @@
 //! The `gestus` binary and its server end to end, in one binary: the
 //! commands (`motion-stats` among them), the WebSocket server, its errors,
-//! timeouts and hostile clients, the default model, the browser demo and
-//! the usage examples.
+//! timeouts and hostile clients, model reload, the default model, the
+//! browser demo and the usage examples.
 
 #[path = "../common/mod.rs"]
 mod common;
@@ -18,6 +18,7 @@ mod examples;
 mod hostile;
 mod motion_stats;
 mod record;
+mod reload;
 mod server;
 mod server_errors;
 mod server_timeouts;
