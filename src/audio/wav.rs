@@ -42,6 +42,9 @@ pub enum WavError {
 pub struct WavSource {
     path: PathBuf,
     reader: hound::WavReader<Box<dyn Read + Send>>,
+    /// Sample frames: the header's count, at most what the file's size can
+    /// hold (so that a lying header cannot size a reservation).
+    frames: u64,
     spec: hound::WavSpec,
     block: Vec<f32>,
 }
@@ -55,16 +58,26 @@ impl WavSource {
             path: path.clone(),
             source,
         })?;
-        Self::from_reader(path, BufReader::new(file))
+        // A header may promise more than the file holds (a streamed WAV's
+        // placeholder length, or a damaged one).
+        let file_bytes = file.metadata().map_or(u64::MAX, |m| m.len());
+        Self::from_reader(path, BufReader::new(file), file_bytes)
     }
 
     /// Reads a WAV file held in memory; `name` only names it in errors.
     /// Checks as [`WavSource::open`] does.
     pub fn from_bytes(name: impl Into<PathBuf>, bytes: Vec<u8>) -> Result<Self, WavError> {
-        Self::from_reader(name.into(), std::io::Cursor::new(bytes))
+        let len = bytes.len() as u64;
+        Self::from_reader(name.into(), std::io::Cursor::new(bytes), len)
     }
 
-    fn from_reader(path: PathBuf, reader: impl Read + Send + 'static) -> Result<Self, WavError> {
+    /// `total_bytes`: the size of the whole file, which bounds the samples
+    /// it can hold whatever its header says.
+    fn from_reader(
+        path: PathBuf,
+        reader: impl Read + Send + 'static,
+        total_bytes: u64,
+    ) -> Result<Self, WavError> {
         let boxed: Box<dyn Read + Send> = Box::new(reader);
         let reader = hound::WavReader::new(boxed).map_err(|e| match e {
             hound::Error::Unsupported => WavError::Unsupported {
@@ -105,8 +118,11 @@ impl WavSource {
         if reader.len() == 0 {
             return Err(WavError::Empty { path });
         }
+        let frame_bytes = u64::from(spec.bits_per_sample / 8) * u64::from(spec.channels.max(1));
+        let held_frames = total_bytes / frame_bytes;
         Ok(WavSource {
             path,
+            frames: u64::from(reader.duration()).min(held_frames),
             reader,
             spec,
             block: Vec::with_capacity(BLOCK_SAMPLES),
@@ -121,9 +137,11 @@ impl WavSource {
         self.spec.channels
     }
 
-    /// Duration in seconds, from the header.
+    /// Duration in seconds: the header's, or, if the header promises more
+    /// than the file's size can hold, that much (reading it then ends in
+    /// [`WavError::Truncated`]).
     pub fn duration_s(&self) -> f64 {
-        self.reader.duration() as f64 / self.spec.sample_rate as f64
+        self.frames as f64 / self.spec.sample_rate as f64
     }
 
     pub fn path(&self) -> &Path {

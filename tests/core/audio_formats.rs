@@ -126,3 +126,28 @@ fn a_chunk_with_a_sample_far_beyond_full_scale_is_refused_and_the_stream_goes_on
     bad[3] = 2.5e38;
     assert_eq!(run(Some(&bad)), run(None));
 }
+
+/// Regression (fuzzing, `fuzz/README.md`): a header promising 3.5 GB of
+/// samples in a 2 KB file sized a 1.2 GB reservation before the first
+/// sample was read. The duration is now at most what the file can hold,
+/// and reading it ends in a clear `truncated` error.
+#[test]
+fn a_header_promising_more_than_the_file_holds_sizes_nothing_by_it() {
+    use gestus::audio::wav::{WavError, WavSource};
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("lying.wav");
+    write(&p, 48_000, 1, 32, true, &tone(200.0, 0.5, 0.01, 48_000.0));
+    let mut bytes = std::fs::read(&p).unwrap();
+    // The data chunk's length, after "data".
+    let at = bytes.windows(4).position(|w| w == b"data").unwrap() + 4;
+    bytes[at..at + 4].copy_from_slice(&0xd232_bd80u32.to_le_bytes());
+    std::fs::write(&p, &bytes).unwrap();
+    for source in [
+        WavSource::open(&p).unwrap(),
+        WavSource::from_bytes("lying.wav", bytes.clone()).unwrap(),
+    ] {
+        assert!(source.duration_s() <= bytes.len() as f64 / 4.0 / 48_000.0);
+        let e = source.analysis_samples().unwrap_err();
+        assert!(matches!(e, WavError::Truncated { .. }), "{e}");
+    }
+}
