@@ -345,7 +345,8 @@ async fn a_crash_leaves_every_file_valid_but_for_the_last_second() {
 /// A write that fails (here EFBIG past the server's file size limit, as on
 /// a full disk) stops the recording, not the session: the client gets every
 /// frame and `end`, and a `record` message says `write_error`; the server
-/// logs one line; the files written so far read back.
+/// logs one line; the files written so far read back; a realtime session
+/// beside it notices nothing.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_write_error_stops_the_recording_not_the_session() {
     let tmp = tempfile::tempdir().unwrap();
@@ -353,6 +354,7 @@ async fn a_write_error_stops_the_recording_not_the_session() {
     let config = tmp.path().join("gestus.toml");
     std::fs::write(&config, format!("[record]\ndir = {:?}\n", rec.display())).unwrap();
     let (mut child, addr, log) = serve(&config, Some(60_000));
+    let neighbour = Neighbour::start(addr.parse().unwrap(), speech(3.0, 52)).await;
     let samples = speech(4.0, 51);
     let wav = tmp.path().join("in.wav");
     gestus::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
@@ -374,6 +376,7 @@ async fn a_write_error_stops_the_recording_not_the_session() {
         (&notices[1]["state"], &notices[1]["reason"]),
         (&json!("stopped"), &json!("write_error"))
     );
+    neighbour.finish().await;
     let kill = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()

@@ -275,12 +275,16 @@ async fn sighup_swaps_the_model_for_new_sessions_and_running_ones_finish_on_thei
 /// `POST /v1/admin/reload` takes the admin token only (not `?token=`, not
 /// a wrong one), answers with the new model, and — the model file
 /// vanishing — refuses with `reload_refused` (422) while the session
-/// running meanwhile goes on and a new one still works, on the model live.
+/// running meanwhile goes on and a new one still works, on the model live;
+/// a realtime session beside it all, on the first model, notices nothing.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_admin_reload_needs_its_token_and_a_vanished_file_changes_nothing() {
     let models = Models::new();
     let hash_b = sha256(&models.b);
     let (child, addr, log) = serve(&models.live(), &[("GESTUS_ADMIN_TOKEN", ADMIN)]);
+    // On model A (the built-in one's frames) through the reload and the
+    // file's vanishing: it must notice neither.
+    let neighbour = Neighbour::start(addr, speech(3.0, 7)).await;
     let reload = |headers: String| async move {
         let (status, body) = request_to(addr, "POST", "/v1/admin/reload", &headers).await;
         (status, validated(&body))
@@ -329,6 +333,7 @@ async fn the_admin_reload_needs_its_token_and_a_vanished_file_changes_nothing() 
         "the running session went on"
     );
     assert_eq!(finish(&mut new).await, synth_b, "a new session still works");
+    neighbour.finish().await;
 
     let log = stop(child, log);
     let refused = lines_with(&log, "model reload refused: ");
