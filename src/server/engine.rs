@@ -33,6 +33,9 @@ const AFFECT_EVERY_FRAMES: u64 = 8;
 /// session ends alone (`super::workers`); not in other builds.
 #[cfg(test)]
 pub(crate) const TEST_PANIC_PCM: &[u8] = b"gestus test: panic";
+/// As [`TEST_PANIC_PCM`], a chunk of `f32` samples starting with this one.
+#[cfg(test)]
+pub(crate) const TEST_PANIC_SAMPLE: f32 = 0.987_654_3;
 
 /// One outgoing message: the `seq` of the frame it belongs to and its JSON
 /// (and, for a frame of a session sending VMC, its bundle; for a frame
@@ -224,6 +227,11 @@ impl Engine {
         pcm: &[f32],
         emit: &mut impl FnMut(Outgoing),
     ) -> Result<(), Failure> {
+        #[cfg(test)]
+        assert!(
+            pcm.first() != Some(&TEST_PANIC_SAMPLE),
+            "the test's planted panic"
+        );
         let seq = self.tracker.frames;
         self.tracker
             .record

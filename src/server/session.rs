@@ -9,6 +9,7 @@
 
 use std::collections::{HashMap, VecDeque};
 use std::net::SocketAddr;
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, RwLock};
 use std::time::{Duration, Instant};
@@ -27,7 +28,7 @@ use super::protocol::{
 use super::record::{RecordSlot, Recordings};
 use super::views::{View, Views};
 use super::vmc::{VmcSender, VmcStream};
-use super::workers::Workers;
+use super::workers::{panic_failure, Workers};
 use crate::clock::frame_centre_s;
 use crate::config::{ServerParams, VmcParams};
 use crate::retarget::{Profile, Retargeter};
@@ -515,12 +516,17 @@ impl LocalSession {
         let started = Instant::now();
         let t0 = *t0.get_or_insert(started);
         let latency = Duration::from_millis(engine.latency_ms);
-        let result = engine.push_f32(pcm, &mut |m| {
-            held.push_back((
-                t0 + Duration::from_secs_f64(frame_centre_s(m.seq)) + latency,
-                m,
-            ))
-        });
+        // A panic (a bug) ends this session as a stream's ends on the worker
+        // pool, rather than the capture's thread.
+        let result = catch_unwind(AssertUnwindSafe(|| {
+            engine.push_f32(pcm, &mut |m| {
+                held.push_back((
+                    t0 + Duration::from_secs_f64(frame_centre_s(m.seq)) + latency,
+                    m,
+                ))
+            })
+        }))
+        .unwrap_or_else(|panic| Err(panic_failure(panic.as_ref(), &metrics)));
         metrics.pipeline(engine.samples_s(pcm.len()), started.elapsed());
         if let Err(f) = &result {
             let _ = registration.entry.broadcast.send(f.to_json().into());
@@ -560,9 +566,15 @@ impl LocalSession {
         if let Some(f) = self.failed.take() {
             return Err(f);
         }
-        let held = &mut self.held;
-        self.engine
-            .finish(&mut |m| held.push_back((Instant::now(), m)))?;
+        let (engine, held) = (&mut self.engine, &mut self.held);
+        catch_unwind(AssertUnwindSafe(|| {
+            engine.finish(&mut |m| held.push_back((Instant::now(), m)))
+        }))
+        .unwrap_or_else(|panic| {
+            let f = panic_failure(panic.as_ref(), &self.registration.sessions.metrics);
+            let _ = self.registration.entry.broadcast.send(f.to_json().into());
+            Err(f)
+        })?;
         for (_, m) in self.held.drain(..) {
             publish(&self.registration.entry, m);
         }
@@ -598,4 +610,40 @@ fn publish(entry: &Entry, m: Outgoing) {
     let alt: Vec<_> = m.alt.into_iter().map(|(p, t)| (p, t.into())).collect();
     entry.views.send(m.is_frame, &text, &alt);
     let _ = entry.broadcast.send(text);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Model;
+
+    /// The in-process session (the microphone's) whose pipeline panics ends
+    /// with `internal`, told to its subscribers and counted, and the
+    /// calling thread goes on.
+    #[test]
+    fn a_local_session_whose_pipeline_panics_ends_with_internal() {
+        let server = crate::server::Server::new(
+            ServerParams::default(),
+            Arc::new(Model::default_model().unwrap()),
+        )
+        .unwrap();
+        let sessions = server.sessions().clone();
+        let mut local = sessions.open_local("mic", 16_000, 1).unwrap();
+        let mut sub = sessions.subscribe("mic", None).unwrap();
+        let tone: Vec<f32> = (0..16_000)
+            .map(|n| 0.3 * (2.0 * std::f32::consts::PI * 150.0 * n as f32 / 16_000.0).sin())
+            .collect();
+        local.push_f32(&tone).unwrap();
+        let mut planted = tone.clone();
+        planted[0] = crate::server::engine::TEST_PANIC_SAMPLE;
+        let f = local.push_f32(&planted).unwrap_err();
+        assert_eq!(f.code, ErrorCode::Internal);
+        assert_eq!(local.push_f32(&tone).unwrap_err().code, ErrorCode::Internal);
+        assert_eq!(sessions.metrics().session_panics.get(), 1);
+        let told = std::iter::from_fn(|| sub.rx.try_recv().ok())
+            .any(|m| m.contains(r#""type":"error""#) && m.contains(r#""code":"internal""#));
+        assert!(told, "the subscriber was told");
+        assert_eq!(local.finish().unwrap_err().code, ErrorCode::Internal);
+        assert!(sessions.is_empty());
+    }
 }

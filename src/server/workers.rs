@@ -24,6 +24,8 @@
 //! it, the session's connection gets `error` `internal`, the panic is logged
 //! and counted (`gestus_session_panics`), and the worker goes on with the
 //! next job; without that, each panic would take a worker from the pool.
+//! The in-process session (`super::session::LocalSession`, the microphone's)
+//! catches its own the same way ([`panic_failure`]).
 
 use std::collections::VecDeque;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -275,24 +277,13 @@ impl Job {
     /// Ends a session whose turn panicked: its engine went with the
     /// unwinding; its input is dropped and its connection told.
     fn panicked(&self, panic: &(dyn std::any::Any + Send), metrics: &Metrics) {
-        let what = panic
-            .downcast_ref::<&str>()
-            .copied()
-            .or_else(|| panic.downcast_ref::<String>().map(String::as_str))
-            .unwrap_or("a panic without a message");
-        tracing::error!(
-            "a session's pipeline panicked ({what}): that session ends, the others go on"
-        );
-        metrics.session_panics.inc();
+        let failure = panic_failure(panic, metrics);
         let mut s = lock(&self.state);
         s.inputs.clear();
         s.engine = None;
         s.scheduled = false;
         if let Some(output) = s.output.take() {
-            let _ = output.send(Output::Failed(Failure::new(
-                ErrorCode::Internal,
-                "the session's pipeline failed (a bug, logged by the server); the session is over",
-            )));
+            let _ = output.send(Output::Failed(failure));
         }
     }
 
@@ -303,6 +294,22 @@ impl Job {
             let _ = output.send(Output::Credit(credit));
         }
     }
+}
+
+/// Logs and counts a session's panic; the `internal` failure its clients
+/// are told (a stream's here, the in-process session's in `super::session`).
+pub(crate) fn panic_failure(panic: &(dyn std::any::Any + Send), metrics: &Metrics) -> Failure {
+    let what = panic
+        .downcast_ref::<&str>()
+        .copied()
+        .or_else(|| panic.downcast_ref::<String>().map(String::as_str))
+        .unwrap_or("a panic without a message");
+    tracing::error!("a session's pipeline panicked ({what}): that session ends, the others go on");
+    metrics.session_panics.inc();
+    Failure::new(
+        ErrorCode::Internal,
+        "the session's pipeline failed (a bug, logged by the server); the session is over",
+    )
 }
 
 impl JobHandle {
