@@ -266,12 +266,13 @@ async fn connect(
     tokio_tungstenite::connect_async_with_config(url, Some(config), true).await
 }
 
-/// [`connect`] with the bearer token in the `Authorization` header.
-pub(crate) async fn connect_with_token(
+/// A WebSocket request for `url` with the bearer token in the
+/// `Authorization` header.
+pub(crate) fn request_with_token(
     url: &str,
     token: &str,
 ) -> tokio_tungstenite::tungstenite::Result<
-    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>,
+    tokio_tungstenite::tungstenite::handshake::client::Request,
 > {
     use tokio_tungstenite::tungstenite::client::IntoClientRequest;
     let mut request = url.into_client_request()?;
@@ -281,8 +282,19 @@ pub(crate) async fn connect_with_token(
         },
     )?;
     request.headers_mut().insert("authorization", bearer);
+    Ok(request)
+}
+
+/// [`connect`] with the bearer token in the `Authorization` header.
+pub(crate) async fn connect_with_token(
+    url: &str,
+    token: &str,
+) -> tokio_tungstenite::tungstenite::Result<
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>,
+> {
     let config = tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
         .read_buffer_size(4 * 1024);
+    let request = request_with_token(url, token)?;
     Ok(
         tokio_tungstenite::connect_async_with_config(request, Some(config), true)
             .await?

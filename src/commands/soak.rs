@@ -30,7 +30,9 @@ use plotters::prelude::*;
 use tokio::time::Instant;
 use tokio_tungstenite::tungstenite::Message;
 
-use super::bench::{connect_with_token, frame_seq, spawn_server, speech_s16le, ServerProcess};
+use super::bench::{
+    connect_with_token, frame_seq, request_with_token, spawn_server, speech_s16le, ServerProcess,
+};
 use crate::clock::frames_in;
 use crate::procfs::rss_kib;
 use crate::rng::SeededRng;
@@ -531,16 +533,11 @@ async fn stalled_subscriber(
 ) -> Option<
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>,
 > {
-    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
     let socket = tokio::net::TcpSocket::new_v4().ok()?;
     socket.set_recv_buffer_size(1024).ok()?;
     let tcp = socket.connect(addr.parse().ok()?).await.ok()?;
-    let mut request = format!("ws://{addr}/v1/sessions/{id}/frames")
-        .into_client_request()
-        .ok()?;
-    request
-        .headers_mut()
-        .insert("authorization", format!("Bearer {token}").parse().ok()?);
+    let request =
+        request_with_token(&format!("ws://{addr}/v1/sessions/{id}/frames"), token).ok()?;
     tokio_tungstenite::client_async(request, tokio_tungstenite::MaybeTlsStream::Plain(tcp))
         .await
         .ok()
