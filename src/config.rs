@@ -9,7 +9,9 @@
 //! `target` is set; `gestus serve --vmc`, `--vmc-session`) is checked by
 //! [`VmcConfig::check`] into [`ServerParams::vmc`]. The `[record]` table
 //! (off unless `dir` is set) is [`crate::server::record`]'s, checked into
-//! [`ServerParams::record`].
+//! [`ServerParams::record`]. The `[cluster]` table (off unless `nats` is
+//! set; `gestus serve --nats`, `--node`, `GESTUS_NATS`, `GESTUS_NODE`) is
+//! checked by [`ClusterConfig::check`] into [`ServerParams::cluster`].
 
 use std::net::{IpAddr, SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
@@ -30,7 +32,47 @@ pub struct Config {
     pub vmc: VmcConfig,
     /// `[record]`: recordings of live sessions (`docs/recording.md`).
     pub record: RecordConfig,
+    /// `[cluster]`: nodes joined through NATS (`docs/deploy.md`).
+    pub cluster: ClusterConfig,
 }
+
+/// The `[cluster]` table: several servers joined through a NATS server
+/// (`crate::server::cluster`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClusterConfig {
+    /// The NATS server, `nats://HOST:PORT`; empty: a single node.
+    pub nats: String,
+    /// This node's name, unique in the cluster; empty: the host name.
+    pub node: String,
+    /// Seconds between heartbeats (the directory's refresh).
+    pub heartbeat_s: f64,
+    /// A node silent this long is lost, seconds.
+    pub node_timeout_s: f64,
+}
+
+impl Default for ClusterConfig {
+    fn default() -> Self {
+        ClusterConfig {
+            nats: String::new(),
+            node: String::new(),
+            heartbeat_s: 1.0,
+            node_timeout_s: 5.0,
+        }
+    }
+}
+
+/// The checked `[cluster]` settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClusterParams {
+    pub nats: String,
+    pub node: String,
+    pub heartbeat: Duration,
+    pub node_timeout: Duration,
+}
+
+/// The longest node name: a Kubernetes pod name fits.
+pub const MAX_NODE_NAME: usize = 64;
 
 /// The `[vmc]` table: frames sent to a VMC receiver over UDP (see
 /// `docs/vmc.md`).
@@ -180,6 +222,8 @@ pub struct ServerParams {
     pub vmc_allow: Vec<IpAddr>,
     /// Where recordings go and their limits (`[record]`).
     pub record: RecordParams,
+    /// The cluster this server joins; `None`: it runs alone.
+    pub cluster: Option<ClusterParams>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -200,6 +244,12 @@ pub enum ConfigError {
     },
     #[error("vmc setting {name} = {value:?}: {problem}")]
     Vmc {
+        name: &'static str,
+        value: String,
+        problem: String,
+    },
+    #[error("cluster setting {name} = {value:?}: {problem}")]
+    Cluster {
         name: &'static str,
         value: String,
         problem: String,
@@ -381,8 +431,95 @@ impl ServerConfig {
             vmc: None,
             vmc_allow: Vec::new(),
             record: RecordParams::default(),
+            cluster: None,
         })
     }
+}
+
+impl ClusterConfig {
+    /// Applies `GESTUS_NATS` and `GESTUS_NODE`, if `lookup` knows them.
+    pub fn apply_env(&mut self, lookup: impl Fn(&str) -> Option<String>) {
+        if let Some(v) = lookup("GESTUS_NATS") {
+            self.nats = v;
+        }
+        if let Some(v) = lookup("GESTUS_NODE") {
+            self.node = v;
+        }
+    }
+
+    /// The checked settings; `None` when `nats` is empty (a single node).
+    /// The node's name defaults to the host's (`/proc/sys/kernel/hostname`,
+    /// else `HOSTNAME`), cut to what a name may hold.
+    pub fn check(&self) -> Result<Option<ClusterParams>, ConfigError> {
+        let error = |name, value: &str, problem: String| ConfigError::Cluster {
+            name,
+            value: value.to_string(),
+            problem,
+        };
+        if self.nats.is_empty() {
+            return Ok(None);
+        }
+        self.nats
+            .parse::<async_nats::ServerAddr>()
+            .map_err(|e| error("nats", &self.nats, format!("not a NATS URL ({e})")))?;
+        let node = if self.node.is_empty() {
+            host_name()
+        } else {
+            self.node.clone()
+        };
+        if node.is_empty()
+            || node.len() > MAX_NODE_NAME
+            || !node
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+        {
+            return Err(error(
+                "node",
+                &node,
+                format!("a node name is 1 to {MAX_NODE_NAME} of A-Z a-z 0-9 _ -"),
+            ));
+        }
+        let seconds = |name, s: f64| {
+            (s.is_finite() && s > 0.0 && s <= 3600.0)
+                .then(|| Duration::from_secs_f64(s))
+                .ok_or_else(|| error(name, &s.to_string(), "seconds in (0, 3600]".into()))
+        };
+        let heartbeat = seconds("heartbeat_s", self.heartbeat_s)?;
+        let node_timeout = seconds("node_timeout_s", self.node_timeout_s)?;
+        if node_timeout < 2 * heartbeat {
+            return Err(error(
+                "node_timeout_s",
+                &self.node_timeout_s.to_string(),
+                format!("at least two heartbeats ({} s)", 2.0 * self.heartbeat_s),
+            ));
+        }
+        Ok(Some(ClusterParams {
+            nats: self.nats.clone(),
+            node,
+            heartbeat,
+            node_timeout,
+        }))
+    }
+}
+
+/// The host's name, as far as a node name may hold it (other characters
+/// become `-`).
+fn host_name() -> String {
+    let name = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_default();
+    name.trim()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .take(MAX_NODE_NAME)
+        .collect()
 }
 
 impl VmcConfig {

@@ -228,6 +228,14 @@ enum Command {
         /// With --vmc: only this session id's frames (e.g. `mic`) [default: every session's]
         #[arg(long, value_name = "ID")]
         vmc_session: Option<String>,
+        /// Join a cluster through this NATS server (JetStream on), e.g.
+        /// nats://127.0.0.1:4222: subscribers on any node, one session list
+        /// (see docs/deploy.md) [default: the configured one, else none]
+        #[arg(long, value_name = "URL")]
+        nats: Option<String>,
+        /// This node's name in the cluster, unique [default: the host name]
+        #[arg(long, value_name = "NAME", requires = "nats")]
+        node: Option<String>,
     },
 }
 
@@ -527,6 +535,8 @@ fn run(cli: Cli) -> Result<()> {
             device,
             vmc,
             vmc_session,
+            nats,
+            node,
         } => commands::serve::run(ServeOptions {
             config,
             model,
@@ -535,6 +545,8 @@ fn run(cli: Cli) -> Result<()> {
             mic_device: mic.then_some(device),
             vmc,
             vmc_session,
+            nats,
+            node,
         }),
     }
 }

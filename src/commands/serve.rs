@@ -1,7 +1,8 @@
 //! `gestus serve`: the streaming server, its `[server]` settings merged
 //! from the defaults, a configuration file, the environment and the flags
 //! (in that order, the later winning); likewise the `[vmc]` table and
-//! `--vmc`/`--vmc-session`, and the `[record]` table. SIGHUP reloads the
+//! `--vmc`/`--vmc-session`, the `[record]` table, and the `[cluster]` table
+//! and `--nats`/`--node`. SIGHUP reloads the
 //! model file (`crate::server::live`).
 
 use std::path::PathBuf;
@@ -27,6 +28,10 @@ pub struct ServeOptions {
     pub vmc: Option<String>,
     /// `--vmc-session ID`: only that session's frames.
     pub vmc_session: Option<String>,
+    /// `--nats URL`: join the cluster of this NATS server.
+    pub nats: Option<String>,
+    /// `--node NAME`: this node's name in it.
+    pub node: Option<String>,
 }
 
 /// Serves until SIGINT or SIGTERM, reloading the model on SIGHUP (or prints
@@ -49,6 +54,13 @@ pub fn run(options: ServeOptions) -> Result<()> {
     if let Some(s) = options.vmc_session {
         config.vmc.session = s;
     }
+    config.cluster.apply_env(|k| std::env::var(k).ok());
+    if let Some(n) = options.nats {
+        config.cluster.nats = n;
+    }
+    if let Some(n) = options.node {
+        config.cluster.node = n;
+    }
     if options.print_config {
         print!("{}", config.to_toml());
         return Ok(());
@@ -57,6 +69,7 @@ pub fn run(options: ServeOptions) -> Result<()> {
     params.vmc = config.vmc.check()?;
     params.vmc_allow = config.vmc.allowed()?;
     params.record = config.record.check()?;
+    params.cluster = config.cluster.check()?;
     serve(params, options.mic_device)
 }
 
@@ -69,6 +82,7 @@ fn serve(params: ServerParams, mic_device: Option<Option<String>>) -> Result<()>
     let live = LiveModel::new(Arc::new(model), file, Some(hash))?;
     let listen = params.listen;
     let vmc = params.vmc.clone();
+    let cluster = params.cluster.clone();
     let mut server = Server::with_model(params, live)?;
     if let Some(v) = vmc {
         let which = v.session.as_deref().unwrap_or("every session");
@@ -88,6 +102,9 @@ fn serve(params: ServerParams, mic_device: Option<Option<String>>) -> Result<()>
             .context("cannot install the SIGHUP handler")?;
         tokio::spawn(reload);
         eprintln!("gestus: listening on {addr} (http://{addr}/)");
+        if let Some(c) = &cluster {
+            eprintln!("gestus: node {} of the cluster at {}", c.node, c.nats);
+        }
         server.run(listener, shutdown).await?;
         Ok(())
     })

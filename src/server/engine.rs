@@ -287,6 +287,7 @@ impl Engine {
             text: to_json(&EndMessage {
                 r#type: "end",
                 frames: tracker.frames,
+                reason: None,
             }),
             vmc: None,
             alt: Vec::new(),

@@ -11,4 +11,6 @@ pub enum ServerError {
     Load(#[from] super::live::LoadError),
     #[error("recordings: {0}")]
     Record(#[from] super::record::RecordError),
+    #[error("cluster: {0}")]
+    Cluster(#[from] async_nats::ConnectError),
 }

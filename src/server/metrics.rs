@@ -44,6 +44,15 @@ pub struct Metrics {
     pub frame_send_seconds: Histogram,
     pub frame_lateness_seconds: Histogram,
     realtime_factor: Gauge<f64, AtomicU64>,
+    /// Cluster mode only (`super::cluster`; not shown otherwise): messages
+    /// published to and received from NATS, subscribers here to sessions
+    /// of other nodes, the last heartbeat's round trip, and whether it
+    /// reached NATS and wrote the directory.
+    pub nats_published: Counter,
+    pub nats_received: Counter,
+    pub remote_subscribers: Gauge,
+    pub nats_rtt_seconds: Gauge<f64, AtomicU64>,
+    pub nats_connected: Gauge,
     audio_ns: AtomicU64,
     pipeline_ns: AtomicU64,
 }
@@ -54,7 +63,17 @@ fn latency_histogram() -> Histogram {
 }
 
 impl Metrics {
+    /// A single server's metrics.
     pub fn new() -> Arc<Self> {
+        Self::build(false)
+    }
+
+    /// A cluster node's: also the `gestus_nats_*` and remote subscribers.
+    pub fn clustered() -> Arc<Self> {
+        Self::build(true)
+    }
+
+    fn build(cluster: bool) -> Arc<Self> {
         let mut registry = Registry::default();
         let m = Metrics {
             connections: Gauge::default(),
@@ -73,6 +92,11 @@ impl Metrics {
             frame_send_seconds: latency_histogram(),
             frame_lateness_seconds: latency_histogram(),
             realtime_factor: Gauge::default(),
+            nats_published: Counter::default(),
+            nats_received: Counter::default(),
+            remote_subscribers: Gauge::default(),
+            nats_rtt_seconds: Gauge::default(),
+            nats_connected: Gauge::default(),
             audio_ns: AtomicU64::new(0),
             pipeline_ns: AtomicU64::new(0),
             registry: Registry::default(),
@@ -149,6 +173,33 @@ impl Metrics {
             "Audio seconds processed per second of pipeline time, all sessions",
             m.realtime_factor.clone(),
         );
+        if cluster {
+            registry.register(
+                "gestus_nats_published",
+                "Messages published to NATS (sessions' messages to other nodes)",
+                m.nats_published.clone(),
+            );
+            registry.register(
+                "gestus_nats_received",
+                "Messages received from NATS for subscribers here to other nodes' sessions",
+                m.nats_received.clone(),
+            );
+            registry.register(
+                "gestus_remote_subscribers",
+                "Subscribers here to sessions of other nodes",
+                m.remote_subscribers.clone(),
+            );
+            registry.register(
+                "gestus_nats_rtt_seconds",
+                "The last heartbeat's NATS round trip",
+                m.nats_rtt_seconds.clone(),
+            );
+            registry.register(
+                "gestus_nats_connected",
+                "1 when the last heartbeat reached NATS and wrote the directory",
+                m.nats_connected.clone(),
+            );
+        }
         Arc::new(Metrics { registry, ..m })
     }
 

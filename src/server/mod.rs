@@ -8,7 +8,7 @@
 //! | `GET /` | [`web`] (the page) |
 //! | `WS /v1/stream` | [`stream`]: a client streams PCM, gets its session's messages |
 //! | `WS /v1/sessions/{id}/frames[?skeleton=P]` | [`subscribe`]: any number of subscribers per session, each on the session's skeleton profile or its own |
-//! | `GET /v1/sessions` | the live sessions ([`Sessions::list`]) |
+//! | `GET /v1/sessions` | the live sessions ([`Sessions::list`]; in a cluster every node's, [`cluster`]) |
 //! | `POST /v1/sessions/{id}/record` | [`record`]: records a live session |
 //! | `GET /v1/recordings` | the recordings ([`record::Recordings::list`]) |
 //! | `GET /v1/model` | the live model ([`live::ModelInfo`]) |
@@ -34,6 +34,10 @@
 //! a model or not servable is refused (one log line) and the old model
 //! stays.
 //!
+//! With `ServerParams::cluster` set, the server joins a cluster of nodes
+//! through NATS ([`cluster`]): subscribers on any node, one session list,
+//! `/healthz` `degraded` while NATS is unreachable.
+//!
 //! With `ServerParams::vmc` set, the chosen sessions' frames also go to a
 //! VMC receiver over UDP ([`vmc`]), as each frame goes to the WebSocket.
 //!
@@ -51,6 +55,7 @@
 //!
 //! [`Pipeline`]: crate::pipeline::Pipeline
 
+pub(crate) mod cluster;
 mod engine;
 mod error;
 #[cfg(fuzzing)]
@@ -130,8 +135,12 @@ impl Server {
     /// A server of `model` (e.g. [`LiveModel::read`] of `params.model`), if
     /// it can serve it ([`live::check_servable`]).
     pub fn with_model(params: ServerParams, model: LiveModel) -> Result<Self, ServerError> {
+        let metrics = match params.cluster {
+            Some(_) => Metrics::clustered(),
+            None => Metrics::new(),
+        };
         Ok(Server {
-            sessions: Arc::new(Sessions::new(model, Arc::new(params), Metrics::new())?),
+            sessions: Arc::new(Sessions::new(model, Arc::new(params), metrics)?),
             mic: None,
         })
     }
@@ -156,6 +165,14 @@ impl Server {
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> Result<(), ServerError> {
         let draining = Arc::new(Signal::default());
+        let cluster = match self.sessions.params().cluster.clone() {
+            Some(params) => {
+                let c = cluster::Cluster::join(params, &self.sessions, draining.clone()).await?;
+                self.sessions.set_cluster(c.clone());
+                Some(c)
+            }
+            None => None,
+        };
         let app = App {
             sessions: self.sessions.clone(),
             draining: draining.clone(),
@@ -199,6 +216,9 @@ impl Server {
             );
             abandon.fire();
             connections.wait().await;
+        }
+        if let Some(c) = cluster {
+            c.leave().await;
         }
         tracing::info!("shut down");
         Ok(())
@@ -285,7 +305,7 @@ fn router(app: App) -> Router {
     Router::new()
         .merge(v1)
         .merge(admin)
-        .route("/healthz", get(|| async { "ok\n" }))
+        .route("/healthz", get(health_route))
         .route("/metrics", get(metrics_route))
         .merge(web::router())
         .with_state(app)
@@ -482,8 +502,29 @@ async fn subscribe_route(
     })
 }
 
+/// `ok`, or in a cluster whose NATS is unreachable `degraded: …` (still
+/// 200: the node serves its own sessions and subscribers).
+async fn health_route(State(app): State<App>) -> String {
+    match app.sessions.cluster().and_then(|c| c.degraded()) {
+        Some(why) => format!("degraded: {why}\n"),
+        None => "ok\n".into(),
+    }
+}
+
+/// This server's sessions; in a cluster every node's, `"partial": true`
+/// when the directory did not answer (only this node's are listed then).
 async fn list_route(State(app): State<App>) -> Json<serde_json::Value> {
-    Json(serde_json::json!({ "type": "sessions", "sessions": app.sessions.list() }))
+    let mut sessions = app.sessions.list();
+    let Some(cluster) = app.sessions.cluster() else {
+        return Json(serde_json::json!({ "type": "sessions", "sessions": sessions }));
+    };
+    let (remote, complete) = cluster.remote_list().await;
+    sessions.extend(remote);
+    let mut listed = serde_json::json!({ "type": "sessions", "sessions": sessions });
+    if !complete {
+        listed["partial"] = true.into();
+    }
+    Json(listed)
 }
 
 /// Starts recording session `id`: 201 and the recording's

@@ -544,6 +544,11 @@ pub struct AffectMessage {
 pub struct EndMessage {
     pub r#type: &'static str,
     pub frames: u64,
+    /// Only where the session's end was not seen: a subscriber on another
+    /// node than the session's gets `node_lost` (the node is gone; `frames`
+    /// is what reached this node) or `shutdown` (this node shuts down).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<&'static str>,
 }
 
 /// `dropped`: a subscriber fell behind and lost `messages` messages.

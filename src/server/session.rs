@@ -11,13 +11,14 @@ use std::collections::{HashMap, VecDeque};
 use std::net::SocketAddr;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard, RwLock};
+use std::sync::{Arc, Mutex, MutexGuard, OnceLock, RwLock, Weak};
 use std::time::{Duration, Instant};
 
 use axum::extract::ws::Utf8Bytes;
 use serde::Serialize;
 use tokio::sync::{broadcast, Notify};
 
+use super::cluster::{Cluster, Tie};
 use super::engine::{Engine, Outgoing};
 use super::error::ServerError;
 use super::live::{check_servable, LiveModel, LoadError};
@@ -55,9 +56,46 @@ pub(crate) struct Entry {
 pub(crate) struct Subscription {
     pub session_message: Utf8Bytes,
     pub rx: broadcast::Receiver<Utf8Bytes>,
-    pub entry: Arc<Entry>,
-    /// The other profile the subscriber is counted in on, if any.
-    pub view: Option<Profile>,
+    /// Counts the subscriber out when dropped.
+    pub member: Member,
+}
+
+/// A subscriber's place in its session's count.
+pub(crate) enum Member {
+    /// On a session of this node (weakly: holding it would keep its
+    /// channel open past its end), on its own profile or on `view`.
+    Local {
+        entry: Weak<Entry>,
+        view: Option<Profile>,
+    },
+    /// On another node's session ([`super::cluster`]).
+    Remote(Tie),
+}
+
+impl Member {
+    /// The close code once the session's channel has closed: 1000, or
+    /// 1001 while the server drains; a remote session's relay may say
+    /// otherwise (4502: its node was lost).
+    pub(crate) fn close_code(&self, draining: bool) -> u16 {
+        match self {
+            Member::Remote(tie) => tie.close_code(),
+            Member::Local { .. } if draining => 1001,
+            Member::Local { .. } => 1000,
+        }
+    }
+}
+
+impl Drop for Member {
+    fn drop(&mut self) {
+        if let Member::Local { entry, view } = self {
+            if let Some(e) = entry.upgrade() {
+                e.subscribers.fetch_sub(1, Ordering::Relaxed);
+                if let Some(p) = view {
+                    e.views.count(*p, false);
+                }
+            }
+        }
+    }
 }
 
 /// A live session, as `GET /v1/sessions` lists it.
@@ -65,13 +103,17 @@ pub(crate) struct Subscription {
 pub struct SessionInfo {
     pub id: String,
     /// `"stream"` (a `/v1/stream` client) or `"local"` (in-process, e.g. the microphone).
-    pub source: &'static str,
-    pub pace: &'static str,
+    pub source: String,
+    pub pace: String,
     pub structure: String,
     pub sample_rate: u32,
+    pub lag_ms: u64,
     pub frames: u64,
     pub subscribers: usize,
     pub age_s: f64,
+    /// The node it lives on, in a cluster (`[cluster]`); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub node: Option<String>,
 }
 
 /// The live sessions of one server.
@@ -90,6 +132,8 @@ pub struct Sessions {
     /// `None` unless VMC is on (`ServerParams::vmc`).
     vmc: Option<Arc<VmcSender>>,
     recordings: Arc<Recordings>,
+    /// Set once the server has joined its cluster (`[cluster]`).
+    cluster: OnceLock<Arc<Cluster>>,
 }
 
 /// Removes its session from the registry when dropped.
@@ -105,6 +149,9 @@ impl Drop for Registration {
             live.remove(&self.entry.id);
             live.is_empty()
         };
+        if let Some(c) = self.sessions.cluster() {
+            c.ended(&self.entry.id);
+        }
         self.sessions.metrics.sessions.dec();
         if empty {
             self.sessions.emptied.notify_waiters();
@@ -139,6 +186,7 @@ impl Sessions {
             live: Mutex::new(HashMap::new()),
             next_id: AtomicU64::new(1),
             emptied: Notify::new(),
+            cluster: OnceLock::new(),
         })
     }
 
@@ -227,6 +275,25 @@ impl Sessions {
         &self.recordings
     }
 
+    /// The cluster this server has joined, if any.
+    pub(crate) fn cluster(&self) -> Option<&Arc<Cluster>> {
+        self.cluster.get()
+    }
+
+    /// Joins `cluster`: the sessions live now are published from now on,
+    /// like every session opened later.
+    pub(crate) fn set_cluster(&self, cluster: Arc<Cluster>) {
+        for e in self.entries() {
+            cluster.attach(&e);
+        }
+        let _ = self.cluster.set(cluster);
+    }
+
+    /// The live sessions.
+    pub(crate) fn entries(&self) -> Vec<Arc<Entry>> {
+        self.lock().values().cloned().collect()
+    }
+
     /// The live session `id`.
     pub(crate) fn entry(&self, id: &str) -> Option<Arc<Entry>> {
         self.lock().get(id).cloned()
@@ -267,13 +334,16 @@ impl Sessions {
         self.len() >= self.params.max_sessions
     }
 
-    /// A fresh session id.
+    /// A fresh session id; in a cluster it begins with the node's name.
     pub(crate) fn new_id(&self) -> String {
         let n = self.next_id.fetch_add(1, Ordering::Relaxed);
         let nanos = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.subsec_nanos());
-        format!("s{n}-{nanos:08x}")
+        match &self.params.cluster {
+            Some(c) => format!("{}-s{n}-{nanos:08x}", c.node),
+            None => format!("s{n}-{nanos:08x}"),
+        }
     }
 
     /// Registers a session under `id`, running on `model`.
@@ -318,6 +388,9 @@ impl Sessions {
             }
             live.insert(id, entry.clone());
         }
+        if let Some(c) = self.cluster() {
+            c.attach(&entry);
+        }
         self.metrics.sessions.inc();
         self.metrics.sessions_opened.inc();
         Ok(Registration {
@@ -344,8 +417,10 @@ impl Sessions {
             return Ok(Subscription {
                 session_message: entry.session_message.clone(),
                 rx: entry.broadcast.subscribe(),
-                view: None,
-                entry,
+                member: Member::Local {
+                    entry: Arc::downgrade(&entry),
+                    view: None,
+                },
             });
         };
         let view = entry.views.channel(p, || {
@@ -361,9 +436,39 @@ impl Sessions {
         Ok(Subscription {
             session_message,
             rx,
-            view: Some(p),
-            entry,
+            member: Member::Local {
+                entry: Arc::downgrade(&entry),
+                view: Some(p),
+            },
         })
+    }
+
+    /// [`Self::subscribe`], or in a cluster, for a session on another
+    /// node, a subscription through NATS (on the session's own profile).
+    pub(crate) async fn subscribe_anywhere(
+        &self,
+        id: &str,
+        profile: Option<Profile>,
+    ) -> Result<Subscription, Failure> {
+        match (self.subscribe(id, profile), self.cluster()) {
+            (Err(f), Some(c)) if f.code == ErrorCode::UnknownSession => {
+                let remote = c.subscribe(id).await?;
+                if profile.is_some() {
+                    return Err(Failure::new(
+                        ErrorCode::Unsupported,
+                        format!(
+                            "session {id:?} lives on another node, whose subscribers here get its own skeleton: no ?skeleton="
+                        ),
+                    ));
+                }
+                Ok(Subscription {
+                    session_message: remote.session_message,
+                    rx: remote.rx,
+                    member: Member::Remote(remote.tie),
+                })
+            }
+            (result, _) => result,
+        }
     }
 
     /// Counts a subscriber in on `entry`, unless it has `max_subscribers`
@@ -397,13 +502,15 @@ impl Sessions {
                     e.opened,
                     SessionInfo {
                         id: e.id.clone(),
-                        source: e.source,
-                        pace: e.settings.pace.as_str(),
+                        source: e.source.to_string(),
+                        pace: e.settings.pace.as_str().to_string(),
                         structure: e.settings.structure.to_string(),
                         sample_rate: e.settings.sample_rate_hz,
+                        lag_ms: e.settings.lag_ms,
                         frames: e.frames.load(Ordering::Relaxed),
                         subscribers: e.subscribers.load(Ordering::Relaxed),
                         age_s: e.opened.elapsed().as_secs_f64(),
+                        node: self.params.cluster.as_ref().map(|c| c.node.clone()),
                     },
                 )
             })

@@ -267,6 +267,11 @@ async fn open(
         settings.skeleton,
     );
     engine.set_recording(registration.entry.record.clone());
+    // In the cluster's directory before the client hears the id, so that a
+    // subscriber it tells the id to finds the session from any node.
+    if let Some(c) = sessions.cluster() {
+        c.announce(&registration.entry).await?;
+    }
     if request.record {
         let entry = &registration.entry;
         super::record::start(

@@ -5,6 +5,11 @@
 //! `?skeleton=P` its frames are on profile `P` instead of the session's own
 //! ([`super::views`]); an unknown profile gets `error` `unsupported`.
 //!
+//! In a cluster (`[cluster]`) a subscriber may ask any node for a session
+//! on another: its messages come through NATS ([`super::cluster`]), the
+//! same bytes in the same order; if that node is lost the subscriber gets
+//! `end` with `"reason":"node_lost"` and close 4502.
+//!
 //! Each subscriber reads a tokio broadcast channel of the session's
 //! messages with room for `subscriber_queue` of them: the session never
 //! waits for a subscriber; one that falls further behind loses the oldest
@@ -16,7 +21,6 @@
 //! finish within two ping intervals drops the connection (nothing can be
 //! told to a peer that does not read).
 
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -44,18 +48,20 @@ pub(crate) async fn serve(
     skeleton: Option<String>,
     draining: Arc<Signal>,
 ) {
-    let subscription = skeleton
+    let profile = skeleton
         .map(|name| {
             name.parse::<Profile>()
                 .map_err(|e| Failure::new(ErrorCode::Unsupported, e.to_string()))
         })
-        .transpose()
-        .and_then(|profile| sessions.subscribe(&id, profile));
+        .transpose();
+    let subscription = match profile {
+        Ok(profile) => sessions.subscribe_anywhere(&id, profile).await,
+        Err(f) => Err(f),
+    };
     let Subscription {
         session_message: session,
         mut rx,
-        entry,
-        view,
+        member,
     } = match subscription {
         Ok(s) => s,
         Err(f) => {
@@ -68,9 +74,6 @@ pub(crate) async fn serve(
     // How long a peer may go without answering a ping, or without taking a write.
     let patience = 2 * ping_interval;
     metrics.subscribers.inc();
-    // Holding the entry would keep the broadcast sender alive past the session.
-    let subscribers = Arc::downgrade(&entry);
-    drop(entry);
     let mut ping = tokio::time::interval_at(Instant::now() + ping_interval, ping_interval);
     let mut last_heard = Instant::now();
     let mut chatter = Chatter::new();
@@ -83,7 +86,7 @@ pub(crate) async fn serve(
                     let lost = Err(TryRecvError::Lagged(n));
                     write_queued(&mut socket, &mut rx, &metrics, lost, patience).await
                 }
-                Err(RecvError::Closed) => Ok(Some(if draining.fired() { 1001 } else { 1000 })),
+                Err(RecvError::Closed) => Ok(Some(member.close_code(draining.fired()))),
             },
             m = socket.recv() => match m {
                 Some(Ok(Message::Close(_))) | None | Some(Err(_)) => Ok(Some(0)),
@@ -114,12 +117,7 @@ pub(crate) async fn serve(
         let _ = timeout(patience, close(&mut socket, code)).await;
     }
     metrics.subscribers.dec();
-    if let Some(e) = subscribers.upgrade() {
-        e.subscribers.fetch_sub(1, Ordering::Relaxed);
-        if let Some(p) = view {
-            e.views.count(p, false);
-        }
-    }
+    drop(member);
 }
 
 /// Writes `first` and everything already queued behind it in one write.

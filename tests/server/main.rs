@@ -12,6 +12,7 @@ mod server_common;
 
 mod cli;
 mod cli_edges;
+mod cluster;
 mod default_model;
 mod demo_browser;
 mod examples;
