@@ -12,6 +12,8 @@
 x-gestus: &gestus
   build: .
   image: gestus:local
+  # Only the order of starting: a node that finds no NATS yet starts
+  # degraded and joins when NATS answers.
   depends_on:
     - nats
   environment: &gestus-env
