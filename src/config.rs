@@ -694,4 +694,55 @@ mod tests {
             assert!(e.contains(name), "{e}");
         }
     }
+
+    #[test]
+    fn the_cluster_is_off_by_default_and_its_settings_are_checked() {
+        assert_eq!(Config::default().cluster.check().unwrap(), None);
+        let mut c = Config::parse("[cluster]\nnats = \"nats://127.0.0.1:4222\"\nnode = \"a-1\"\n")
+            .unwrap()
+            .cluster;
+        let p = c.check().unwrap().unwrap();
+        assert_eq!(
+            (p.node.as_str(), p.heartbeat),
+            ("a-1", Duration::from_secs(1))
+        );
+        assert_eq!(p.node_timeout, Duration::from_secs(5));
+        c.apply_env(|k| match k {
+            "GESTUS_NATS" => Some("nats://nats:4222".into()),
+            "GESTUS_NODE" => Some("pod-7f9c".into()),
+            _ => None,
+        });
+        let p = c.check().unwrap().unwrap();
+        assert_eq!(
+            (p.nats.as_str(), p.node.as_str()),
+            ("nats://nats:4222", "pod-7f9c")
+        );
+        let named = Config::parse("[cluster]\nnats = \"nats://127.0.0.1:4222\"\n").unwrap();
+        let host = named.cluster.check().unwrap().unwrap().node;
+        assert!(!host.is_empty() && host.len() <= MAX_NODE_NAME, "{host:?}");
+        let bad_url = ClusterConfig {
+            nats: "http://[::1".into(),
+            ..ClusterConfig::default()
+        };
+        let e = bad_url.check().unwrap_err().to_string();
+        assert!(e.starts_with("cluster setting nats"), "{e}");
+        for (text, name) in [
+            ("node = \"a.b\"", "node"),
+            ("node = \"a b\"", "node"),
+            (&format!("node = \"{}\"", "n".repeat(65)), "node"),
+            ("heartbeat_s = 0.0", "heartbeat_s"),
+            ("heartbeat_s = 2.0\nnode_timeout_s = 3.0", "node_timeout_s"),
+        ] {
+            let c = Config::parse(&format!("[cluster]\nnats = \"nats://h:4222\"\n{text}\n"));
+            let c = match c {
+                Ok(c) => c,
+                Err(e) => panic!("{text}: {e}"),
+            };
+            let e = c.cluster.check().unwrap_err().to_string();
+            assert!(
+                e.starts_with(&format!("cluster setting {name}")),
+                "{text}: {e}"
+            );
+        }
+    }
 }

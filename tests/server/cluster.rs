@@ -6,7 +6,9 @@
 //! `a` ends `b`'s subscriber with `node_lost` and close 4502 within the
 //! node timeout and takes the session out of the directory; stopping and
 //! restarting the NATS server leaves a local session's frames untouched,
-//! both nodes `degraded` meanwhile, and the cluster whole again after.
+//! both nodes `degraded` meanwhile, and the cluster whole again after; a
+//! NATS server that stalls (SIGSTOP) holds up neither a session nor its
+//! local subscriber, and its remote one loses nothing it is not told of.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -73,6 +75,16 @@ impl Nats {
             assert!(started.elapsed() < PATIENCE, "nats-server never listened");
             std::thread::sleep(Duration::from_millis(20));
         }
+    }
+
+    /// Sends the server `signal` (`-STOP`, `-CONT`).
+    fn signal(&self, signal: &str) {
+        let pid = self.child.as_ref().expect("running").id().to_string();
+        assert!(Command::new("kill")
+            .args([signal, &pid])
+            .status()
+            .unwrap()
+            .success());
     }
 
     fn stop(&mut self) {
@@ -406,4 +418,58 @@ async fn nats_going_away_leaves_local_sessions_whole_and_the_cluster_rejoins() {
     let (streamed, _) = drain(&mut stream).await;
     assert_eq!(frames_of(&on_b), frames_of(&streamed), "after the rejoin");
     assert!(!frames_of(&on_b).is_empty());
+}
+
+/// A NATS server that stops reading (SIGSTOP, three seconds) under a
+/// realtime session of `a` with a subscriber on `b`: the session gets
+/// every frame on time, synth's; `b`'s subscriber gets its frames in order
+/// once NATS goes on, any gap announced by a `dropped`, then `end` and
+/// 1000, and no `node_lost` (the directory did not answer, which says
+/// nothing of the node).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stalled_nats_server_holds_up_no_session() {
+    let (nats, a, b) = cluster().await;
+    let neighbour = Neighbour::start(a.addr, speech(4.0, 32)).await;
+    let (mut remote, _) = subscribe(&b, &neighbour.id).await;
+    let reading = tokio::spawn(async move { drain(&mut remote).await });
+    tokio::time::sleep(Duration::from_millis(1000)).await;
+    nats.signal("-STOP");
+    tokio::time::sleep(Duration::from_millis(3000)).await;
+    nats.signal("-CONT");
+    let report = neighbour.finish().await;
+    let (on_b, close) = tokio::time::timeout(PATIENCE, reading)
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(close, 1000, "{:?}", on_b.last());
+    let end: Value = serde_json::from_str(on_b.last().unwrap()).unwrap();
+    assert_eq!(end["type"], "end", "{end}");
+    assert!(end.get("reason").is_none(), "{end}");
+    let mut expected_seq = None;
+    let mut announced = 0;
+    for t in &on_b {
+        let m: Value = serde_json::from_str(t).unwrap();
+        match m["type"].as_str() {
+            Some("dropped") => announced += 1,
+            Some("frame") => {
+                let seq = m["seq"].as_u64().unwrap();
+                if let Some(e) = expected_seq {
+                    assert!(
+                        seq == e || (seq > e && announced > 0),
+                        "frame {seq} after {e}"
+                    );
+                }
+                expected_seq = Some(seq + 1);
+            }
+            _ => {}
+        }
+    }
+    let frames = frames_of(&on_b).len();
+    eprintln!(
+        "NATS stalled 3 s: the session got all {} frames (lateness p99 {:.1} ms); b's subscriber {frames}, {announced} dropped notices",
+        report.frames, report.lateness_p99_ms
+    );
+    assert!(frames > 0);
+    a.wait_health("ok").await;
+    b.wait_health("ok").await;
 }
