@@ -65,7 +65,11 @@ impl Default for ClusterConfig {
 /// The checked `[cluster]` settings.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ClusterParams {
+    /// As given: it may carry credentials (`nats://USER:PASSWORD@HOST:PORT`,
+    /// or a token, `nats://TOKEN@HOST:PORT`).
     pub nats: String,
+    /// The same without credentials, for logs and `/healthz`.
+    pub nats_shown: String,
     pub node: String,
     pub heartbeat: Duration,
     pub node_timeout: Duration,
@@ -459,9 +463,11 @@ impl ClusterConfig {
         if self.nats.is_empty() {
             return Ok(None);
         }
-        self.nats
+        let addr = self
+            .nats
             .parse::<async_nats::ServerAddr>()
             .map_err(|e| error("nats", &self.nats, format!("not a NATS URL ({e})")))?;
+        let nats_shown = format!("{}://{}:{}", addr.scheme(), addr.host(), addr.port());
         let node = if self.node.is_empty() {
             host_name()
         } else {
@@ -495,6 +501,7 @@ impl ClusterConfig {
         }
         Ok(Some(ClusterParams {
             nats: self.nats.clone(),
+            nats_shown,
             node,
             heartbeat,
             node_timeout,

@@ -262,6 +262,11 @@ enum BenchCommand {
         /// UDP socket of the benchmark's, which counts them.
         #[arg(long)]
         vmc: bool,
+        /// 2: a cluster of two `serve --nats` nodes and a local nats-server
+        /// (on PATH): streams into one node, a subscriber on each; the NATS
+        /// hop's latency and the CPU of publishing, against a single server.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
+        nodes: u8,
     },
     /// A `gestus serve` child under churn for a long time (sessions coming
     /// and going, clients vanishing, subscribers joining, leaving and
@@ -508,8 +513,9 @@ fn run(cli: Cli) -> Result<()> {
                     seconds,
                     repeats,
                     vmc,
+                    nodes,
                 },
-        } => commands::bench::load(&sessions, seconds, repeats, vmc),
+        } => commands::bench::load(&sessions, seconds, repeats, vmc, nodes.into()),
         Command::Bench {
             command:
                 BenchCommand::Soak {

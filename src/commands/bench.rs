@@ -100,6 +100,8 @@ pub enum BenchError {
     Spawn { exe: String, source: std::io::Error },
     #[error("the server did not say where it listens")]
     NoAddress,
+    #[error("the servers were not ready (listening, in their cluster) within 30 s")]
+    NotReady,
     #[error(transparent)]
     Io(#[from] std::io::Error),
 }
@@ -214,27 +216,42 @@ pub(crate) fn frame_seq(text: &str) -> Option<u64> {
     rest[..end].parse().ok()
 }
 
+/// What a run's clients saw.
 #[derive(Default)]
-struct Tally {
-    lateness_ms: Vec<f64>,
-    send_late_ms: Vec<f64>,
-    frames: u64,
-    errors: usize,
+pub(crate) struct Tally {
+    /// Frame lateness by receiver: 0 the streaming client, then each
+    /// subscriber in the order of [`Target::subscribers`].
+    pub lateness_ms: Vec<Vec<f64>>,
+    /// Per frame, how much later the second subscriber got it than the
+    /// first (with two: across nodes against on the session's own).
+    pub added_ms: Vec<f64>,
+    pub send_late_ms: Vec<f64>,
+    pub frames: u64,
+    pub errors: usize,
 }
 
-/// Reads a session's messages until the close, recording frame lateness.
-async fn receive<S>(mut ws: S, t0: Instant, latency_s: f64, tally: Arc<Mutex<Tally>>)
+impl Tally {
+    /// Every receiver's lateness, pooled and sorted.
+    fn pooled_ms(&self) -> Vec<f64> {
+        let mut all: Vec<f64> = self.lateness_ms.iter().flatten().copied().collect();
+        all.sort_by(f64::total_cmp);
+        all
+    }
+}
+
+/// Reads a session's messages until the close: each frame's `seq` and
+/// arrival (seconds after `t0`), and the errors and `dropped` notices.
+async fn receive<S>(mut ws: S, t0: Instant) -> (Vec<(u64, f64)>, usize)
 where
     S: futures_util::Stream<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
 {
-    let mut lateness = Vec::new();
+    let mut arrivals = Vec::new();
     let mut errors = 0;
     while let Some(m) = ws.next().await {
         match m {
             Ok(Message::Text(t)) => {
                 if let Some(seq) = frame_seq(&t) {
-                    let due = frame_centre_s(seq) + latency_s;
-                    lateness.push(((t0.elapsed().as_secs_f64() - due) * 1e3).max(0.0));
+                    arrivals.push((seq, t0.elapsed().as_secs_f64()));
                 } else if t.starts_with(r#"{"type":"error""#)
                     || t.starts_with(r#"{"type":"dropped""#)
                 {
@@ -245,10 +262,32 @@ where
             Ok(_) => {}
         }
     }
+    (arrivals, errors)
+}
+
+/// Counts one session's receivers into `tally` (`received[0]` the stream's,
+/// then the subscribers').
+fn count(tally: &Mutex<Tally>, received: Vec<(Vec<(u64, f64)>, usize)>, latency_s: f64) {
     let mut t = tally.lock().unwrap_or_else(|p| p.into_inner());
-    t.frames += lateness.len() as u64;
-    t.lateness_ms.extend(lateness);
-    t.errors += errors;
+    if t.lateness_ms.len() < received.len() {
+        t.lateness_ms.resize(received.len(), Vec::new());
+    }
+    if let [_, first, second] = &received[..] {
+        let on_first: std::collections::HashMap<u64, f64> = first.0.iter().copied().collect();
+        let added = second
+            .0
+            .iter()
+            .filter_map(|(seq, at)| Some((at - on_first.get(seq)?) * 1e3));
+        t.added_ms.extend(added);
+    }
+    for (i, (arrivals, errors)) in received.into_iter().enumerate() {
+        t.frames += arrivals.len() as u64;
+        t.errors += errors;
+        let lateness = arrivals
+            .iter()
+            .map(|&(seq, at)| ((at - frame_centre_s(seq) - latency_s) * 1e3).max(0.0));
+        t.lateness_ms[i].extend(lateness);
+    }
 }
 
 /// A WebSocket client with Nagle's algorithm off, as a real-time client
@@ -313,9 +352,10 @@ pub(crate) fn speech_s16le(seconds: f64) -> Bytes {
     )
 }
 
-/// One streaming client and its subscriber.
+/// One streaming client to `target.stream` and a subscriber to its session
+/// on each of `target.subscribers`.
 async fn session(
-    addr: String,
+    target: Arc<Target>,
     audio: Bytes,
     phase: Duration,
     offset_bytes: usize,
@@ -325,7 +365,7 @@ async fn session(
     let fail =
         |tally: &Arc<Mutex<Tally>>| tally.lock().unwrap_or_else(|p| p.into_inner()).errors += 1;
     tokio::time::sleep(phase).await;
-    let Ok((mut ws, _)) = connect(format!("ws://{addr}/v1/stream")).await else {
+    let Ok((mut ws, _)) = connect(format!("ws://{}/v1/stream", target.stream)).await else {
         return fail(&tally);
     };
     let start = r#"{"type":"start","sample_rate":16000,"format":"s16le","channels":1,"pace":"realtime","lag_ms":250}"#;
@@ -340,11 +380,15 @@ async fn session(
     else {
         return fail(&tally);
     };
-    let Ok((mut sub, _)) = connect(format!("ws://{addr}/v1/sessions/{id}/frames")).await else {
-        return fail(&tally);
-    };
-    if !matches!(sub.next().await, Some(Ok(Message::Text(_)))) {
-        return fail(&tally);
+    let mut subscribers = Vec::new();
+    for addr in &target.subscribers {
+        let Ok((mut sub, _)) = connect(format!("ws://{addr}/v1/sessions/{id}/frames")).await else {
+            return fail(&tally);
+        };
+        if !matches!(sub.next().await, Some(Ok(Message::Text(_)))) {
+            return fail(&tally);
+        }
+        subscribers.push(sub);
     }
     let chunk_bytes = RATE_HZ * 2 * CHUNK_MS as usize / 1000;
     let chunks = (seconds * 1000.0 / CHUNK_MS as f64) as usize;
@@ -365,8 +409,11 @@ async fn session(
     // thread's own delay in sending it, as lateness of every frame.
     let t0 = Instant::now();
     let latency_s = latency_ms / 1000.0;
-    let owner = tokio::spawn(receive(stream, t0, latency_s, tally.clone()));
-    let subscriber = tokio::spawn(receive(sub, t0, latency_s, tally.clone()));
+    let owner = tokio::spawn(receive(stream, t0));
+    let readers: Vec<_> = subscribers
+        .into_iter()
+        .map(|sub| tokio::spawn(receive(sub, t0)))
+        .collect();
     let period = Duration::from_millis(CHUNK_MS);
     let mut tick = tokio::time::interval_at(t0 + period, period);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
@@ -384,12 +431,15 @@ async fn session(
         .send_late_ms
         .extend(send_late_ms);
     let _ = sink.send(Message::Text(r#"{"type":"stop"}"#.into())).await;
-    let _ = owner.await;
-    let _ = subscriber.await;
+    let mut received = vec![owner.await.unwrap_or_default()];
+    for r in readers {
+        received.push(r.await.unwrap_or_default());
+    }
+    count(&tally, received, latency_s);
 }
 
 /// Whether a majority of `runs` passed.
-fn majority_passed(runs: &[&LoadRun]) -> bool {
+pub(crate) fn majority_passed(runs: &[&LoadRun]) -> bool {
     2 * runs.iter().filter(|s| s.passed()).count() > runs.len()
 }
 
@@ -408,6 +458,111 @@ pub fn largest_sustained(runs: &[LoadRun]) -> Option<usize> {
         .last()
 }
 
+/// Where a run's clients connect: the streams to one server, a subscriber
+/// to each session on each of `subscribers` (servers' `ADDR:PORT`).
+pub(crate) struct Target {
+    pub stream: String,
+    pub subscribers: Vec<String>,
+}
+
+/// What [`measure`] saw of a run.
+pub(crate) struct Measured {
+    pub tally: Tally,
+    /// CPU of each of the processes measured in the steady state, percent
+    /// of one core.
+    pub cpu_pct: Vec<f64>,
+    /// Resident memory of each, KiB, at the end of the steady state.
+    pub rss_kib: Vec<u64>,
+    /// The load generator's CPU, percent of one core.
+    pub client_cpu_pct: f64,
+}
+
+/// Runs `n` sessions for `seconds` against `target` (run number `run` of
+/// this count), measuring the processes `pids` in the steady state: from
+/// when every session has started to before any stops.
+pub(crate) async fn measure(
+    target: Target,
+    pids: &[String],
+    audio: &Bytes,
+    n: usize,
+    run: usize,
+    seconds: f64,
+) -> Measured {
+    let target = Arc::new(target);
+    let tally = Arc::new(Mutex::new(Tally::default()));
+    // Each run its own phases and offsets.
+    let mut rng = SeededRng::new(n as u64 ^ ((run as u64) << 32));
+    let mut next = || rng.next_u64();
+    let tasks: Vec<_> = (0..n)
+        .map(|_| {
+            let phase = Duration::from_micros(next() % 1_000_000);
+            let offset = (next() as usize) % audio.len();
+            tokio::spawn(session(
+                target.clone(),
+                audio.clone(),
+                phase,
+                offset,
+                seconds,
+                tally.clone(),
+            ))
+        })
+        .collect();
+    tokio::time::sleep(Duration::from_secs_f64(1.5)).await;
+    let cpu = || pids.iter().map(|p| cpu_ticks(p)).collect::<Vec<_>>();
+    let (cpu0, self0, t0) = (cpu(), cpu_ticks("self"), std::time::Instant::now());
+    let window = (seconds - 1.0).max(0.5);
+    tokio::time::sleep(Duration::from_secs_f64(window)).await;
+    let (cpu1, self1, wall) = (cpu(), cpu_ticks("self"), t0.elapsed().as_secs_f64());
+    let rss_kib = pids.iter().map(|p| rss_kib(p)).collect();
+    for t in tasks {
+        let _ = t.await;
+    }
+    let pct = |a: u64, b: u64| 100.0 * b.saturating_sub(a) as f64 / TICKS_PER_S / wall;
+    let mut tally = std::mem::take(&mut *tally.lock().unwrap_or_else(|p| p.into_inner()));
+    tally.send_late_ms.sort_by(f64::total_cmp);
+    tally.added_ms.sort_by(f64::total_cmp);
+    for l in &mut tally.lateness_ms {
+        l.sort_by(f64::total_cmp);
+    }
+    Measured {
+        tally,
+        cpu_pct: cpu0.iter().zip(&cpu1).map(|(&a, &b)| pct(a, b)).collect(),
+        rss_kib,
+        client_cpu_pct: pct(self0, self1),
+    }
+}
+
+impl LoadRun {
+    /// A run's figures from what [`measure`] saw, with `receivers` clients
+    /// per session (the stream and its subscribers); the server is the
+    /// first process measured, its memory above `rss_idle_kib`.
+    pub(crate) fn of(
+        m: &Measured,
+        n: usize,
+        run: usize,
+        seconds: f64,
+        receivers: usize,
+        rss_idle_kib: u64,
+    ) -> LoadRun {
+        let lateness = m.tally.pooled_ms();
+        LoadRun {
+            sessions: n,
+            run,
+            frames_expected: (receivers * n) as u64 * frames_in(seconds),
+            frames_received: m.tally.frames,
+            lateness_p50_ms: percentile(&lateness, 50.0),
+            lateness_p99_ms: percentile(&lateness, 99.0),
+            lateness_max_ms: lateness.last().copied().unwrap_or(f64::NAN),
+            server_cpu_pct_per_session: m.cpu_pct[0] / n as f64,
+            server_rss_kib_per_session: m.rss_kib[0].saturating_sub(rss_idle_kib) as f64 / n as f64,
+            client_cpu_pct: m.client_cpu_pct,
+            client_send_late_p99_ms: percentile(&m.tally.send_late_ms, 99.0),
+            errors: m.tally.errors,
+            vmc_datagrams: None,
+        }
+    }
+}
+
 /// Runs `n` sessions for `seconds` against `server`: run number `run` of
 /// this count.
 async fn run_sessions(
@@ -419,76 +574,33 @@ async fn run_sessions(
     seconds: f64,
     vmc: Option<&VmcCounter>,
 ) -> LoadRun {
-    let pid = server.pid();
     let vmc_before = vmc.map(|v| v.received.load(Ordering::Relaxed));
-    let tally = Arc::new(Mutex::new(Tally::default()));
-    // Each run its own phases and offsets.
-    let mut rng = SeededRng::new(n as u64 ^ ((run as u64) << 32));
-    let mut next = || rng.next_u64();
-    let tasks: Vec<_> = (0..n)
-        .map(|_| {
-            let phase = Duration::from_micros(next() % 1_000_000);
-            let offset = (next() as usize) % audio.len();
-            tokio::spawn(session(
-                server.addr.clone(),
-                audio.clone(),
-                phase,
-                offset,
-                seconds,
-                tally.clone(),
-            ))
-        })
-        .collect();
-    // Steady state: from when every session has started to before any stops.
-    tokio::time::sleep(Duration::from_secs_f64(1.5)).await;
-    let (cpu0, self0, t0) = (
-        cpu_ticks(&pid),
-        cpu_ticks("self"),
-        std::time::Instant::now(),
-    );
-    let window = (seconds - 1.0).max(0.5);
-    tokio::time::sleep(Duration::from_secs_f64(window)).await;
-    let (cpu1, self1, wall) = (
-        cpu_ticks(&pid),
-        cpu_ticks("self"),
-        t0.elapsed().as_secs_f64(),
-    );
-    let rss_load = rss_kib(&pid);
-    for t in tasks {
-        let _ = t.await;
-    }
+    let target = Target {
+        stream: server.addr.clone(),
+        subscribers: vec![server.addr.clone()],
+    };
+    let measured = measure(target, &[server.pid()], audio, n, run, seconds).await;
     // The last datagrams left with the last frames; loopback delivers them
     // within this.
     if vmc.is_some() {
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
-    let vmc_datagrams = vmc
+    let mut load = LoadRun::of(&measured, n, run, seconds, 2, rss_idle_kib);
+    load.vmc_datagrams = vmc
         .zip(vmc_before)
         .map(|(v, before)| v.received.load(Ordering::Relaxed) - before);
-    let mut tally = std::mem::take(&mut *tally.lock().unwrap_or_else(|p| p.into_inner()));
-    tally.lateness_ms.sort_by(f64::total_cmp);
-    tally.send_late_ms.sort_by(f64::total_cmp);
-    let frames_per_session = frames_in(seconds);
-    LoadRun {
-        sessions: n,
-        run,
-        frames_expected: 2 * n as u64 * frames_per_session,
-        frames_received: tally.frames,
-        lateness_p50_ms: percentile(&tally.lateness_ms, 50.0),
-        lateness_p99_ms: percentile(&tally.lateness_ms, 99.0),
-        lateness_max_ms: tally.lateness_ms.last().copied().unwrap_or(f64::NAN),
-        server_cpu_pct_per_session: 100.0 * (cpu1 - cpu0) as f64 / TICKS_PER_S / wall / n as f64,
-        server_rss_kib_per_session: rss_load.saturating_sub(rss_idle_kib) as f64 / n as f64,
-        client_cpu_pct: 100.0 * (self1 - self0) as f64 / TICKS_PER_S / wall,
-        client_send_late_p99_ms: percentile(&tally.send_late_ms, 99.0),
-        errors: tally.errors,
-        vmc_datagrams,
-    }
+    load
 }
 
 /// `gestus bench load`: checks the flags and runs [`run_load`] against this
 /// executable.
-pub fn load(sessions: &[usize], seconds: f64, repeats: usize, vmc: bool) -> anyhow::Result<()> {
+pub fn load(
+    sessions: &[usize],
+    seconds: f64,
+    repeats: usize,
+    vmc: bool,
+    nodes: usize,
+) -> anyhow::Result<()> {
     if sessions.is_empty()
         || sessions.contains(&0)
         || seconds.is_nan()
@@ -500,7 +612,12 @@ pub fn load(sessions: &[usize], seconds: f64, repeats: usize, vmc: bool) -> anyh
         );
     }
     let exe = std::env::current_exe().context("cannot find the gestus executable")?;
-    run_load(&exe, sessions, seconds, repeats, vmc)?;
+    match (nodes, vmc) {
+        (1, _) => drop(run_load(&exe, sessions, seconds, repeats, vmc)?),
+        (2, false) => drop(super::cluster_load::run(&exe, sessions, seconds, repeats)?),
+        (2, true) => anyhow::bail!("bench load: --vmc is for one node (--nodes 1)"),
+        _ => anyhow::bail!("bench load: --nodes is 1 or 2"),
+    }
     Ok(())
 }
 

@@ -4,6 +4,7 @@
 
 pub mod affect;
 pub mod bench;
+pub mod cluster_load;
 pub mod corpus;
 pub mod eval;
 pub mod model;

@@ -103,7 +103,7 @@ fn serve(params: ServerParams, mic_device: Option<Option<String>>) -> Result<()>
         tokio::spawn(reload);
         eprintln!("gestus: listening on {addr} (http://{addr}/)");
         if let Some(c) = &cluster {
-            eprintln!("gestus: node {} of the cluster at {}", c.node, c.nats);
+            eprintln!("gestus: node {} of the cluster at {}", c.node, c.nats_shown);
         }
         server.run(listener, shutdown).await?;
         Ok(())

@@ -247,8 +247,8 @@ impl Cluster {
         draining: Arc<Signal>,
     ) -> Result<Arc<Cluster>, async_nats::ConnectError> {
         let node = params.node.clone();
-        let url = params.nats.clone();
-        let options = ConnectOptions::new()
+        let url = params.nats_shown.clone();
+        let mut options = ConnectOptions::new()
             .name(format!("gestus {node}"))
             .retry_on_initial_connect()
             .max_reconnects(None)
@@ -272,6 +272,16 @@ impl Cluster {
                     }
                 }
             });
+        // async-nats does not take credentials from the URL itself.
+        if let Ok(addr) = params.nats.parse::<async_nats::ServerAddr>() {
+            match (addr.username(), addr.password()) {
+                (Some(user), Some(password)) => {
+                    options = options.user_and_password(user.into(), password.into())
+                }
+                (Some(token), None) => options = options.token(token.into()),
+                _ => {}
+            }
+        }
         let client = options.connect(params.nats.as_str()).await?;
         let (ended, ended_rx) = mpsc::unbounded_channel();
         let metrics = sessions.metrics().clone();
@@ -309,7 +319,7 @@ impl Cluster {
     /// heartbeat could not write the directory.
     pub(crate) fn degraded(&self) -> Option<String> {
         if !self.connected() {
-            Some(format!("NATS unreachable at {}", self.params.nats))
+            Some(format!("NATS unreachable at {}", self.params.nats_shown))
         } else if !self.healthy.load(Ordering::Acquire) {
             Some("the cluster directory is not written yet".into())
         } else {
@@ -483,7 +493,7 @@ impl Cluster {
 
     async fn beat(&self) -> Result<(), String> {
         if !self.connected() {
-            return Err(format!("NATS unreachable at {}", self.params.nats));
+            return Err(format!("NATS unreachable at {}", self.params.nats_shown));
         }
         let sent = Instant::now();
         timeout(REQUEST_TIMEOUT, self.client.flush())

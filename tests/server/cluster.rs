@@ -30,10 +30,16 @@ struct Nats {
     child: Option<Child>,
     port: u16,
     dir: tempfile::TempDir,
+    args: Vec<String>,
 }
 
 impl Nats {
     fn start() -> Nats {
+        Self::with_args(&[])
+    }
+
+    /// With further arguments (`--user`, `--pass`).
+    fn with_args(args: &[&str]) -> Nats {
         let port = std::net::TcpListener::bind("127.0.0.1:0")
             .unwrap()
             .local_addr()
@@ -43,6 +49,7 @@ impl Nats {
             child: None,
             port,
             dir: tempfile::tempdir().unwrap(),
+            args: args.iter().map(|a| a.to_string()).collect(),
         };
         nats.restart();
         nats
@@ -65,6 +72,7 @@ impl Nats {
                 "-sd",
             ])
             .arg(self.dir.path())
+            .args(&self.args)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -110,6 +118,11 @@ struct Node {
 
 impl Node {
     fn start(name: &str, nats: &Nats) -> Node {
+        Self::at(name, &nats.url())
+    }
+
+    /// A node of the NATS server at `url`.
+    fn at(name: &str, url: &str) -> Node {
         let config = tempfile::tempdir().unwrap();
         let file: PathBuf = config.path().join("gestus.toml");
         std::fs::write(
@@ -120,7 +133,7 @@ impl Node {
         let mut child = Command::new(env!("CARGO_BIN_EXE_gestus"))
             .args(["serve", "--listen", "127.0.0.1:0", "--config"])
             .arg(&file)
-            .args(["--nats", &nats.url(), "--node", name])
+            .args(["--nats", url, "--node", name])
             .env_remove("GESTUS_TOKEN")
             .env_remove("GESTUS_NATS")
             .env_remove("GESTUS_NODE")
@@ -472,4 +485,29 @@ async fn a_stalled_nats_server_holds_up_no_session() {
     assert!(frames > 0);
     a.wait_health("ok").await;
     b.wait_health("ok").await;
+}
+
+/// A NATS server that wants a user and password: a node given them in the
+/// URL joins, one without stays `degraded`, and neither shows the password
+/// (`/healthz`).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn credentials_in_the_nats_url_are_used_and_never_shown() {
+    let nats = Nats::with_args(&["--user", "gestus", "--pass", "s3cret"]);
+    let port = nats.port;
+    let with = Node::at("a", &format!("nats://gestus:s3cret@127.0.0.1:{port}"));
+    let without = Node::at("b", &nats.url());
+    with.wait_health("ok").await;
+    tokio::time::sleep(Duration::from_millis(1000)).await;
+    let refused = without.health().await;
+    assert_eq!(
+        refused,
+        format!("degraded: NATS unreachable at nats://127.0.0.1:{port}\n")
+    );
+    let (mut stream, session) = open(&with).await;
+    assert!(with
+        .listing(session["id"].as_str().unwrap())
+        .await
+        .is_some());
+    send_json(&mut stream, json!({"type":"stop"})).await;
+    drain(&mut stream).await;
 }
