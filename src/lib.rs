@@ -37,7 +37,8 @@
 //! the async threads, so no stream holds up another), all sharing one
 //! [`pipeline::SharedModel`]; frames go to the client (paced to
 //! `latency_ms` after audio time in `realtime`) and to any number of
-//! subscribers. [`commands`] holds the CLI's command bodies (`gestus bench
+//! subscribers, on this server or, in a cluster joined through NATS
+//! (`server::cluster`, one NATS hop more), on any other. [`commands`] holds the CLI's command bodies (`gestus bench
 //! load` in [`commands::bench`]); [`config`] the settings; [`procfs`] the
 //! process figures the benches print.
 //!
