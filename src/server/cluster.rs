@@ -457,14 +457,21 @@ impl Cluster {
         let mut tick = interval(self.params.heartbeat);
         tick.set_missed_tick_behavior(MissedTickBehavior::Delay);
         let (mut last_ok, mut warned) = (Instant::now(), false);
+        // Sessions that ended while the directory could not be written.
+        let mut unlisted: Vec<String> = Vec::new();
         loop {
             tokio::select! {
                 biased;
                 _ = &mut left => break,
                 Some(id) = ended.recv() => {
-                    if let Some(b) = self.buckets().filter(|_| self.connected()) {
-                        // Unreachable: the listing expires instead.
-                        let _ = timeout(REQUEST_TIMEOUT, b.sessions.delete(&id)).await;
+                    let deleted = match self.buckets().filter(|_| self.connected()) {
+                        Some(b) => matches!(timeout(REQUEST_TIMEOUT, b.sessions.delete(&id)).await, Ok(Ok(()))),
+                        None => false,
+                    };
+                    if !deleted {
+                        // Again after the next good heartbeat (the listing
+                        // expires meanwhile, unless NATS is back first).
+                        unlisted.push(id);
                     }
                 }
                 _ = tick.tick() => {
@@ -481,6 +488,11 @@ impl Cluster {
                     } else {
                         last_ok = Instant::now();
                         warned = false;
+                        if let Some(b) = self.buckets() {
+                            for id in std::mem::take(&mut unlisted) {
+                                let _ = timeout(REQUEST_TIMEOUT, b.sessions.delete(&id)).await;
+                            }
+                        }
                         if !self.healthy.swap(true, Ordering::AcqRel) {
                             tracing::info!(node = %self.params.node, "in the cluster directory");
                         }
