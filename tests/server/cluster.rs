@@ -8,7 +8,9 @@
 //! restarting the NATS server leaves a local session's frames untouched,
 //! both nodes `degraded` meanwhile, and the cluster whole again after; a
 //! NATS server that stalls (SIGSTOP) holds up neither a session nor its
-//! local subscriber, and its remote one loses nothing it is not told of.
+//! local subscriber, and its remote one loses nothing it is not told of;
+//! credentials in the NATS URL are used and never shown; without
+//! `[cluster]` nothing of it starts.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -510,4 +512,28 @@ async fn credentials_in_the_nats_url_are_used_and_never_shown() {
         .is_some());
     send_json(&mut stream, json!({"type":"stop"})).await;
     drain(&mut stream).await;
+}
+
+/// Without `[cluster]`: no NATS metric, no `node` in the list, ids as a
+/// single server makes them, `/healthz` plain `ok`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn without_nats_nothing_of_the_cluster_starts() {
+    let server = TestServer::start(gestus::config::ServerParams::default()).await;
+    let (_, metrics) = server.get("/metrics", "").await;
+    assert!(!metrics.contains("gestus_nats"), "{metrics}");
+    assert!(!metrics.contains("gestus_remote_subscribers"), "{metrics}");
+    let mut ws = server.connect("/v1/stream").await;
+    let session = start(&mut ws, start_s16(16_000, "asap", LAG_MS)).await;
+    let id = session["id"].as_str().unwrap();
+    assert!(id.starts_with('s'), "{id}");
+    let (_, list) = server.get("/v1/sessions", "").await;
+    let list = validated(&list);
+    assert!(list.get("partial").is_none(), "{list}");
+    let listed = &list["sessions"][0];
+    assert_eq!(listed["id"], id);
+    assert!(listed.get("node").is_none(), "{listed}");
+    assert_eq!(server.get("/healthz", "").await, (200, "ok\n".to_string()));
+    send_json(&mut ws, json!({"type":"stop"})).await;
+    drain(&mut ws).await;
+    server.shutdown().await;
 }
