@@ -515,7 +515,11 @@ fn run(cli: Cli) -> Result<()> {
                     vmc,
                     nodes,
                 },
-        } => commands::bench::load(&sessions, seconds, repeats, vmc, nodes.into()),
+        } => match (nodes, vmc) {
+            (2, true) => Err(anyhow::anyhow!("bench load: --vmc is for one node")),
+            (2, false) => commands::cluster_load::load(&sessions, seconds, repeats),
+            _ => commands::bench::load(&sessions, seconds, repeats, vmc),
+        },
         Command::Bench {
             command:
                 BenchCommand::Soak {

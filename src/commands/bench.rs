@@ -594,13 +594,15 @@ async fn run_sessions(
 
 /// `gestus bench load`: checks the flags and runs [`run_load`] against this
 /// executable.
-pub fn load(
-    sessions: &[usize],
-    seconds: f64,
-    repeats: usize,
-    vmc: bool,
-    nodes: usize,
-) -> anyhow::Result<()> {
+pub fn load(sessions: &[usize], seconds: f64, repeats: usize, vmc: bool) -> anyhow::Result<()> {
+    check_flags(sessions, seconds, repeats)?;
+    let exe = std::env::current_exe().context("cannot find the gestus executable")?;
+    run_load(&exe, sessions, seconds, repeats, vmc)?;
+    Ok(())
+}
+
+/// The checks of `bench load`'s flags.
+pub(crate) fn check_flags(sessions: &[usize], seconds: f64, repeats: usize) -> anyhow::Result<()> {
     if sessions.is_empty()
         || sessions.contains(&0)
         || seconds.is_nan()
@@ -610,13 +612,6 @@ pub fn load(
         anyhow::bail!(
             "bench load: --sessions takes counts ≥ 1, --seconds at least 2, --repeats at least 1"
         );
-    }
-    let exe = std::env::current_exe().context("cannot find the gestus executable")?;
-    match (nodes, vmc) {
-        (1, _) => drop(run_load(&exe, sessions, seconds, repeats, vmc)?),
-        (2, false) => drop(super::cluster_load::run(&exe, sessions, seconds, repeats)?),
-        (2, true) => anyhow::bail!("bench load: --vmc is for one node (--nodes 1)"),
-        _ => anyhow::bail!("bench load: --nodes is 1 or 2"),
     }
     Ok(())
 }

@@ -24,9 +24,11 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
+use anyhow::Context;
+
 use super::bench::{
-    largest_sustained, majority_passed, measure, spawn_server, speech_s16le, BenchError, LoadRun,
-    ServerProcess, Target, LATENESS_TARGET_MS,
+    check_flags, largest_sustained, majority_passed, measure, spawn_server, speech_s16le,
+    BenchError, LoadRun, ServerProcess, Target, LATENESS_TARGET_MS,
 };
 use crate::eval::stats::percentile;
 use crate::procfs::rss_kib;
@@ -123,6 +125,15 @@ struct ClusterRun {
 
 fn p50_p99(sorted: &[f64]) -> (f64, f64) {
     (percentile(sorted, 50.0), percentile(sorted, 99.0))
+}
+
+/// `gestus bench load --nodes 2`: checks the flags and runs [`run`]
+/// against this executable.
+pub fn load(sessions: &[usize], seconds: f64, repeats: usize) -> anyhow::Result<()> {
+    check_flags(sessions, seconds, repeats)?;
+    let exe = std::env::current_exe().context("cannot find the gestus executable")?;
+    run(&exe, sessions, seconds, repeats)?;
+    Ok(())
 }
 
 /// Runs each session count `repeats` times against the cluster (and the

@@ -77,7 +77,7 @@ use tokio_util::task::TaskTracker;
 
 use super::metrics::Metrics;
 use super::protocol::{to_json, DroppedMessage, EndMessage, ErrorCode, Failure};
-use super::session::{Entry, SessionInfo, Sessions};
+use super::session::{Entry, Member, Peers, SessionInfo, Sessions, Subscription, Tied};
 use super::signal::Signal;
 use crate::config::ClusterParams;
 
@@ -169,9 +169,8 @@ pub(crate) struct Tie {
     metrics: Arc<Metrics>,
 }
 
-impl Tie {
-    /// The close code the subscriber gets once the channel closes.
-    pub(crate) fn close_code(&self) -> u16 {
+impl Tied for Tie {
+    fn close_code(&self) -> u16 {
         self.close_code.load(Ordering::Acquire)
     }
 }
@@ -184,14 +183,6 @@ impl Drop for Tie {
             m.left.notify_one();
         }
     }
-}
-
-/// What a remote subscriber reads: the `session` message, the channel, and
-/// its tie.
-pub(crate) struct RemoteSubscription {
-    pub session_message: Utf8Bytes,
-    pub rx: broadcast::Receiver<Utf8Bytes>,
-    pub tie: Tie,
 }
 
 fn unix_ms() -> u64 {
@@ -357,15 +348,25 @@ impl Cluster {
         Ok(buckets)
     }
 
-    /// Publishes session `entry`'s messages from now on, on its subject.
-    pub(crate) fn attach(self: &Arc<Self>, entry: &Entry) {
-        let rx = entry.broadcast.subscribe();
-        let subject = session_subject(&entry.id);
-        self.tasks
-            .spawn_on(self.clone().publish(subject, rx), &self.handle);
-    }
-
-    async fn publish(self: Arc<Self>, subject: Subject, mut rx: broadcast::Receiver<Utf8Bytes>) {
+    /// Publishes `rx`'s messages (a session's) on `subject` until the
+    /// session ends, then `close <code>`.
+    async fn publish(
+        client: Client,
+        metrics: Arc<Metrics>,
+        draining: Arc<Signal>,
+        subject: Subject,
+        mut rx: broadcast::Receiver<Utf8Bytes>,
+    ) {
+        let send = |payload: Bytes| {
+            let (client, metrics, subject) = (&client, &metrics, &subject);
+            async move {
+                let sent = client.publish(subject.clone(), payload).await.is_ok();
+                if sent {
+                    metrics.nats_published.inc();
+                }
+                sent
+            }
+        };
         let mut skipped = 0u64;
         loop {
             let text = match rx.recv().await {
@@ -376,7 +377,7 @@ impl Cluster {
                 }
                 Err(broadcast::error::RecvError::Closed) => break,
             };
-            if !self.connected() {
+            if client.connection_state() != State::Connected {
                 skipped += 1;
                 continue;
             }
@@ -385,25 +386,16 @@ impl Cluster {
                     r#type: "dropped",
                     messages: skipped,
                 });
-                if self.send(&subject, notice.into()).await {
+                if send(notice.into()).await {
                     skipped = 0;
                 }
             }
-            if !self.send(&subject, Bytes::from(text)).await {
+            if !send(Bytes::from(text)).await {
                 skipped += 1;
             }
         }
-        let code = if self.draining.fired() { 1001 } else { 1000 };
-        self.send(&subject, format!("close {code}").into()).await;
-    }
-
-    /// Publishes one message; false if NATS did not take it.
-    async fn send(&self, subject: &Subject, payload: Bytes) -> bool {
-        let sent = self.client.publish(subject.clone(), payload).await.is_ok();
-        if sent {
-            self.metrics.nats_published.inc();
-        }
-        sent
+        let code = if draining.fired() { 1001 } else { 1000 };
+        send(format!("close {code}").into()).await;
     }
 
     /// Writes session `entry`'s listing, creating it: an id already in the
@@ -427,11 +419,6 @@ impl Cluster {
             // The heartbeat writes it.
             _ => Ok(()),
         }
-    }
-
-    /// Session `id` ended here: out of the directory.
-    pub(crate) fn ended(&self, id: &str) {
-        let _ = self.ended.send(id.to_string());
     }
 
     fn listing(&self, e: &Entry) -> Bytes {
@@ -585,10 +572,7 @@ impl Cluster {
     }
 
     /// A subscription to session `id`, which lives on another node.
-    pub(crate) async fn subscribe(
-        self: &Arc<Self>,
-        id: &str,
-    ) -> Result<RemoteSubscription, Failure> {
+    pub(crate) async fn subscribe(self: &Arc<Self>, id: &str) -> Result<Subscription, Failure> {
         let unknown = |why: String| Failure::new(ErrorCode::UnknownSession, why);
         if let Some(s) = self.join_mirror(id, None)? {
             return Ok(s);
@@ -678,7 +662,7 @@ impl Cluster {
         &self,
         id: &str,
         new: Option<&Arc<Mirror>>,
-    ) -> Result<Option<RemoteSubscription>, Failure> {
+    ) -> Result<Option<Subscription>, Failure> {
         let mut mirrors = lock(&self.mirrors);
         let mirror = match (mirrors.get(id).and_then(Weak::upgrade), new) {
             (Some(m), _) => m,
@@ -701,14 +685,14 @@ impl Cluster {
                 )
             })?;
         self.metrics.remote_subscribers.inc();
-        Ok(Some(RemoteSubscription {
+        Ok(Some(Subscription {
             session_message: mirror.session_message.clone(),
             rx: mirror.broadcast.subscribe(),
-            tie: Tie {
+            member: Member::Remote(Box::new(Tie {
                 mirror: Arc::downgrade(&mirror),
                 close_code: mirror.close_code.clone(),
                 metrics: self.metrics.clone(),
-            },
+            })),
         }))
     }
 
@@ -860,6 +844,24 @@ impl Cluster {
             let _ = timeout(REQUEST_TIMEOUT, b.nodes.delete(&self.params.node)).await;
         }
         let _ = timeout(REQUEST_TIMEOUT, self.client.flush()).await;
+    }
+}
+
+impl Peers for Cluster {
+    fn attach(&self, entry: &Entry) {
+        let publish = Cluster::publish(
+            self.client.clone(),
+            self.metrics.clone(),
+            self.draining.clone(),
+            session_subject(&entry.id),
+            entry.broadcast.subscribe(),
+        );
+        self.tasks.spawn_on(publish, &self.handle);
+    }
+
+    /// Session `id` ended here: out of the directory.
+    fn ended(&self, id: &str) {
+        let _ = self.ended.send(id.to_string());
     }
 }
 

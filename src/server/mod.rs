@@ -119,6 +119,8 @@ struct App {
     abandon: Arc<Signal>,
     /// Open `/v1/stream` connections per bearer token presented.
     streams_per_token: Arc<Tally<String>>,
+    /// The cluster joined, if any (`[cluster]`).
+    cluster: Option<Arc<cluster::Cluster>>,
 }
 
 /// The bearer token a request presented (and the guard accepted).
@@ -168,7 +170,7 @@ impl Server {
         let cluster = match self.sessions.params().cluster.clone() {
             Some(params) => {
                 let c = cluster::Cluster::join(params, &self.sessions, draining.clone()).await?;
-                self.sessions.set_cluster(c.clone());
+                self.sessions.set_peers(c.clone());
                 Some(c)
             }
             None => None,
@@ -179,6 +181,7 @@ impl Server {
             connections: TaskTracker::new(),
             abandon: Arc::default(),
             streams_per_token: Arc::default(),
+            cluster: cluster.clone(),
         };
         let (connections, abandon) = (app.connections.clone(), app.abandon.clone());
         let deadline = self.sessions.params().shutdown_deadline;
@@ -479,7 +482,7 @@ async fn stream_route(
     };
     app.upgrade(ws, move |socket, app| async move {
         let _counted = slot;
-        stream::serve(socket, app.sessions, app.draining, peer).await
+        stream::serve(socket, app.sessions, app.cluster, app.draining, peer).await
     })
 }
 
@@ -498,14 +501,21 @@ async fn subscribe_route(
 ) -> Response {
     // Subscribers send nothing but control frames.
     app.upgrade(ws.max_message_size(4096), |socket, app| {
-        subscribe::serve(socket, app.sessions, id, query.skeleton, app.draining)
+        subscribe::serve(
+            socket,
+            app.sessions,
+            app.cluster,
+            id,
+            query.skeleton,
+            app.draining,
+        )
     })
 }
 
 /// `ok`, or in a cluster whose NATS is unreachable `degraded: …` (still
 /// 200: the node serves its own sessions and subscribers).
 async fn health_route(State(app): State<App>) -> String {
-    match app.sessions.cluster().and_then(|c| c.degraded()) {
+    match app.cluster.as_ref().and_then(|c| c.degraded()) {
         Some(why) => format!("degraded: {why}\n"),
         None => "ok\n".into(),
     }
@@ -515,7 +525,7 @@ async fn health_route(State(app): State<App>) -> String {
 /// when the directory did not answer (only this node's are listed then).
 async fn list_route(State(app): State<App>) -> Json<serde_json::Value> {
     let mut sessions = app.sessions.list();
-    let Some(cluster) = app.sessions.cluster() else {
+    let Some(cluster) = &app.cluster else {
         return Json(serde_json::json!({ "type": "sessions", "sessions": sessions }));
     };
     let (remote, complete) = cluster.remote_list().await;

@@ -18,7 +18,6 @@ use axum::extract::ws::Utf8Bytes;
 use serde::Serialize;
 use tokio::sync::{broadcast, Notify};
 
-use super::cluster::{Cluster, Tie};
 use super::engine::{Engine, Outgoing};
 use super::error::ServerError;
 use super::live::{check_servable, LiveModel, LoadError};
@@ -68,8 +67,25 @@ pub(crate) enum Member {
         entry: Weak<Entry>,
         view: Option<Profile>,
     },
-    /// On another node's session ([`super::cluster`]).
-    Remote(Tie),
+    /// On another node's session ([`super::cluster`]); counted out when
+    /// its tie drops.
+    Remote(Box<dyn Tied>),
+}
+
+/// A subscriber's hold on another node's session.
+pub(crate) trait Tied: Send + Sync {
+    /// The close code once the relayed channel has closed.
+    fn close_code(&self) -> u16;
+}
+
+/// What the registry tells the cluster this server has joined
+/// ([`super::cluster`]) of its sessions.
+pub(crate) trait Peers: Send + Sync {
+    /// Session `entry` opened (or was live when the cluster was joined):
+    /// its messages are to be published.
+    fn attach(&self, entry: &Entry);
+    /// Session `id` ended: out of the directory.
+    fn ended(&self, id: &str);
 }
 
 impl Member {
@@ -78,7 +94,7 @@ impl Member {
     /// otherwise (4502: its node was lost).
     pub(crate) fn close_code(&self, draining: bool) -> u16 {
         match self {
-            Member::Remote(tie) => tie.close_code(),
+            Member::Remote(tied) => tied.close_code(),
             Member::Local { .. } if draining => 1001,
             Member::Local { .. } => 1000,
         }
@@ -133,7 +149,7 @@ pub struct Sessions {
     vmc: Option<Arc<VmcSender>>,
     recordings: Arc<Recordings>,
     /// Set once the server has joined its cluster (`[cluster]`).
-    cluster: OnceLock<Arc<Cluster>>,
+    peers: OnceLock<Arc<dyn Peers>>,
 }
 
 /// Removes its session from the registry when dropped.
@@ -149,8 +165,8 @@ impl Drop for Registration {
             live.remove(&self.entry.id);
             live.is_empty()
         };
-        if let Some(c) = self.sessions.cluster() {
-            c.ended(&self.entry.id);
+        if let Some(p) = self.sessions.peers.get() {
+            p.ended(&self.entry.id);
         }
         self.sessions.metrics.sessions.dec();
         if empty {
@@ -186,7 +202,7 @@ impl Sessions {
             live: Mutex::new(HashMap::new()),
             next_id: AtomicU64::new(1),
             emptied: Notify::new(),
-            cluster: OnceLock::new(),
+            peers: OnceLock::new(),
         })
     }
 
@@ -275,18 +291,13 @@ impl Sessions {
         &self.recordings
     }
 
-    /// The cluster this server has joined, if any.
-    pub(crate) fn cluster(&self) -> Option<&Arc<Cluster>> {
-        self.cluster.get()
-    }
-
-    /// Joins `cluster`: the sessions live now are published from now on,
-    /// like every session opened later.
-    pub(crate) fn set_cluster(&self, cluster: Arc<Cluster>) {
+    /// Joins the cluster `peers`: the sessions live now are published from
+    /// now on, like every session opened later.
+    pub(crate) fn set_peers(&self, peers: Arc<dyn Peers>) {
         for e in self.entries() {
-            cluster.attach(&e);
+            peers.attach(&e);
         }
-        let _ = self.cluster.set(cluster);
+        let _ = self.peers.set(peers);
     }
 
     /// The live sessions.
@@ -388,8 +399,8 @@ impl Sessions {
             }
             live.insert(id, entry.clone());
         }
-        if let Some(c) = self.cluster() {
-            c.attach(&entry);
+        if let Some(p) = self.peers.get() {
+            p.attach(&entry);
         }
         self.metrics.sessions.inc();
         self.metrics.sessions_opened.inc();
@@ -441,34 +452,6 @@ impl Sessions {
                 view: Some(p),
             },
         })
-    }
-
-    /// [`Self::subscribe`], or in a cluster, for a session on another
-    /// node, a subscription through NATS (on the session's own profile).
-    pub(crate) async fn subscribe_anywhere(
-        &self,
-        id: &str,
-        profile: Option<Profile>,
-    ) -> Result<Subscription, Failure> {
-        match (self.subscribe(id, profile), self.cluster()) {
-            (Err(f), Some(c)) if f.code == ErrorCode::UnknownSession => {
-                let remote = c.subscribe(id).await?;
-                if profile.is_some() {
-                    return Err(Failure::new(
-                        ErrorCode::Unsupported,
-                        format!(
-                            "session {id:?} lives on another node, whose subscribers here get its own skeleton: no ?skeleton="
-                        ),
-                    ));
-                }
-                Ok(Subscription {
-                    session_message: remote.session_message,
-                    rx: remote.rx,
-                    member: Member::Remote(remote.tie),
-                })
-            }
-            (result, _) => result,
-        }
     }
 
     /// Counts a subscriber in on `entry`, unless it has `max_subscribers`

@@ -27,6 +27,7 @@ use futures_util::SinkExt;
 use tokio::sync::{mpsc, OwnedSemaphorePermit, Semaphore};
 use tokio::time::{sleep_until, timeout, Instant};
 
+use super::cluster::Cluster;
 use super::engine::Engine;
 use super::protocol::{ClientMessage, ErrorCode, Failure, Pace, StreamSettings};
 use super::session::{Registration, Sessions};
@@ -132,10 +133,11 @@ pub(crate) fn is_too_big(e: &axum::Error) -> bool {
 pub(crate) async fn serve(
     mut socket: WebSocket,
     sessions: Arc<Sessions>,
+    cluster: Option<Arc<Cluster>>,
     draining: Arc<Signal>,
     peer: SocketAddr,
 ) {
-    match open(&mut socket, &sessions).await {
+    match open(&mut socket, &sessions, cluster.as_deref()).await {
         Ok((registration, engine, settings)) => {
             let entry = registration.entry.clone();
             tracing::info!(
@@ -200,6 +202,7 @@ impl End {
 async fn open(
     socket: &mut WebSocket,
     sessions: &Arc<Sessions>,
+    cluster: Option<&Cluster>,
 ) -> Result<(Registration, Engine, StreamSettings), Failure> {
     let params = sessions.params();
     let mut chatter = Chatter::new();
@@ -269,7 +272,7 @@ async fn open(
     engine.set_recording(registration.entry.record.clone());
     // In the cluster's directory before the client hears the id, so that a
     // subscriber it tells the id to finds the session from any node.
-    if let Some(c) = sessions.cluster() {
+    if let Some(c) = cluster {
         c.announce(&registration.entry).await?;
     }
     if request.record {

@@ -32,6 +32,7 @@ use tokio::sync::broadcast::{
 };
 use tokio::time::{timeout, Instant};
 
+use super::cluster::Cluster;
 use super::metrics::Metrics;
 use super::protocol::{to_json, DroppedMessage, ErrorCode, Failure};
 use super::session::{Sessions, Subscription};
@@ -44,6 +45,7 @@ use crate::retarget::Profile;
 pub(crate) async fn serve(
     mut socket: WebSocket,
     sessions: Arc<Sessions>,
+    cluster: Option<Arc<Cluster>>,
     id: String,
     skeleton: Option<String>,
     draining: Arc<Signal>,
@@ -55,7 +57,7 @@ pub(crate) async fn serve(
         })
         .transpose();
     let subscription = match profile {
-        Ok(profile) => sessions.subscribe_anywhere(&id, profile).await,
+        Ok(profile) => subscription(&sessions, cluster.as_ref(), &id, profile).await,
         Err(f) => Err(f),
     };
     let Subscription {
@@ -118,6 +120,32 @@ pub(crate) async fn serve(
     }
     metrics.subscribers.dec();
     drop(member);
+}
+
+/// Session `id`'s subscription on `profile` (`None`: its own) or, in a
+/// cluster, for a session on another node, through NATS (on the session's
+/// own profile only).
+async fn subscription(
+    sessions: &Sessions,
+    cluster: Option<&Arc<Cluster>>,
+    id: &str,
+    profile: Option<Profile>,
+) -> Result<Subscription, Failure> {
+    match (sessions.subscribe(id, profile), cluster) {
+        (Err(f), Some(c)) if f.code == ErrorCode::UnknownSession => {
+            let remote = c.subscribe(id).await?;
+            if profile.is_some() {
+                return Err(Failure::new(
+                    ErrorCode::Unsupported,
+                    format!(
+                        "session {id:?} lives on another node, whose subscribers here get its own skeleton: no ?skeleton="
+                    ),
+                ));
+            }
+            Ok(remote)
+        }
+        (result, _) => result,
+    }
 }
 
 /// Writes `first` and everything already queued behind it in one write.
