@@ -439,7 +439,7 @@ async fn session(
 }
 
 /// Whether a majority of `runs` passed.
-pub(crate) fn majority_passed(runs: &[&LoadRun]) -> bool {
+fn majority_passed(runs: &[&LoadRun]) -> bool {
     2 * runs.iter().filter(|s| s.passed()).count() > runs.len()
 }
 
@@ -693,17 +693,29 @@ pub fn run_load(
             );
             runs.push(s);
         }
-        let this_count: Vec<&LoadRun> = runs.iter().filter(|s| s.sessions == n).collect();
-        if !majority_passed(&this_count) {
+        if !count_sustained(&runs, n) {
             break;
         }
     }
-    let majority = repeats / 2 + 1;
-    match largest_sustained(&runs) {
-        Some(n) => println!("largest sustained: {n} sessions (every count up to it passed in at least {majority} of its {repeats} runs: p99 lateness < {LATENESS_TARGET_MS} ms, every frame delivered)"),
-        None => println!("no session count sustained (passed in at least {majority} of {repeats} runs: p99 lateness < {LATENESS_TARGET_MS} ms, every frame delivered)"),
-    }
+    print_sustained(&runs, repeats, "");
     Ok(runs)
+}
+
+/// Whether count `n` is sustained by its runs so far (a majority passed).
+pub(crate) fn count_sustained(runs: &[LoadRun], n: usize) -> bool {
+    let this_count: Vec<&LoadRun> = runs.iter().filter(|s| s.sessions == n).collect();
+    majority_passed(&this_count)
+}
+
+/// Prints the largest sustained count of `runs` (`at`: where, e.g. " at
+/// all three receivers").
+pub(crate) fn print_sustained(runs: &[LoadRun], repeats: usize, at: &str) {
+    let majority = repeats / 2 + 1;
+    let rule = format!("p99 lateness < {LATENESS_TARGET_MS} ms{at}, every frame delivered");
+    match largest_sustained(runs) {
+        Some(n) => println!("largest sustained: {n} sessions (every count up to it passed in at least {majority} of its {repeats} runs: {rule})"),
+        None => println!("no session count sustained (passed in at least {majority} of {repeats} runs: {rule})"),
+    }
 }
 
 #[cfg(test)]

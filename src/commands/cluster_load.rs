@@ -13,7 +13,7 @@
 //! the baseline is what publishing every message to NATS costs (the
 //! directory's heartbeat included). A run passes as in `bench load`: every
 //! frame to every receiver, p99 lateness (all receivers pooled) under
-//! [`LATENESS_TARGET_MS`], no error; the largest sustained count likewise.
+//! [`LATENESS_TARGET_MS`](super::bench::LATENESS_TARGET_MS), no error; the largest sustained count likewise.
 //!
 //! Every process shares this machine's cores with the load generator, so
 //! the counts sustained are the cluster's on one machine, not two
@@ -27,8 +27,8 @@ use std::time::Duration;
 use anyhow::Context;
 
 use super::bench::{
-    check_flags, largest_sustained, majority_passed, measure, spawn_server, speech_s16le,
-    BenchError, LoadRun, ServerProcess, Target, LATENESS_TARGET_MS,
+    check_flags, count_sustained, measure, print_sustained, spawn_server, speech_s16le, BenchError,
+    LoadRun, ServerProcess, Target,
 };
 use crate::eval::stats::percentile;
 use crate::procfs::rss_kib;
@@ -225,15 +225,10 @@ pub fn run(
             );
             runs.push(r.load);
         }
-        let this_count: Vec<&LoadRun> = runs.iter().filter(|s| s.sessions == n).collect();
-        if !majority_passed(&this_count) {
+        if !count_sustained(&runs, n) {
             break;
         }
     }
-    let majority = repeats / 2 + 1;
-    match largest_sustained(&runs) {
-        Some(n) => println!("largest sustained across the two nodes: {n} sessions (every count up to it passed in at least {majority} of its {repeats} runs: p99 lateness < {LATENESS_TARGET_MS} ms at all three receivers, every frame delivered)"),
-        None => println!("no session count sustained (passed in at least {majority} of {repeats} runs)"),
-    }
+    print_sustained(&runs, repeats, " at all three receivers");
     Ok(runs)
 }
