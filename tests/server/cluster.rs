@@ -9,7 +9,8 @@
 //! both nodes `degraded` meanwhile, and the cluster whole again after; a
 //! NATS server that stalls (SIGSTOP) holds up neither a session nor its
 //! local subscriber, and its remote one loses nothing it is not told of;
-//! credentials in the NATS URL are used and never shown; without
+//! a stalled remote subscriber loses the oldest and is told, as a local
+//! one; credentials in the NATS URL are used and never shown; without
 //! `[cluster]` nothing of it starts.
 
 use std::net::SocketAddr;
@@ -536,4 +537,50 @@ async fn without_nats_nothing_of_the_cluster_starts() {
     send_json(&mut ws, json!({"type":"stop"})).await;
     drain(&mut ws).await;
     server.shutdown().await;
+}
+
+/// Two subscribers on `b` to a session of `a`, one reading and one stalled
+/// (tiny socket buffers, reading nothing until the end): the reading one
+/// gets every message the stream gets, in order; the stalled one loses the
+/// oldest and is told how many (`dropped`), the two adding up.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stalled_remote_subscriber_loses_messages_and_is_told_and_slows_nothing() {
+    let (_nats, a, b) = cluster().await;
+    let (mut stream, session) = open(&a).await;
+    let path = format!("/v1/sessions/{}/frames", session["id"].as_str().unwrap());
+    let mut stalled = connect_stalled(b.addr, &path).await;
+    let (mut reading, _) = subscribe(&b, session["id"].as_str().unwrap()).await;
+    let reader = tokio::spawn(async move { drain(&mut reading).await });
+    send_speech(&mut stream, &s16le(&speech(10.0, 33))).await;
+    let (texts, close) = drain(&mut stream).await;
+    assert_eq!(close, 1000);
+    let (reading_texts, _) = reader.await.unwrap();
+    assert!(
+        reading_texts == texts,
+        "the reading subscriber lost nothing"
+    );
+    let (stalled_texts, stalled_close) = drain(&mut stalled).await;
+    assert_eq!(stalled_close, 1000);
+    let dropped: u64 = stalled_texts
+        .iter()
+        .filter_map(|t| {
+            let v: Value = serde_json::from_str(t).unwrap();
+            (v["type"] == "dropped").then(|| v["messages"].as_u64().unwrap())
+        })
+        .sum();
+    let received = stalled_texts
+        .iter()
+        .filter(|t| {
+            !t.starts_with(r#"{"type":"dropped""#) && !t.starts_with(r#"{"type":"session""#)
+        })
+        .count() as u64;
+    eprintln!(
+        "stalled remote subscriber: {received} messages received, {dropped} dropped, of {}",
+        texts.len()
+    );
+    assert!(
+        dropped > 0,
+        "the stalled subscriber was told it lost messages"
+    );
+    assert_eq!(received + dropped, texts.len() as u64);
 }
