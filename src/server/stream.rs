@@ -273,7 +273,9 @@ async fn open(
     // In the cluster's directory before the client hears the id, so that a
     // subscriber it tells the id to finds the session from any node.
     if let Some(c) = cluster {
-        c.announce(&registration.entry).await?;
+        // Boxed, so that a single server's stream tasks do not carry the
+        // directory write's state.
+        Box::pin(c.announce(&registration.entry)).await?;
     }
     if request.record {
         let entry = &registration.entry;

@@ -133,7 +133,9 @@ async fn subscription(
 ) -> Result<Subscription, Failure> {
     match (sessions.subscribe(id, profile), cluster) {
         (Err(f), Some(c)) if f.code == ErrorCode::UnknownSession => {
-            let remote = c.subscribe(id).await?;
+            // Boxed: its state (NATS requests) would otherwise be in every
+            // subscriber's task, local ones too, for their whole life.
+            let remote = Box::pin(c.subscribe(id)).await?;
             if profile.is_some() {
                 return Err(Failure::new(
                     ErrorCode::Unsupported,
