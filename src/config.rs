@@ -492,11 +492,11 @@ impl ClusterConfig {
         };
         let heartbeat = seconds("heartbeat_s", self.heartbeat_s)?;
         let node_timeout = seconds("node_timeout_s", self.node_timeout_s)?;
-        if node_timeout < 2 * heartbeat {
+        if node_timeout < 3 * heartbeat {
             return Err(error(
                 "node_timeout_s",
                 &self.node_timeout_s.to_string(),
-                format!("at least two heartbeats ({} s)", 2.0 * self.heartbeat_s),
+                format!("at least three heartbeats ({} s)", 3.0 * self.heartbeat_s),
             ));
         }
         Ok(Some(ClusterParams {

@@ -16,9 +16,9 @@
 //! | bucket `gestus_sessions`, key `<id>` | the session's [`Listing`]: node, start time, structure, lag, … |
 //! | bucket `gestus_nodes`, key `<node>` | the node's [`NodeRecord`] |
 //!
-//! Both buckets are in memory, one value per key, and forget a value
-//! `node_timeout` after it was written; each node rewrites its own every
-//! heartbeat. So a node that dies leaves the directory within the timeout,
+//! Both buckets are in memory, one value per key, and forget a value a
+//! node timeout less a heartbeat after it was written; each node rewrites
+//! its own every heartbeat. So a node that dies leaves the directory within the timeout,
 //! and a NATS server that restarts empty is filled again within a
 //! heartbeat (a node reopens the buckets, creating them if need be).
 //!
@@ -318,6 +318,15 @@ impl Cluster {
         }
     }
 
+    /// How long the directory keeps a value: a node timeout less the
+    /// heartbeat at which relays look, so that a dead node's remote
+    /// subscribers are told within the node timeout (at least two
+    /// heartbeats, as the timeout is at least three: one missed heartbeat
+    /// forgets nothing).
+    fn bucket_max_age(&self) -> Duration {
+        self.params.node_timeout - self.params.heartbeat
+    }
+
     fn buckets(&self) -> Option<Buckets> {
         lock(&self.buckets).clone()
     }
@@ -328,7 +337,7 @@ impl Cluster {
         let js = async_nats::jetstream::new(self.client.clone());
         let open = |name: &'static str| {
             let js = js.clone();
-            let config = bucket_stream(name, self.params.node_timeout);
+            let config = bucket_stream(name, self.bucket_max_age());
             async move {
                 if let Ok(store) = js.get_key_value(name).await {
                     return Ok(store);

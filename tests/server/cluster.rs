@@ -377,7 +377,8 @@ async fn killing_a_node_ends_its_remote_subscribers_with_node_lost() {
         told.as_secs_f64(),
         unlisted.as_secs_f64()
     );
-    let bound = Duration::from_secs_f64(NODE_TIMEOUT_S * 2.0 + 1.0);
+    // Within the node timeout, and a second for a loaded machine's scheduling.
+    let bound = Duration::from_secs_f64(NODE_TIMEOUT_S + 1.0);
     assert!(told < bound, "told after {told:?}");
     assert!(unlisted < bound, "unlisted after {unlisted:?}");
     assert_eq!(b.health().await, "ok\n");
