@@ -77,7 +77,7 @@ use tokio_util::task::TaskTracker;
 
 use super::metrics::Metrics;
 use super::protocol::{to_json, DroppedMessage, EndMessage, ErrorCode, Failure};
-use super::session::{Entry, Member, Peers, SessionInfo, Sessions, Subscription, Tied};
+use super::session::{count_in, Entry, Member, Peers, SessionInfo, Sessions, Subscription, Tied};
 use super::signal::Signal;
 use crate::config::ClusterParams;
 
@@ -93,28 +93,21 @@ const WRITES_IN_FLIGHT: usize = 64;
 const SESSIONS_BUCKET: &str = "gestus_sessions";
 const NODES_BUCKET: &str = "gestus_nodes";
 
-/// A session as the directory holds it.
+/// A session as the directory holds it: as `GET /v1/sessions` lists it
+/// on its node (with `node`; `frames` and `subscribers` as of the write),
+/// and when it opened, from which a reader tells its age.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Listing {
-    pub node: String,
-    pub source: String,
-    pub pace: String,
-    pub structure: String,
-    pub sample_rate: u32,
-    pub lag_ms: u64,
+    #[serde(flatten)]
+    pub info: SessionInfo,
     /// Opened at, ms since the Unix epoch.
     pub started_unix_ms: u64,
-    /// As of the last heartbeat.
-    pub frames: u64,
-    pub subscribers: usize,
 }
 
 /// A node as the directory holds it.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct NodeRecord {
     pub node: String,
-    /// Differs between two runs of the node (and two nodes given one name).
-    pub boot: String,
     pub started_unix_ms: u64,
     pub sessions: usize,
 }
@@ -130,8 +123,11 @@ pub(crate) struct Cluster {
     params: ClusterParams,
     client: Client,
     buckets: Mutex<Option<Buckets>>,
-    boot: String,
     started_unix_ms: u64,
+    /// `[server] subscriber_queue` and `max_subscribers`, for relayed
+    /// sessions as for local ones.
+    subscriber_queue: usize,
+    max_subscribers: usize,
     handle: tokio::runtime::Handle,
     sessions: Weak<Sessions>,
     draining: Arc<Signal>,
@@ -277,8 +273,9 @@ impl Cluster {
         let (ended, ended_rx) = mpsc::unbounded_channel();
         let metrics = sessions.metrics().clone();
         let cluster = Arc::new(Cluster {
-            boot: format!("{:016x}", rand_u64()),
             started_unix_ms: unix_ms(),
+            subscriber_queue: sessions.params().subscriber_queue,
+            max_subscribers: sessions.params().max_subscribers,
             handle: tokio::runtime::Handle::current(),
             sessions: Arc::downgrade(sessions),
             draining,
@@ -329,6 +326,11 @@ impl Cluster {
 
     fn buckets(&self) -> Option<Buckets> {
         lock(&self.buckets).clone()
+    }
+
+    /// The buckets, if open and NATS is connected.
+    fn reachable_buckets(&self) -> Option<Buckets> {
+        self.buckets().filter(|_| self.connected())
     }
 
     /// Opens the directory's buckets, creating those that do not exist
@@ -407,21 +409,22 @@ impl Cluster {
         send(format!("close {code}").into()).await;
     }
 
-    /// Writes session `entry`'s listing, creating it: an id already in the
-    /// directory (another node of the same name) fails the session. With
-    /// NATS unreachable it is left to the heartbeats.
-    pub(crate) async fn announce(&self, entry: &Entry) -> Result<(), Failure> {
-        let Some(buckets) = self.buckets().filter(|_| self.connected()) else {
+    /// Writes a local session's listing (`info`, [`Sessions::info`]'s),
+    /// creating it: an id already in the directory (another node of the
+    /// same name) fails the session. With NATS unreachable it is left to
+    /// the heartbeats.
+    pub(crate) async fn announce(&self, info: SessionInfo) -> Result<(), Failure> {
+        let Some(buckets) = self.reachable_buckets() else {
             return Ok(());
         };
-        let value = self.listing(entry);
-        match timeout(REQUEST_TIMEOUT, buckets.sessions.create(&entry.id, value)).await {
+        let id = info.id.clone();
+        let value = Self::listing(info);
+        match timeout(REQUEST_TIMEOUT, buckets.sessions.create(&id, value)).await {
             Ok(Ok(_)) => Ok(()),
             Ok(Err(e)) if e.kind() == kv::CreateErrorKind::AlreadyExists => Err(Failure::new(
                 ErrorCode::Internal,
                 format!(
-                    "session id {:?} is already in the cluster's directory: is another node named {:?}?",
-                    entry.id,
+                    "session id {id:?} is already in the cluster's directory: is another node named {:?}?",
                     self.node()
                 ),
             )),
@@ -430,18 +433,12 @@ impl Cluster {
         }
     }
 
-    fn listing(&self, e: &Entry) -> Bytes {
-        let age = e.opened.elapsed().as_millis() as u64;
+    /// A local session's directory value ([`Sessions::info`]'s).
+    fn listing(info: SessionInfo) -> Bytes {
+        let age_ms = (info.age_s * 1000.0) as u64;
         let listing = Listing {
-            node: self.params.node.clone(),
-            source: e.source.to_string(),
-            pace: e.settings.pace.as_str().to_string(),
-            structure: e.settings.structure.to_string(),
-            sample_rate: e.settings.sample_rate_hz,
-            lag_ms: e.settings.lag_ms,
-            started_unix_ms: unix_ms().saturating_sub(age),
-            frames: e.frames.load(Ordering::Relaxed),
-            subscribers: e.subscribers.load(Ordering::Relaxed),
+            started_unix_ms: unix_ms().saturating_sub(age_ms),
+            info,
         };
         serde_json::to_vec(&listing).expect("serialises").into()
     }
@@ -460,7 +457,7 @@ impl Cluster {
                 biased;
                 _ = &mut left => break,
                 Some(id) = ended.recv() => {
-                    let deleted = match self.buckets().filter(|_| self.connected()) {
+                    let deleted = match self.reachable_buckets() {
                         Some(b) => matches!(timeout(REQUEST_TIMEOUT, b.sessions.delete(&id)).await, Ok(Ok(()))),
                         None => false,
                     };
@@ -521,7 +518,6 @@ impl Cluster {
         let entries = sessions.entries();
         let record = NodeRecord {
             node: self.params.node.clone(),
-            boot: self.boot.clone(),
             started_unix_ms: self.started_unix_ms,
             sessions: entries.len(),
         };
@@ -535,7 +531,7 @@ impl Cluster {
         .map_err(|e| format!("directory write: {e}"))?;
         let listings: Vec<(String, Bytes)> = entries
             .iter()
-            .map(|e| (e.id.clone(), self.listing(e)))
+            .map(|e| (e.id.clone(), Self::listing(sessions.info(e))))
             .collect();
         let writes = futures_util::stream::iter(listings.into_iter().map(|(id, value)| {
             let store = buckets.sessions.clone();
@@ -586,7 +582,7 @@ impl Cluster {
         if let Some(s) = self.join_mirror(id, None)? {
             return Ok(s);
         }
-        let buckets = self.buckets().filter(|_| self.connected()).ok_or_else(|| {
+        let buckets = self.reachable_buckets().ok_or_else(|| {
             unknown(format!(
                 "no live session {id:?} here, and the cluster is unreachable"
             ))
@@ -601,9 +597,11 @@ impl Cluster {
                 )))
             }
         };
-        if listing.node == self.params.node {
-            return Err(unknown(format!("no live session {id:?}")));
-        }
+        let node = listing
+            .info
+            .node
+            .filter(|n| *n != self.params.node)
+            .ok_or_else(|| unknown(format!("no live session {id:?}")))?;
         // Subscribed before asking, so that every message published after
         // the answer arrives.
         let subscriber = self
@@ -614,7 +612,7 @@ impl Cluster {
         let answer = timeout(
             REQUEST_TIMEOUT,
             self.client
-                .request(node_subject(&listing.node), Bytes::from(id.to_string())),
+                .request(node_subject(&node), Bytes::from(id.to_string())),
         )
         .await;
         let session_message = match answer {
@@ -623,16 +621,15 @@ impl Cluster {
             Ok(Ok(_)) => return Err(unknown(format!("session {id:?} has ended"))),
             _ => {
                 return Err(unknown(format!(
-                    "session {id:?}'s node {:?} does not answer",
-                    listing.node
+                    "session {id:?}'s node {node:?} does not answer"
                 )))
             }
         };
         let mirror = Arc::new(Mirror {
             id: id.to_string(),
-            node: listing.node,
+            node,
             session_message,
-            broadcast: broadcast::channel(self.subscriber_queue()).0,
+            broadcast: broadcast::channel(self.subscriber_queue).0,
             subscribers: AtomicUsize::new(0),
             left: Notify::new(),
             close_code: Arc::new(AtomicU16::new(1000)),
@@ -652,18 +649,6 @@ impl Cluster {
         }
     }
 
-    fn subscriber_queue(&self) -> usize {
-        self.sessions
-            .upgrade()
-            .map_or(256, |s| s.params().subscriber_queue)
-    }
-
-    fn max_subscribers(&self) -> usize {
-        self.sessions
-            .upgrade()
-            .map_or(256, |s| s.params().max_subscribers)
-    }
-
     /// Counts a subscriber in on the relayed session `id`, if there is one,
     /// else on `new` (made the relayed one). Under the mirrors' lock, so
     /// that a relay never ends between its lookup and the count.
@@ -681,18 +666,12 @@ impl Cluster {
             }
             (None, None) => return Ok(None),
         };
-        let max = self.max_subscribers();
-        mirror
-            .subscribers
-            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
-                (n < max).then_some(n + 1)
-            })
-            .map_err(|_| {
-                Failure::new(
-                    ErrorCode::TooManySubscribers,
-                    format!("session {id:?} has its maximum of {max} subscribers on this node"),
-                )
-            })?;
+        count_in(
+            &mirror.subscribers,
+            self.max_subscribers,
+            id,
+            " on this node",
+        )?;
         self.metrics.remote_subscribers.inc();
         Ok(Some(Subscription {
             session_message: mirror.session_message.clone(),
@@ -719,7 +698,7 @@ impl Cluster {
     /// Whether `node` is in the directory; `None`: the directory does not
     /// answer (NATS away), which says nothing of the node.
     async fn node_alive(&self, node: &str) -> Option<bool> {
-        let buckets = self.buckets().filter(|_| self.connected())?;
+        let buckets = self.reachable_buckets()?;
         match timeout(REQUEST_TIMEOUT, buckets.nodes.get(node)).await {
             Ok(Ok(v)) => Some(v.is_some()),
             _ => None,
@@ -799,7 +778,7 @@ impl Cluster {
     /// The other nodes' sessions, oldest first, and whether the directory
     /// answered (with NATS away: none, `false`).
     pub(crate) async fn remote_list(&self) -> (Vec<SessionInfo>, bool) {
-        let Some(buckets) = self.buckets().filter(|_| self.connected()) else {
+        let Some(buckets) = self.reachable_buckets() else {
             return (Vec::new(), false);
         };
         let read = async {
@@ -824,19 +803,13 @@ impl Cluster {
         let mut listed: Vec<_> = values
             .into_iter()
             .filter_map(|(id, v)| {
-                let l: Listing = serde_json::from_slice(&v.ok()??).ok()?;
-                (l.node != self.params.node).then(|| SessionInfo {
-                    id,
-                    source: l.source,
-                    pace: l.pace,
-                    structure: l.structure,
-                    sample_rate: l.sample_rate,
-                    lag_ms: l.lag_ms,
-                    frames: l.frames,
-                    subscribers: l.subscribers,
-                    age_s: now_ms.saturating_sub(l.started_unix_ms) as f64 / 1000.0,
-                    node: Some(l.node),
-                })
+                let Listing {
+                    mut info,
+                    started_unix_ms,
+                } = serde_json::from_slice(&v.ok()??).ok()?;
+                info.id = id;
+                info.age_s = now_ms.saturating_sub(started_unix_ms) as f64 / 1000.0;
+                (info.node.as_deref() != Some(&self.params.node)).then_some(info)
             })
             .collect();
         listed.sort_by(|a, b| b.age_s.total_cmp(&a.age_s));
@@ -849,7 +822,7 @@ impl Cluster {
         self.leaving.fire();
         self.tasks.close();
         let _ = timeout(LEAVE_TIMEOUT, self.tasks.wait()).await;
-        if let Some(b) = self.buckets().filter(|_| self.connected()) {
+        if let Some(b) = self.reachable_buckets() {
             let _ = timeout(REQUEST_TIMEOUT, b.nodes.delete(&self.params.node)).await;
         }
         let _ = timeout(REQUEST_TIMEOUT, self.client.flush()).await;
@@ -877,13 +850,4 @@ impl Peers for Cluster {
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     // A panic elsewhere while holding the lock leaves the value intact.
     m.lock().unwrap_or_else(|p| p.into_inner())
-}
-
-/// A number that differs between runs (the node's boot id).
-fn rand_u64() -> u64 {
-    use std::hash::{BuildHasher, Hasher};
-    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-    h.write_u64(unix_ms());
-    h.write_u32(std::process::id());
-    h.finish()
 }

@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex, MutexGuard, OnceLock, RwLock, Weak};
 use std::time::{Duration, Instant};
 
 use axum::extract::ws::Utf8Bytes;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use tokio::sync::{broadcast, Notify};
 
 use super::engine::{Engine, Outgoing};
@@ -115,7 +115,7 @@ impl Drop for Member {
 }
 
 /// A live session, as `GET /v1/sessions` lists it.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SessionInfo {
     pub id: String,
     /// `"stream"` (a `/v1/stream` client) or `"local"` (in-process, e.g. the microphone).
@@ -128,7 +128,7 @@ pub struct SessionInfo {
     pub subscribers: usize,
     pub age_s: f64,
     /// The node it lives on, in a cluster (`[cluster]`); absent otherwise.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub node: Option<String>,
 }
 
@@ -457,22 +457,12 @@ impl Sessions {
     /// Counts a subscriber in on `entry`, unless it has `max_subscribers`
     /// (the subscriber counts itself out when it ends).
     fn count_subscriber(&self, entry: &Entry) -> Result<(), Failure> {
-        let max = self.params.max_subscribers;
-        entry
-            .subscribers
-            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| {
-                (n < max).then_some(n + 1)
-            })
-            .map(|_| ())
-            .map_err(|_| {
-                Failure::new(
-                    ErrorCode::TooManySubscribers,
-                    format!(
-                        "session {:?} has its maximum of {max} subscribers",
-                        entry.id
-                    ),
-                )
-            })
+        count_in(
+            &entry.subscribers,
+            self.params.max_subscribers,
+            &entry.id,
+            "",
+        )
     }
 
     /// The live sessions, oldest first.
@@ -480,26 +470,27 @@ impl Sessions {
         let mut v: Vec<_> = self
             .lock()
             .values()
-            .map(|e| {
-                (
-                    e.opened,
-                    SessionInfo {
-                        id: e.id.clone(),
-                        source: e.source.to_string(),
-                        pace: e.settings.pace.as_str().to_string(),
-                        structure: e.settings.structure.to_string(),
-                        sample_rate: e.settings.sample_rate_hz,
-                        lag_ms: e.settings.lag_ms,
-                        frames: e.frames.load(Ordering::Relaxed),
-                        subscribers: e.subscribers.load(Ordering::Relaxed),
-                        age_s: e.opened.elapsed().as_secs_f64(),
-                        node: self.params.cluster.as_ref().map(|c| c.node.clone()),
-                    },
-                )
-            })
+            .map(|e| (e.opened, self.info(e)))
             .collect();
         v.sort_by_key(|(opened, _)| *opened);
         v.into_iter().map(|(_, i)| i).collect()
+    }
+
+    /// Session `e` as the list shows it (and the cluster's directory holds
+    /// it).
+    pub(crate) fn info(&self, e: &Entry) -> SessionInfo {
+        SessionInfo {
+            id: e.id.clone(),
+            source: e.source.to_string(),
+            pace: e.settings.pace.as_str().to_string(),
+            structure: e.settings.structure.to_string(),
+            sample_rate: e.settings.sample_rate_hz,
+            lag_ms: e.settings.lag_ms,
+            frames: e.frames.load(Ordering::Relaxed),
+            subscribers: e.subscribers.load(Ordering::Relaxed),
+            age_s: e.opened.elapsed().as_secs_f64(),
+            node: self.params.cluster.as_ref().map(|c| c.node.clone()),
+        }
     }
 
     /// Waits until no session is live.
@@ -670,6 +661,28 @@ impl LocalSession {
         }
         Ok(())
     }
+}
+
+/// Counts a subscriber in on `subscribers`, session `id`'s, unless it has
+/// `max` (`too_many_subscribers`; `place`, e.g. " on this node", ends the
+/// message).
+pub(crate) fn count_in(
+    subscribers: &AtomicUsize,
+    max: usize,
+    id: &str,
+    place: &str,
+) -> Result<(), Failure> {
+    subscribers
+        .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+            (n < max).then_some(n + 1)
+        })
+        .map(|_| ())
+        .map_err(|_| {
+            Failure::new(
+                ErrorCode::TooManySubscribers,
+                format!("session {id:?} has its maximum of {max} subscribers{place}"),
+            )
+        })
 }
 
 /// Session `entry`'s `session` message as it reads on profile `p`:

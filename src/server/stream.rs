@@ -275,7 +275,7 @@ async fn open(
     if let Some(c) = cluster {
         // Boxed, so that a single server's stream tasks do not carry the
         // directory write's state.
-        Box::pin(c.announce(&registration.entry)).await?;
+        Box::pin(c.announce(sessions.info(&registration.entry))).await?;
     }
     if request.record {
         let entry = &registration.entry;
