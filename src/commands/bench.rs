@@ -209,6 +209,21 @@ pub(crate) fn spawn_server(
     Ok(ServerProcess { child, addr })
 }
 
+/// A plain HTTP/1.1 GET's body.
+pub(crate) async fn http_get(addr: &str, path: &str) -> std::io::Result<String> {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut tcp = tokio::net::TcpStream::connect(addr).await?;
+    tcp.write_all(
+        format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes(),
+    )
+    .await?;
+    let mut response = String::new();
+    tcp.read_to_string(&mut response).await?;
+    Ok(response
+        .split_once("\r\n\r\n")
+        .map_or(String::new(), |(_, body)| body.to_string()))
+}
+
 /// Finds `"seq":N` at the start of a frame message without parsing JSON.
 pub(crate) fn frame_seq(text: &str) -> Option<u64> {
     let rest = text.strip_prefix(r#"{"type":"frame","seq":"#)?;

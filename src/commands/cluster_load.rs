@@ -27,8 +27,8 @@ use std::time::Duration;
 use anyhow::Context;
 
 use super::bench::{
-    check_flags, count_sustained, measure, print_sustained, spawn_server, speech_s16le, BenchError,
-    LoadRun, ServerProcess, Target,
+    check_flags, count_sustained, http_get, measure, print_sustained, spawn_server, speech_s16le,
+    BenchError, LoadRun, ServerProcess, Target,
 };
 use crate::eval::stats::percentile;
 use crate::procfs::rss_kib;
@@ -95,19 +95,6 @@ fn wait_for(mut ready: impl FnMut() -> bool) -> Result<(), BenchError> {
     Ok(())
 }
 
-/// Whether the server at `addr` answers `GET /healthz` with `ok`.
-fn healthy(addr: &str) -> bool {
-    use std::io::{Read, Write};
-    let Ok(mut s) = std::net::TcpStream::connect(addr) else {
-        return false;
-    };
-    let request = format!("GET /healthz HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n");
-    let mut answer = String::new();
-    s.write_all(request.as_bytes()).is_ok()
-        && s.read_to_string(&mut answer).is_ok()
-        && answer.ends_with("\r\n\r\nok\n")
-}
-
 /// A cluster run's figures besides its [`LoadRun`] (whose server is `a`).
 struct ClusterRun {
     load: LoadRun,
@@ -153,11 +140,17 @@ pub fn run(
     };
     let (a, b) = (node("a")?, node("b")?);
     let baseline = spawn_server(exe, &[], &[("GESTUS_MAX_SESSIONS", max.clone())])?;
-    wait_for(|| healthy(&a.addr) && healthy(&b.addr))?;
     let audio = speech_s16le(10.0);
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
+    // Both in the cluster's directory.
+    let healthy = |addr: &str| {
+        runtime
+            .block_on(http_get(addr, "/healthz"))
+            .is_ok_and(|b| b == "ok\n")
+    };
+    wait_for(|| healthy(&a.addr) && healthy(&b.addr))?;
     println!(
         "load --nodes 2: realtime sessions of 16 kHz speech, lag 250 ms, streamed into node a ({}), each with a subscriber on a and one on node b ({}) through nats-server ({}); baseline: the same sessions with one subscriber each on a single server ({}); {seconds} s per run, {repeats} runs per session count",
         a.addr, b.addr, nats.url(), baseline.addr

@@ -31,7 +31,8 @@ use tokio::time::Instant;
 use tokio_tungstenite::tungstenite::Message;
 
 use super::bench::{
-    connect_with_token, frame_seq, request_with_token, spawn_server, speech_s16le, ServerProcess,
+    connect_with_token, frame_seq, http_get, request_with_token, spawn_server, speech_s16le,
+    ServerProcess,
 };
 use crate::clock::frames_in;
 use crate::procfs::rss_kib;
@@ -330,21 +331,6 @@ async fn server_errors(addr: &str) -> BTreeMap<String, u64> {
             Some((code.to_string(), value.trim().parse::<f64>().ok()? as u64))
         })
         .collect()
-}
-
-/// A plain HTTP/1.1 GET's body.
-async fn http_get(addr: &str, path: &str) -> std::io::Result<String> {
-    use tokio::io::{AsyncReadExt, AsyncWriteExt};
-    let mut tcp = tokio::net::TcpStream::connect(addr).await?;
-    tcp.write_all(
-        format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes(),
-    )
-    .await?;
-    let mut response = String::new();
-    tcp.read_to_string(&mut response).await?;
-    Ok(response
-        .split_once("\r\n\r\n")
-        .map_or(String::new(), |(_, body)| body.to_string()))
 }
 
 /// One slot: sessions back to back until `deadline`.
