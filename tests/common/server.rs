@@ -290,6 +290,26 @@ pub async fn next(ws: &mut Ws) -> Seen {
     }
 }
 
+/// What a subscriber that fell behind got (`texts`, its `session` message
+/// first): the session's messages it received, and those it was told it
+/// lost (the `dropped` notices' sum).
+pub fn received_and_dropped(texts: &[String]) -> (u64, u64) {
+    let dropped = texts
+        .iter()
+        .filter_map(|t| {
+            let v: Value = serde_json::from_str(t).unwrap();
+            (v["type"] == "dropped").then(|| v["messages"].as_u64().unwrap())
+        })
+        .sum();
+    let received = texts
+        .iter()
+        .filter(|t| {
+            !t.starts_with(r#"{"type":"dropped""#) && !t.starts_with(r#"{"type":"session""#)
+        })
+        .count() as u64;
+    (received, dropped)
+}
+
 /// The `frame` messages among `texts`, in order.
 pub fn frames_of(texts: &[String]) -> Vec<String> {
     texts

@@ -225,19 +225,7 @@ async fn a_stalled_subscriber_loses_messages_and_is_told_and_slows_nothing() {
 
     let (stalled_texts, stalled_close) = drain(&mut stalled).await;
     assert_eq!(stalled_close, 1000);
-    let dropped: u64 = stalled_texts
-        .iter()
-        .filter_map(|t| {
-            let v: Value = serde_json::from_str(t).unwrap();
-            (v["type"] == "dropped").then(|| v["messages"].as_u64().unwrap())
-        })
-        .sum();
-    let received = stalled_texts
-        .iter()
-        .filter(|t| {
-            !t.starts_with(r#"{"type":"dropped""#) && !t.starts_with(r#"{"type":"session""#)
-        })
-        .count() as u64;
+    let (received, dropped) = received_and_dropped(&stalled_texts);
     println!(
         "stalled subscriber: {received} messages received, {dropped} dropped, of {}",
         texts.len()
