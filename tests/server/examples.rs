@@ -114,11 +114,15 @@ async fn the_python_client_writes_the_frames_synth_writes() {
 /// frame's bones (`gestus synth --skeleton mixamo`'s), to the end.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_subscriber_prints_every_frame_of_a_live_session() {
+    // Built before the session starts: a build that takes longer than the
+    // server's idle timeout (30 s, as when cargo rebuilds dependencies for
+    // the example's feature set) would otherwise close the silent session
+    // before the subscriber could join.
+    let subscriber = example("subscribe");
     let server = TestServer::start(ServerParams::default()).await;
     let mut ws = server.connect("/v1/stream").await;
     let session = start(&mut ws, start_s16(16_000, "asap", 500)).await;
     let id = session["id"].as_str().unwrap().to_string();
-    let subscriber = example("subscribe");
     let base = server.url("");
     let sub_id = id.clone();
     let run = tokio::task::spawn_blocking(move || {
