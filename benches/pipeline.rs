@@ -16,8 +16,8 @@ use std::time::Duration;
 use criterion::{criterion_group, BatchSize, Criterion, Throughput};
 use gestus::affect::AffectEstimator;
 use gestus::animation::{
-    identity_pose, predicted_remaining_frames, AnimatorInput, Frame, Pose, StreamingAnimator,
-    UnitPool, Wander, WANDER_RMS_RAD,
+    identity_pose, predicted_remaining_frames, AnimatorInput, ForearmRoll, Frame, Pose,
+    StreamingAnimator, UnitPool, Wander, WANDER_RMS_RAD,
 };
 use gestus::audio::AudioInput;
 use gestus::corpus::speech::{synthesise, Voice};
@@ -302,6 +302,24 @@ fn stages() -> Vec<Stage> {
         stage(
             "animator, shared pool",
             Box::new(|d, laps| animate(d, Arc::clone(d.shared.pool()), laps)),
+        ),
+        stage(
+            "forearm roll",
+            Box::new(|d, laps| {
+                let roll = ForearmRoll::for_pool(&d.model.skeleton, d.shared.pool());
+                assert!(roll.is_on(), "the default model's pool gets the roll");
+                let mut pose = identity_pose();
+                laps.start();
+                for (k, (_, p)) in d.poses.iter().enumerate() {
+                    pose = *p;
+                    roll.apply(&mut pose);
+                    std::hint::black_box(&pose);
+                    block_end(k, laps);
+                }
+                laps.end();
+                std::hint::black_box(pose);
+                d.poses.len()
+            }),
         ),
         stage(
             "wander",

@@ -12,7 +12,7 @@
 //! | affect | [`affect`] | `f^p` → [A, V, D] in [−1, 1]: one ε-SVR per attribute, RBF, C = 10, ε = 0.1 (§4.1, §5.1) | 120.5 frames by default (5 s causal window's centre 99.5 + SVR hold 1.5 + smoother 19.5) |
 //! | HSMM | [`hsmm`] | Λ = (A, B, D, Π) over M gesture classes; the emission structures' densities (§3.1–3.2, §4.2) | — |
 //! | HSMM decoding | [`hsmm::decode`] | per-frame log emission scores (M) → committed gesture class of frame t − L, provisional class + expected remaining duration; offline: eq. (2) Viterbi segments (§3.2) | L frames (configurable); offline: whole sequence |
-//! | animation | [`animation`] | committed class + predicted remaining duration, affect, speech flag → one arm pose per frame: unit selection (eq. 16–17), slerp resampling, exponential boundary blend, rest pose (§3.3, §4.4) | 0 frames (causal blend); offline: whole sequence (DP) |
+//! | animation | [`animation`] | committed class + predicted remaining duration, affect, speech flag → one arm pose per frame: unit selection (eq. 16–17), slerp resampling, minimum-jerk boundary blend, rest pose (§3.3, §4.4); the forearm's roll and a slow wander where the pool lacks them (beyond the paper) | 0 frames (causal blend); offline: whole sequence (DP) |
 //! | the chain | [`pipeline`] | PCM → frames: the stages above, one session's state | the sum of the above |
 //! | retargeting | [`retarget`] | the model's local arm rotations → a target skeleton's (VRM, VRM 0.x, Unity, Mixamo, UE5 or the model's own): its names, rest pose, axes and handedness; built once per session | 0 frames |
 //! | VMC | [`vmc`] | a frame → one VMC OSC bundle (Unity `HumanBodyBones`, left-handed), no I/O; the server's `vmc` module sends it over UDP | 0 frames |

@@ -3,7 +3,8 @@
 //! → [`AffectEstimator`] (or the client's affect) → for a model trained on
 //! relative affect, [`AffectReference`] → the structure's
 //! [`EmissionModel`] → [`FixedLagDecoder`] → [`StreamingAnimator`] →
-//! [`Wander`] → [`Frame`], one frame per 25 ms of audio.
+//! [`ForearmRoll`] → [`Wander`] → [`Frame`], one frame per 25 ms of audio
+//! (the roll and the wander only where the model's pool lacks them).
 //!
 //! Delay: the prosody look-ahead plus the decoder's lag `L`; frame `k`
 //! leaves when prosody frame `k + L` is decoded. With `L` at least the
@@ -40,8 +41,8 @@ use std::sync::{Arc, Mutex};
 use crate::affect::reference::AffectReference;
 use crate::affect::{AffectError, AffectEstimator, SharedAffect};
 use crate::animation::{
-    identity_pose, predicted_remaining_frames, AnimationError, AnimatorInput, Frame, Pose,
-    StreamingAnimator, UnitPool, Wander, WANDER_RMS_RAD,
+    identity_pose, predicted_remaining_frames, AnimationError, AnimatorInput, ForearmRoll, Frame,
+    Pose, StreamingAnimator, UnitPool, Wander,
 };
 use crate::audio::{AudioError, AudioInput};
 use crate::hsmm::decode::{Committed, DecodeError, DecoderTables, FixedLagDecoder, MinimumRun};
@@ -132,8 +133,9 @@ struct Stages {
     decoder: FixedLagDecoder,
     run: MinimumRun,
     animator: StreamingAnimator,
+    roll: ForearmRoll,
     wander: Wander,
-    /// The animator's pose with the wander on it.
+    /// The animator's pose with the roll and the wander on it.
     pose: Pose,
     frame: Frame,
     scores: Vec<f64>,
@@ -154,6 +156,10 @@ struct Stages {
 pub struct SharedModel {
     prosody: Arc<PitchPlan>,
     pool: Arc<UnitPool>,
+    /// The forearm roll and the wander the pool's motion needs (none for
+    /// real motion capture's).
+    roll: ForearmRoll,
+    wander_rms_rad: f64,
     affect: Arc<SharedAffect>,
     decoder: Arc<DecoderTables>,
     emissions: Mutex<HashMap<Structure, Arc<EmissionModel>>>,
@@ -161,13 +167,12 @@ pub struct SharedModel {
 
 impl SharedModel {
     pub fn new(model: &Model) -> Result<Arc<Self>, PipelineError> {
+        let pool = UnitPool::new(&model.pool, &model.skeleton, CANDIDATES_PER_CLASS)?;
         Ok(Arc::new(SharedModel {
             prosody: ProsodyExtractor::plan(&model.prosody_params()?),
-            pool: Arc::new(UnitPool::new(
-                &model.pool,
-                &model.skeleton,
-                CANDIDATES_PER_CLASS,
-            )?),
+            roll: ForearmRoll::for_pool(&model.skeleton, &pool),
+            wander_rms_rad: Wander::rms_for_pool(&model.skeleton, &pool),
+            pool: Arc::new(pool),
             affect: SharedAffect::new(model.affect.clone())?,
             decoder: DecoderTables::new(&model.hsmm()?),
             emissions: Mutex::new(HashMap::new()),
@@ -231,7 +236,8 @@ impl Pipeline {
                 run: MinimumRun::from_duration_pmfs(&model.hsmm.duration),
                 decoder: FixedLagDecoder::with_tables(shared.decoder.clone(), config.lag_frames),
                 animator: StreamingAnimator::new(shared.pool.clone()),
-                wander: Wander::new(&model.skeleton, WANDER_RMS_RAD),
+                roll: shared.roll.clone(),
+                wander: Wander::new(&model.skeleton, shared.wander_rms_rad),
                 pose: identity_pose(),
                 frame: Frame::new(&model.skeleton)?,
                 emission,
@@ -373,6 +379,7 @@ impl Stages {
             affect: p.affect.map(f64::from),
         })?;
         self.pose = *pose;
+        self.roll.apply(&mut self.pose);
         self.wander.apply(&mut self.pose, c.frame as u64, p.speech);
         self.frame.fill(c.frame as u64, c.class, &self.pose);
         emit(

@@ -17,6 +17,9 @@
 //!   out, no allocation per frame. Delay: 0 frames (it adds none to the
 //!   decoder's lag: the blend is causal and a unit starts on its first
 //!   committed frame).
+//! - [`ForearmRoll`] ([`roll`]): the forearm turning about its own axis as
+//!   the elbow flexes, the wrist left where it is (beyond the paper).
+//!   Delay: 0 frames.
 //! - [`Wander`] ([`wander`]): a slow wander of the shoulders and elbows on
 //!   top, so that holds and rest are never frozen (beyond the paper).
 //!   Delay: 0 frames.
@@ -37,6 +40,7 @@ pub mod offline;
 pub mod pool;
 pub mod pose;
 pub mod resample;
+pub mod roll;
 pub mod select;
 pub mod smooth;
 pub mod streaming;
@@ -47,6 +51,7 @@ pub use frame::{BonePose, Frame};
 pub use offline::{animate_offline, OfflineAnimation};
 pub use pool::UnitPool;
 pub use pose::{geodesic_rad, identity_pose, Pose, MAX_BONES};
+pub use roll::{ForearmRoll, ROLL_PER_FLEXION};
 pub use select::{fill_transition_bounds, select_units, LabelTarget};
 pub use smooth::{min_jerk, BlendWindow, MAX_JOINT_SPEED_DEG_PER_S};
 pub use streaming::{predicted_remaining_frames, AnimatorInput, StreamingAnimator};

@@ -12,8 +12,13 @@
 //!
 //! `w(k) = 1 − (10x³ − 15x⁴ + 6x⁵)`, `x = kΔ/W`, for `kΔ < W`, else 0,
 //!
-//! Δ = 25 ms. Defaults: between units W = 400 ms (16 frames); into and out of
-//! rest W = 800 ms (32 frames), so the arms settle rather than snap.
+//! Δ = 25 ms. Defaults: between units W = 600 ms (24 frames); into and out of
+//! rest W = 800 ms (32 frames), so the arms settle rather than snap. The
+//! 600 ms was measured against real co-speech motion capture
+//! (`docs/evaluation.md`): the blends between far-apart units were the
+//! fastest tenth of gestus's motion, and at 400 ms its hand speed p99 was
+//! 1.4–1.5× a person's (0.5 s: 1.3–1.4×; 0.6 s: 0.9–1.3×). A window that
+//! grows with the gap (a peak speed of 200–400 °/s) did no better.
 //!
 //! **The paper's exponential, replaced.** The paper names an exponential
 //! smoothing function; its weight falls fastest at the boundary itself (a
@@ -28,12 +33,12 @@
 //! frames a bone of the blend moves at most `step(s) + |w(k) − w(k+1)|·gap`,
 //! with `gap = angle(p, s₀)` and `step(s)` the source's own largest step. The
 //! largest weight drop ([`BlendWindow::max_weight_step`]) is at mid-window:
-//! 0.117 between units, 0.059 into rest, so a boundary moves a joint at most
+//! 0.078 between units, 0.059 into rest, so a boundary moves a joint at most
 //! `step(s) + max_k (w(k) − w(k+1))·gap` per frame instead of `gap`. Into rest
 //! the source is still (`step = 0`), and the angle to rest is `w(k)·gap`:
 //! decreasing, 0 after W, along the geodesic from the last pose to rest.
 //!
-//! **Speed limit.** That bound still lets a joint turn 0.117 × 160° = 19° in
+//! **Speed limit.** That bound still lets a joint turn 0.078 × 160° = 12.5° in
 //! one frame at a boundary between far-apart units. So after blending,
 //! each bone turns from the last pose sent toward the blend's pose by at
 //! most [`MAX_JOINT_SPEED_DEG_PER_S`] × 25 ms (along the geodesic,
@@ -93,8 +98,8 @@ pub struct BlendWindow {
 }
 
 impl BlendWindow {
-    /// Between units: W = 400 ms.
-    pub const BOUNDARY: BlendWindow = BlendWindow { window_s: 0.4 };
+    /// Between units: W = 600 ms.
+    pub const BOUNDARY: BlendWindow = BlendWindow { window_s: 0.6 };
     /// Into and out of the rest pose: W = 800 ms.
     pub const REST: BlendWindow = BlendWindow { window_s: 0.8 };
 

@@ -368,7 +368,7 @@ fn boundary_blend_bounds_the_jump_that_the_raw_sequence_has() {
 #[test]
 fn window_weights_fall_from_one_to_zero_and_match_the_documented_numbers() {
     for (w, frames, step) in [
-        (BlendWindow::BOUNDARY, 16, 0.116),
+        (BlendWindow::BOUNDARY, 24, 0.078),
         (BlendWindow::REST, 32, 0.058),
     ] {
         assert_eq!(w.weight(0), 1.0);

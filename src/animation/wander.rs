@@ -26,6 +26,13 @@
 //! the server and `gestus synth`) stay frame for frame equal. Hands (wrist
 //! rotations) are left as they are: they do not move the wrist.
 //!
+//! Only a pool whose arms stand still gets it ([`Wander::rms_for_pool`]:
+//! its upper arms and forearms turning at a median under
+//! [`MOVING_POOL_DEG_PER_S`], as the synthetic corpus's at 19 °/s; the real
+//! takes' at 36–41 °/s do not, and on them the wander put the median hand
+//! speed of a model trained on both at 1.34–1.39× the person's instead of
+//! 1.16–1.23×).
+//!
 //! The 5.5° was chosen on the two real takes (`docs/evaluation.md`): it
 //! puts the median hand speed at 0.82–1.21× the person's on both takes at
 //! both lags (5°: 0.77–1.16×; 6°: 0.86–1.27×), and moves the fast figures
@@ -34,7 +41,8 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use super::pose::Pose;
+use super::pool::UnitPool;
+use super::pose::{geodesic_rad, Pose};
 use crate::clock::FPS;
 use crate::mocap::ArmBone;
 use crate::model::SkeletonSpec;
@@ -45,6 +53,9 @@ pub const WANDER_RMS_RAD: f64 = 5.5 * std::f64::consts::PI / 180.0;
 pub const REST_FRACTION: f64 = 0.3;
 /// Time constant of each of the envelope's two lags, seconds.
 pub const ENVELOPE_TIME_S: f64 = 0.5;
+/// A pool whose upper arms and forearms turn at a median of at least this
+/// (°/s, frame to frame in its units) is never still, and gets no wander.
+pub const MOVING_POOL_DEG_PER_S: f64 = 30.0;
 
 /// The sinusoids' frequencies for component 0 of slot 0, Hz; component `k`
 /// of slot `b` has them times `(1 + 0.1 k)(1 + 0.037 b)`, so that no two
@@ -125,6 +136,44 @@ impl Wander {
             envelope: [REST_FRACTION; 2],
             envelope_alpha: 1.0 - (-1.0 / (ENVELOPE_TIME_S * f64::from(FPS))).exp(),
         }
+    }
+
+    /// The wander `pool`'s motion needs: [`WANDER_RMS_RAD`] if its arms are
+    /// still in its holds ([`Self::pool_median_speed_deg_per_s`] under
+    /// [`MOVING_POOL_DEG_PER_S`]: a synthetic corpus's), none for real
+    /// motion capture, whose arms are never still.
+    pub fn rms_for_pool(skeleton: &SkeletonSpec, pool: &UnitPool) -> f64 {
+        if Self::pool_median_speed_deg_per_s(skeleton, pool) < MOVING_POOL_DEG_PER_S {
+            WANDER_RMS_RAD
+        } else {
+            0.0
+        }
+    }
+
+    /// The median angular speed of `pool`'s upper arms and forearms (their
+    /// local rotations), frame to frame within its units, °/s (0 for none).
+    pub fn pool_median_speed_deg_per_s(skeleton: &SkeletonSpec, pool: &UnitPool) -> f64 {
+        let slots: Vec<usize> = skeleton
+            .arm_bones
+            .iter()
+            .enumerate()
+            .filter(|(_, (bone, _))| !matches!(bone, ArmBone::LeftHand | ArmBone::RightHand))
+            .map(|(slot, _)| slot)
+            .collect();
+        let mut speeds: Vec<f64> = (0..pool.len())
+            .flat_map(|unit| (1..pool.duration_frames(unit)).map(move |k| (unit, k)))
+            .flat_map(|(unit, k)| {
+                let (a, b) = (pool.pose(unit, k - 1), pool.pose(unit, k));
+                slots
+                    .iter()
+                    .map(move |&s| geodesic_rad(&a[s], &b[s]).to_degrees() * f64::from(FPS))
+            })
+            .collect();
+        if speeds.is_empty() {
+            return 0.0;
+        }
+        let mid = speeds.len() / 2;
+        *speeds.select_nth_unstable_by(mid, f64::total_cmp).1
     }
 
     /// Turns each wandering bone of `pose` by its wander at `frame`, the
@@ -288,5 +337,40 @@ mod tests {
         w.apply(&mut pose, 77, true);
         assert_eq!(pose, identity_pose());
         assert_eq!(w.max_speed_rad_per_s(), 0.0);
+    }
+
+    #[test]
+    fn only_a_pool_whose_arms_stand_still_gets_the_wander() {
+        let mut model = Model::default_model().unwrap();
+        let pool = UnitPool::new(&model.pool, &model.skeleton, 64).unwrap();
+        let still = Wander::pool_median_speed_deg_per_s(&model.skeleton, &pool);
+        assert!(still < MOVING_POOL_DEG_PER_S, "{still}");
+        assert_eq!(Wander::rms_for_pool(&model.skeleton, &pool), WANDER_RMS_RAD);
+        // The same units with every upper arm and forearm turning steadily
+        // at 60 °/s about an axis of its own, as real motion capture's never
+        // stop.
+        let step =
+            UnitQuaternion::from_scaled_axis(Vector3::new(0.6, 0.0, 0.8) * 1.5f64.to_radians());
+        let arm: Vec<usize> = model
+            .skeleton
+            .arm_bones
+            .iter()
+            .enumerate()
+            .filter(|(_, (b, _))| !matches!(b, ArmBone::LeftHand | ArmBone::RightHand))
+            .map(|(slot, _)| slot)
+            .collect();
+        for segment in &mut model.pool {
+            for (k, frame) in segment.rotations.iter_mut().enumerate() {
+                for &slot in &arm {
+                    let turn = UnitQuaternion::from_scaled_axis(step.scaled_axis() * k as f64);
+                    let c = turn.coords;
+                    frame[slot] = [c.x as f32, c.y as f32, c.z as f32, c.w as f32];
+                }
+            }
+        }
+        let moving = UnitPool::new(&model.pool, &model.skeleton, 64).unwrap();
+        let speed = Wander::pool_median_speed_deg_per_s(&model.skeleton, &moving);
+        assert!((speed - 60.0).abs() < 0.5, "{speed}");
+        assert_eq!(Wander::rms_for_pool(&model.skeleton, &moving), 0.0);
     }
 }

@@ -6,6 +6,8 @@ use std::path::Path;
 use anyhow::{Context, Result};
 
 use super::output::ignore_broken_pipe;
+use crate::animation::pool::DEFAULT_MAX_CANDIDATES_PER_CLASS;
+use crate::animation::{ForearmRoll, UnitPool, Wander, ROLL_PER_FLEXION};
 use crate::model::Model;
 
 /// The model bundle at `path`, or the built-in model.
@@ -28,7 +30,9 @@ pub fn inspect(path: &Path, json: bool) -> Result<()> {
         let bytes = std::fs::metadata(path)
             .with_context(|| format!("{}: cannot read", path.display()))?
             .len();
+        let motion = added_motion(&model)?;
         write!(out, "{}", model.summary()).and_then(|()| {
+            write!(out, "{motion}")?;
             writeln!(
                 out,
                 "file size: {:.2} MB ({bytes} bytes)",
@@ -38,4 +42,33 @@ pub fn inspect(path: &Path, json: bool) -> Result<()> {
     }
     .and_then(|()| out.flush())
     .or_else(ignore_broken_pipe)
+}
+
+/// Whether the animation adds the forearm's roll and the wander to this
+/// model's units, and why ([`ForearmRoll::for_pool`],
+/// [`Wander::rms_for_pool`]): two lines.
+fn added_motion(model: &Model) -> Result<String> {
+    let pool = UnitPool::new(
+        &model.pool,
+        &model.skeleton,
+        DEFAULT_MAX_CANDIDATES_PER_CLASS,
+    )?;
+    let share = ForearmRoll::new(&model.skeleton, pool.rest_pose(), ROLL_PER_FLEXION)
+        .pool_roll_share(&pool);
+    let roll = if ForearmRoll::for_pool(&model.skeleton, &pool).is_on() {
+        "added as the elbow flexes"
+    } else {
+        "none added"
+    };
+    let median = Wander::pool_median_speed_deg_per_s(&model.skeleton, &pool);
+    let wander = if Wander::rms_for_pool(&model.skeleton, &pool) > 0.0 {
+        "added"
+    } else {
+        "none added"
+    };
+    Ok(format!(
+        "forearm roll: {roll} (the pool's forearms turn {:.0} % about their own axis)\n\
+         wander: {wander} (the pool's upper arms and forearms turn at a median {median:.0} °/s)\n",
+        100.0 * share
+    ))
 }

@@ -72,7 +72,7 @@ use rayon::prelude::*;
 use crate::affect::metrics::{mse, pearson};
 use crate::affect::reference::relative_affect;
 use crate::animation::pool::DEFAULT_MAX_CANDIDATES_PER_CLASS;
-use crate::animation::{animate_offline, identity_pose, Pose, UnitPool, Wander, WANDER_RMS_RAD};
+use crate::animation::{animate_offline, identity_pose, ForearmRoll, Pose, UnitPool, Wander};
 use crate::clock::FPS;
 use crate::cluster::GestureSegment;
 use crate::corpus::Corpus;
@@ -459,6 +459,9 @@ fn run_fold(
         &model.skeleton,
         DEFAULT_MAX_CANDIDATES_PER_CLASS,
     )?;
+    // As served: the roll and the wander the pool's motion needs.
+    let roll = ForearmRoll::for_pool(&model.skeleton, &pool);
+    let wander_rms_rad = Wander::rms_for_pool(&model.skeleton, &pool);
     let bones = model.skeleton.arm_bones.len();
     let quantisers: Vec<Array2<f64>> = config
         .quantisation_levels
@@ -513,9 +516,10 @@ fn run_fold(
                     .map(|t| std::array::from_fn(|j| affect[[t, j]]))
                     .collect();
                 let mut animation = animate_offline(&pool, &path.segments, &rows, &speech)?;
-                // As served: the pipeline's wander on top.
-                let mut wander = Wander::new(&model.skeleton, WANDER_RMS_RAD);
+                // As served: the pipeline's roll and wander on top.
+                let mut wander = Wander::new(&model.skeleton, wander_rms_rad);
                 for (k, (pose, &active)) in animation.poses.iter_mut().zip(&speech).enumerate() {
+                    roll.apply(pose);
                     wander.apply(pose, k as u64, active);
                 }
                 let starts: Vec<usize> = path.segments.iter().map(|g| g.start_frame).collect();

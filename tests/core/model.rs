@@ -370,6 +370,8 @@ fn inspect_summarises_or_prints_the_json() {
         "gesture pool: 8 segments",
         "support vectors activation 20",
         "leftUpperArm = ",
+        "forearm roll: ",
+        "wander: ",
         "file size:",
     ] {
         assert!(out.contains(needle), "no `{needle}` in\n{out}");
