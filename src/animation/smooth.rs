@@ -16,9 +16,10 @@
 //! rest W = 800 ms (32 frames), so the arms settle rather than snap. The
 //! 600 ms was measured against real co-speech motion capture
 //! (`docs/evaluation.md`): the blends between far-apart units were the
-//! fastest tenth of gestus's motion, and at 400 ms its hand speed p99 was
-//! 1.4–1.5× a person's (0.5 s: 1.3–1.4×; 0.6 s: 0.9–1.3×). A window that
-//! grows with the gap (a peak speed of 200–400 °/s) did no better.
+//! fastest 1 % of gestus's motion, and at 400 ms its hand speed p99 was
+//! 1.07–1.54× a person's over both takes and lags (0.5 s: 0.95–1.40×;
+//! 0.6 s: 0.87–1.30×). A window that grows with the gap (a peak speed of
+//! 200–400 °/s) did no better.
 //!
 //! **The paper's exponential, replaced.** The paper names an exponential
 //! smoothing function; its weight falls fastest at the boundary itself (a
