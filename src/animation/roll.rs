@@ -66,9 +66,11 @@ impl Forearm {
         self.upper_axis.angle(&(q * self.axis))
     }
 
-    /// The angle of `delta`'s twist about the forearm's axis, radians.
+    /// The angle of `delta`'s twist about the forearm's axis, radians in
+    /// [0, π]; `delta` and `−delta` (the same rotation) give the same.
     fn twist_rad(&self, delta: &UnitQuaternion<f64>) -> f64 {
-        (2.0 * delta.imag().dot(&self.axis).atan2(delta.w)).abs()
+        let along = delta.imag().dot(&self.axis);
+        2.0 * along.abs().atan2(delta.w.abs())
     }
 }
 
@@ -248,6 +250,18 @@ mod tests {
         // The synthetic corpus's forearms only flex.
         assert!(probe.pool_roll_share(&pool) < 0.01);
         assert!(ForearmRoll::for_pool(&model.skeleton, &pool).is_on());
+        // The same rotations as quaternions of alternating sign (as Euler
+        // angles converted frame by frame can give) are the same motion.
+        let mut flipped = model.clone();
+        for segment in &mut flipped.pool {
+            for frame in segment.rotations.iter_mut().skip(1).step_by(2) {
+                for q in frame.iter_mut() {
+                    *q = q.map(|c| -c);
+                }
+            }
+        }
+        let flipped = crate::animation::UnitPool::new(&flipped.pool, &model.skeleton, 64).unwrap();
+        assert!(probe.pool_roll_share(&flipped) < 0.01);
         // Its units with the forearms turning about their own axis as they go,
         // as a person's do.
         for side in [ArmBone::LeftLowerArm, ArmBone::RightLowerArm] {
