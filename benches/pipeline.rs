@@ -308,34 +308,14 @@ fn stages() -> Vec<Stage> {
             Box::new(|d, laps| {
                 let roll = ForearmRoll::for_pool(&d.model.skeleton, d.shared.pool());
                 assert!(roll.is_on(), "the default model's pool gets the roll");
-                let mut pose = identity_pose();
-                laps.start();
-                for (k, (_, p)) in d.poses.iter().enumerate() {
-                    pose = *p;
-                    roll.apply(&mut pose);
-                    std::hint::black_box(&pose);
-                    block_end(k, laps);
-                }
-                laps.end();
-                std::hint::black_box(pose);
-                d.poses.len()
+                on_each_pose(d, laps, |pose, _| roll.apply(pose))
             }),
         ),
         stage(
             "wander",
             Box::new(|d, laps| {
                 let mut wander = Wander::new(&d.model.skeleton, WANDER_RMS_RAD);
-                let mut pose = identity_pose();
-                laps.start();
-                for (k, (_, p)) in d.poses.iter().enumerate() {
-                    pose = *p;
-                    wander.apply(&mut pose, k as u64, true);
-                    std::hint::black_box(&pose);
-                    block_end(k, laps);
-                }
-                laps.end();
-                std::hint::black_box(pose);
-                d.poses.len()
+                on_each_pose(d, laps, |pose, k| wander.apply(pose, k as u64, true))
             }),
         ),
         stage(
@@ -353,6 +333,22 @@ fn stages() -> Vec<Stage> {
             }),
         ),
     ]
+}
+
+/// `f` on a copy of each of the animator's poses in turn (with its frame
+/// index), timed; returns the frames.
+fn on_each_pose(d: &Data, laps: &mut Laps, mut f: impl FnMut(&mut Pose, usize)) -> usize {
+    let mut pose = identity_pose();
+    laps.start();
+    for (k, (_, p)) in d.poses.iter().enumerate() {
+        pose = *p;
+        f(&mut pose, k);
+        std::hint::black_box(&pose);
+        block_end(k, laps);
+    }
+    laps.end();
+    std::hint::black_box(pose);
+    d.poses.len()
 }
 
 /// Ends a block after item `k` if it is the block's last.

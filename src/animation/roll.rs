@@ -86,7 +86,6 @@ impl ForearmRoll {
     /// whose forearm or hand is missing, or whose bones have no length, does
     /// not roll.
     pub fn new(skeleton: &SkeletonSpec, rest: &Pose, per_flexion: f64) -> Self {
-        let slot_of = |bone: ArmBone| skeleton.arm_bones.iter().position(|&(b, _)| b == bone);
         let offset = |slot: usize| {
             let joint = skeleton.arm_bones[slot].1;
             Unit::try_new(Vector3::from(skeleton.joints[joint].offset), 1e-9)
@@ -99,9 +98,9 @@ impl ForearmRoll {
             .into_iter()
             .filter(|_| per_flexion != 0.0)
             .filter_map(|(forearm, hand, sign)| {
-                let slot = slot_of(forearm)?;
+                let slot = skeleton.arm_slot(forearm)?;
                 let upper_axis = offset(slot)?;
-                let axis = offset(slot_of(hand)?)?;
+                let axis = offset(skeleton.arm_slot(hand)?)?;
                 let mut side = Forearm {
                     slot,
                     upper_axis,
@@ -121,13 +120,11 @@ impl ForearmRoll {
     /// [`ROLLING_POOL_SHARE`]: a synthetic corpus's), none for real motion
     /// capture, whose forearms turn as the person's did.
     pub fn for_pool(skeleton: &SkeletonSpec, pool: &UnitPool) -> Self {
-        let probe = ForearmRoll::new(skeleton, pool.rest_pose(), ROLL_PER_FLEXION);
-        let gain = if probe.pool_roll_share(pool) < ROLLING_POOL_SHARE {
-            ROLL_PER_FLEXION
-        } else {
-            0.0
-        };
-        ForearmRoll::new(skeleton, pool.rest_pose(), gain)
+        let mut roll = ForearmRoll::new(skeleton, pool.rest_pose(), ROLL_PER_FLEXION);
+        if roll.pool_roll_share(pool) >= ROLLING_POOL_SHARE {
+            roll.forearms.clear();
+        }
+        roll
     }
 
     /// Of the forearms' turning from frame to frame over `pool`'s units, the
@@ -154,7 +151,7 @@ impl ForearmRoll {
 
     /// Whether any forearm rolls.
     pub fn is_on(&self) -> bool {
-        self.forearms.iter().any(|f| f.gain != 0.0)
+        !self.forearms.is_empty()
     }
 
     /// Rolls each forearm of `pose` by its flexion.
@@ -174,12 +171,7 @@ mod tests {
     use crate::model::Model;
 
     fn slot(model: &Model, bone: ArmBone) -> usize {
-        model
-            .skeleton
-            .arm_bones
-            .iter()
-            .position(|&(b, _)| b == bone)
-            .unwrap()
+        model.skeleton.arm_slot(bone).unwrap()
     }
 
     fn forearm_axis(model: &Model, bone: ArmBone) -> Vector3<f64> {

@@ -44,7 +44,6 @@ use nalgebra::{UnitQuaternion, Vector3};
 use super::pool::UnitPool;
 use super::pose::{geodesic_rad, Pose};
 use crate::clock::FPS;
-use crate::mocap::ArmBone;
 use crate::model::SkeletonSpec;
 
 /// RMS of each rotation-vector component of the wander, radians (5.5°).
@@ -112,13 +111,7 @@ impl Wander {
             .iter()
             .enumerate()
             .map(|(slot, &(bone, _))| {
-                let wanders = matches!(
-                    bone,
-                    ArmBone::LeftUpperArm
-                        | ArmBone::LeftLowerArm
-                        | ArmBone::RightUpperArm
-                        | ArmBone::RightLowerArm
-                );
+                let wanders = !bone.is_hand();
                 let components: [Component; 3] = std::array::from_fn(|k| Component {
                     omega_rad_per_frame: FREQUENCIES_HZ.map(|f| {
                         let detune = (1.0 + 0.1 * k as f64) * (1.0 + 0.037 * slot as f64);
@@ -153,13 +146,7 @@ impl Wander {
     /// The median angular speed of `pool`'s upper arms and forearms (their
     /// local rotations), frame to frame within its units, °/s (0 for none).
     pub fn pool_median_speed_deg_per_s(skeleton: &SkeletonSpec, pool: &UnitPool) -> f64 {
-        let slots: Vec<usize> = skeleton
-            .arm_bones
-            .iter()
-            .enumerate()
-            .filter(|(_, (bone, _))| !matches!(bone, ArmBone::LeftHand | ArmBone::RightHand))
-            .map(|(slot, _)| slot)
-            .collect();
+        let slots = arm_slots(skeleton);
         let mut speeds: Vec<f64> = (0..pool.len())
             .flat_map(|unit| (1..pool.duration_frames(unit)).map(move |k| (unit, k)))
             .flat_map(|(unit, k)| {
@@ -213,10 +200,23 @@ impl Wander {
     }
 }
 
+/// The pose slots of `skeleton`'s upper arms and forearms (every arm bone
+/// but the hands): the bones that wander.
+fn arm_slots(skeleton: &SkeletonSpec) -> Vec<usize> {
+    skeleton
+        .arm_bones
+        .iter()
+        .enumerate()
+        .filter(|(_, (bone, _))| !bone.is_hand())
+        .map(|(slot, _)| slot)
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::animation::identity_pose;
+    use crate::mocap::ArmBone;
     use crate::model::Model;
 
     fn wander() -> (Wander, Vec<ArmBone>) {
@@ -241,7 +241,7 @@ mod tests {
             }
         }
         for (b, bone) in bones.iter().enumerate() {
-            let hand = matches!(bone, ArmBone::LeftHand | ArmBone::RightHand);
+            let hand = bone.is_hand();
             for s in sum_sq[b] {
                 let rms = (s / frames as f64).sqrt();
                 if hand {
@@ -298,10 +298,7 @@ mod tests {
             .flat_map(|c| c.iter())
             .map(|c| (0..40 * 3600).map(|k| c.at(k)).collect())
             .collect();
-        let wandering = bones
-            .iter()
-            .filter(|b| !matches!(b, ArmBone::LeftHand | ArmBone::RightHand))
-            .count();
+        let wandering = bones.iter().filter(|b| !b.is_hand()).count();
         assert_eq!(series.len(), 3 * wandering);
         for (i, a) in series.iter().enumerate() {
             for b in &series[i + 1..] {
@@ -351,14 +348,7 @@ mod tests {
         // stop.
         let step =
             UnitQuaternion::from_scaled_axis(Vector3::new(0.6, 0.0, 0.8) * 1.5f64.to_radians());
-        let arm: Vec<usize> = model
-            .skeleton
-            .arm_bones
-            .iter()
-            .enumerate()
-            .filter(|(_, (b, _))| !matches!(b, ArmBone::LeftHand | ArmBone::RightHand))
-            .map(|(slot, _)| slot)
-            .collect();
+        let arm = arm_slots(&model.skeleton);
         for segment in &mut model.pool {
             for (k, frame) in segment.rotations.iter_mut().enumerate() {
                 for &slot in &arm {

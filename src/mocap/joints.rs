@@ -69,9 +69,14 @@ impl ArmBone {
         }
     }
 
+    /// Whether this is a hand (the wrist's rotation).
+    pub fn is_hand(self) -> bool {
+        matches!(self, ArmBone::LeftHand | ArmBone::RightHand)
+    }
+
     /// Whether a map must have this bone (hands are optional).
     pub fn is_required(self) -> bool {
-        !matches!(self, ArmBone::LeftHand | ArmBone::RightHand)
+        !self.is_hand()
     }
 
     /// The bone this one hangs from in the arm chain, if any.

@@ -473,6 +473,12 @@ impl Model {
 }
 
 impl SkeletonSpec {
+    /// The pose slot of `bone` (its place in [`Self::arm_bones`]), if the
+    /// skeleton animates it.
+    pub fn arm_slot(&self, bone: ArmBone) -> Option<usize> {
+        self.arm_bones.iter().position(|&(b, _)| b == bone)
+    }
+
     /// The stored form of `skeleton` with the arm bones of `map`.
     pub fn from_skeleton(skeleton: &Skeleton, map: &JointMap, units: &str, up_axis: &str) -> Self {
         SkeletonSpec {

@@ -120,7 +120,7 @@ impl Retargeter {
                     .chain_parent()
                     .map_or(UnitQuaternion::identity(), |p| s[p.index()]);
                 BoneMap {
-                    model_slot: model.arm_bones.iter().position(|&(b, _)| b == bone),
+                    model_slot: model.arm_slot(bone),
                     pre: q * s_parent.inverse(),
                     post: s[i] * q.inverse(),
                 }
