@@ -10,11 +10,11 @@
 use std::process::ExitCode;
 use std::time::Instant;
 
-use gestus::affect::metrics::{mse, pearson};
-use gestus::affect::{AffectConfig, AffectModel, Context};
-use gestus::corpus::synth::{write_corpus, SynthConfig};
-use gestus::corpus::{Corpus, SessionData};
-use gestus::prosody::ProsodyParams;
+use gestus_core::affect::metrics::{mse, pearson};
+use gestus_core::affect::{AffectConfig, AffectModel, Context};
+use gestus_core::prosody::ProsodyParams;
+use gestus_train::corpus::synth::{write_corpus, SynthConfig};
+use gestus_train::corpus::{Corpus, SessionData};
 
 fn evaluate(sessions: &[SessionData], config: AffectConfig) -> Result<String, String> {
     let params = config.check().map_err(|e| e.to_string())?;

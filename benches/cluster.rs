@@ -6,7 +6,7 @@
 #[path = "../tests/common/planted.rs"]
 mod planted;
 
-use gestus::cluster::ClusterConfig;
+use gestus_train::cluster::ClusterConfig;
 use ndarray::ArrayView2;
 use std::time::Instant;
 

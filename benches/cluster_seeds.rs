@@ -9,8 +9,8 @@
 #[path = "../tests/common/recovery.rs"]
 mod recovery;
 
-use gestus::cluster::{adjusted_rand_index, ClusterConfig};
-use gestus::corpus::synth::{SynthConfig, PROTOTYPES};
+use gestus_train::cluster::{adjusted_rand_index, ClusterConfig};
+use gestus_train::corpus::synth::{SynthConfig, PROTOTYPES};
 use std::time::Instant;
 
 fn main() -> anyhow::Result<()> {

@@ -12,11 +12,11 @@
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, Criterion, Throughput};
-use gestus::corpus::speech::{synthesise, Voice};
-use gestus::hsmm::decode::{viterbi, DecoderTables, FixedLagDecoder};
-use gestus::hsmm::{Hsmm, D_MAX_FRAMES};
-use gestus::model::Model;
-use gestus::prosody::ProsodyExtractor;
+use gestus_core::hsmm::decode::{viterbi, DecoderTables, FixedLagDecoder};
+use gestus_core::hsmm::{Hsmm, D_MAX_FRAMES};
+use gestus_core::model::Model;
+use gestus_core::prosody::ProsodyExtractor;
+use gestus_train::corpus::speech::{synthesise, Voice};
 use ndarray::Array2;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -96,7 +96,7 @@ fn default_model_setup() -> (Hsmm, Array2<f64>) {
     let mut extractor = ProsodyExtractor::new(model.prosody_params().unwrap());
     let m = emissions.classes();
     let mut rows = Vec::new();
-    let mut push = |f: &gestus::prosody::ProsodyFrame| {
+    let mut push = |f: &gestus_core::prosody::ProsodyFrame| {
         let start = rows.len();
         rows.resize(start + m, 0.0);
         emissions.log_likelihoods(&f.features, &Default::default(), &mut rows[start..]);

@@ -5,7 +5,8 @@
 //! Run with `cargo bench --bench emission`.
 
 use criterion::{criterion_group, BenchmarkId, Criterion, Throughput};
-use gestus::hsmm::emission::{ClassFrames, EmissionModel, Structure};
+use gestus_core::hsmm::emission::{ClassFrames, EmissionModel};
+use gestus_core::hsmm::Structure;
 
 const CLASSES: usize = 40;
 const COMPONENTS: usize = 4;

@@ -4,10 +4,10 @@
 //! the thread, so other jobs on the machine change it little.
 //! `cargo bench --bench interleaved -- 1 10 100 300`
 
-use gestus::corpus::speech::{synthesise, Voice};
-use gestus::model::Model;
-use gestus::pipeline::{Pipeline, PipelineConfig, SharedModel};
-use gestus::procfs::rss_kib;
+use gestus_bench::procfs::rss_kib;
+use gestus_core::model::Model;
+use gestus_core::pipeline::{Pipeline, PipelineConfig, SharedModel};
+use gestus_train::corpus::speech::{synthesise, Voice};
 
 #[path = "common/cpu.rs"]
 mod cpu;

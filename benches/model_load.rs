@@ -7,7 +7,7 @@ mod fixture;
 
 use std::time::Instant;
 
-use gestus::model::Model;
+use gestus_core::model::Model;
 
 fn main() {
     // All seventeen structures stored, and the usual `p`, `a`, `ap` (the

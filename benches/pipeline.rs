@@ -14,18 +14,18 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use criterion::{criterion_group, BatchSize, Criterion, Throughput};
-use gestus::affect::AffectEstimator;
-use gestus::animation::{
+use gestus_core::affect::AffectEstimator;
+use gestus_core::animation::{
     identity_pose, predicted_remaining_frames, AnimatorInput, ForearmRoll, Frame, Pose,
     StreamingAnimator, UnitPool, Wander, WANDER_RMS_RAD,
 };
-use gestus::audio::AudioInput;
-use gestus::corpus::speech::{synthesise, Voice};
-use gestus::hsmm::decode::FixedLagDecoder;
-use gestus::hsmm::emission::Structure;
-use gestus::model::Model;
-use gestus::pipeline::{Pipeline, PipelineConfig, SharedModel};
-use gestus::prosody::{ProsodyExtractor, ProsodyFrame};
+use gestus_core::audio::AudioInput;
+use gestus_core::hsmm::decode::FixedLagDecoder;
+use gestus_core::hsmm::Structure;
+use gestus_core::model::Model;
+use gestus_core::pipeline::{Pipeline, PipelineConfig, SharedModel};
+use gestus_core::prosody::{ProsodyExtractor, ProsodyFrame};
+use gestus_train::corpus::speech::{synthesise, Voice};
 
 #[path = "common/cpu.rs"]
 mod cpu;

@@ -5,8 +5,8 @@
 use std::time::Instant;
 
 use criterion::{criterion_group, Criterion, Throughput};
-use gestus::audio::AudioInput;
-use gestus::prosody::{ProsodyExtractor, ProsodyParams};
+use gestus_core::audio::AudioInput;
+use gestus_core::prosody::{ProsodyExtractor, ProsodyParams};
 
 const SECONDS: usize = 10;
 

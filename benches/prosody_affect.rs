@@ -12,7 +12,7 @@
 //!
 //! Per time constant it prints two rows, the affect as annotated and
 //! relative to its running mean over the same window
-//! ([`gestus::affect::reference`], "rel"); the last row ("speaker")
+//! ([`gestus_core::affect::reference`], "rel"); the last row ("speaker")
 //! normalises each speaker's prosody offline by the statistics of all of
 //! its sessions (not a streaming option: an upper bound). Each row has
 //! - **R²**: for each `f^p` component, the fraction of its within-class
@@ -28,14 +28,15 @@
 
 use std::process::ExitCode;
 
-use gestus::affect::reference::relative_affect;
-use gestus::clock::FPS;
-use gestus::cluster::GestureSegment;
-use gestus::corpus::{Corpus, SessionData};
-use gestus::hsmm::emission::{frames_by_class, EmissionModel, Structure};
-use gestus::hsmm::gmm::Gmm;
-use gestus::prosody::normalise::{with_deltas, Normaliser, UNVOICED_PITCH_DECAY};
-use gestus::prosody::{ProsodyConfig, ProsodyParams, FEATURE_NAMES};
+use gestus_core::affect::reference::relative_affect;
+use gestus_core::clock::FPS;
+use gestus_core::hsmm::emission::{frames_by_class, EmissionModel};
+use gestus_core::hsmm::gmm::Gmm;
+use gestus_core::hsmm::Structure;
+use gestus_core::prosody::normalise::{with_deltas, Normaliser, UNVOICED_PITCH_DECAY};
+use gestus_core::prosody::{ProsodyConfig, ProsodyParams, FEATURE_NAMES};
+use gestus_train::cluster::GestureSegment;
+use gestus_train::corpus::{Corpus, SessionData};
 use nalgebra::{Matrix4, Vector4};
 use ndarray::{Array2, ArrayView2};
 
@@ -57,7 +58,7 @@ fn renormalise(session: &SessionData, normaliser: &mut Normaliser) -> Array2<f32
 /// statistics over all of the group's sessions: offline, for comparison.
 /// Unvoiced pitch holds and decays as in [`Normaliser`].
 fn speaker_normalised(sessions: &[SessionData]) -> Vec<Array2<f32>> {
-    let raw = |f: &gestus::prosody::ProsodyFrame| {
+    let raw = |f: &gestus_core::prosody::ProsodyFrame| {
         [
             f.intensity_db as f64,
             if f.f0_hz > 0.0 {

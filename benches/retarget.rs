@@ -11,11 +11,11 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, Criterion};
-use gestus::animation::{identity_pose, Frame, Pose};
-use gestus::mocap::JointMap;
-use gestus::model::SkeletonSpec;
-use gestus::retarget::{Profile, Retargeter};
-use gestus::vmc::VmcEncoder;
+use gestus_core::animation::{identity_pose, Frame, Pose};
+use gestus_core::mocap::JointMap;
+use gestus_core::model::SkeletonSpec;
+use gestus_core::retarget::{Profile, Retargeter};
+use gestus_core::vmc::VmcEncoder;
 use nalgebra::{UnitQuaternion, Vector3};
 
 #[path = "common/cpu.rs"]
@@ -26,7 +26,7 @@ use cpu::thread_cpu_s;
 const FRAMES: usize = 2400;
 
 fn model_spec() -> SkeletonSpec {
-    let skeleton = gestus::corpus::synth::skeleton().expect("built-in skeleton");
+    let skeleton = gestus_train::corpus::synth::skeleton().expect("built-in skeleton");
     let map = JointMap::detect(&skeleton).expect("arm joints");
     SkeletonSpec::from_skeleton(&skeleton, &map, "cm", "y")
 }

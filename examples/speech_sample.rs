@@ -3,8 +3,8 @@
 //!
 //! `cargo run --example speech_sample` regenerates it.
 
-use gestus::audio::wav::write_mono_i16;
-use gestus::corpus::speech::{synthesise, Voice, SPEECH_RATE_HZ};
+use gestus_core::audio::wav::write_mono_i16;
+use gestus_train::corpus::speech::{synthesise, Voice, SPEECH_RATE_HZ};
 
 fn main() -> anyhow::Result<()> {
     let utterance = synthesise(6.0, &Voice::default(), &[], 1);

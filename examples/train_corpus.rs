@@ -19,11 +19,11 @@
 use std::collections::BTreeMap;
 
 use anyhow::{Context, Result};
-use gestus::audio::wav::WavSource;
-use gestus::corpus::Corpus;
-use gestus::model::Model;
-use gestus::pipeline::{Pipeline, PipelineConfig};
-use gestus::train::{train, TrainConfig};
+use gestus_core::audio::wav::WavSource;
+use gestus_core::model::Model;
+use gestus_core::pipeline::{Pipeline, PipelineConfig};
+use gestus_train::corpus::Corpus;
+use gestus_train::train::{train, TrainConfig};
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -45,7 +45,7 @@ fn main() -> Result<()> {
         corpus.name(),
         corpus.sessions().len(),
         corpus.groups().len(),
-        frames as f64 / gestus::clock::FPS as f64 / 60.0
+        frames as f64 / gestus_core::clock::FPS as f64 / 60.0
     );
 
     let config = TrainConfig {
@@ -76,7 +76,8 @@ fn main() -> Result<()> {
     };
     let mut pipeline = Pipeline::new(&model, &pipeline_config)?;
     let mut per_class: BTreeMap<usize, usize> = BTreeMap::new();
-    let mut on_frame = |f: &gestus::animation::Frame| *per_class.entry(f.class).or_default() += 1;
+    let mut on_frame =
+        |f: &gestus_core::animation::Frame| *per_class.entry(f.class).or_default() += 1;
     let mut failure = None;
     source.stream_pcm(&mut |pcm| {
         if failure.is_none() {

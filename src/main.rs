@@ -1,5 +1,5 @@
 //! The `gestus` command line: parses arguments and hands over to
-//! [`gestus::commands`].
+//! [`commands`].
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -7,18 +7,19 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use gestus::commands::{
-    self, motion_stats::MotionStatsOptions, output::one_line, serve::ServeOptions,
-    synth::SynthOptions,
+mod commands;
+
+use commands::{
+    motion_stats::MotionStatsOptions, output::one_line, serve::ServeOptions, synth::SynthOptions,
 };
-use gestus::config::{ServerConfig, MAX_LAG_MS};
-use gestus::corpus::import::Layout;
-use gestus::corpus::synth::SynthConfig;
-use gestus::eval::motion::Units;
-use gestus::eval::EvalConfig;
-use gestus::hsmm::emission::Structure;
-use gestus::retarget::Profile;
-use gestus::train::{HatAffect, TrainConfig};
+use gestus::server::settings::{ServerConfig, MAX_LAG_MS};
+use gestus_core::hsmm::Structure;
+use gestus_core::retarget::Profile;
+use gestus_train::corpus::import::Layout;
+use gestus_train::corpus::synth::SynthConfig;
+use gestus_train::eval::motion::Units;
+use gestus_train::eval::EvalConfig;
+use gestus_train::train::{HatAffect, TrainConfig};
 
 #[derive(Parser)]
 #[command(
@@ -517,8 +518,8 @@ fn run(cli: Cli) -> Result<()> {
                 },
         } => match (nodes, vmc) {
             (2, true) => Err(anyhow::anyhow!("bench load: --vmc is for one node")),
-            (2, false) => commands::cluster_load::load(&sessions, seconds, repeats),
-            _ => commands::bench::load(&sessions, seconds, repeats, vmc),
+            (2, false) => gestus_bench::nats_load::load(&sessions, seconds, repeats),
+            _ => gestus_bench::load::load(&sessions, seconds, repeats, vmc),
         },
         Command::Bench {
             command:
@@ -529,7 +530,7 @@ fn run(cli: Cli) -> Result<()> {
                     svg,
                     seed,
                 },
-        } => commands::soak::soak(&commands::soak::SoakOptions {
+        } => gestus_bench::soak::soak(&gestus_bench::soak::SoakOptions {
             minutes,
             sessions,
             sample_s,

@@ -321,12 +321,12 @@ async fn captured_is_synth(
     // (decoder lag 1 s + look-ahead) before the capture stops.
     let mut audio = at_rate(&speech(), rate_hz);
     let rate = f64::from(rate_hz);
-    let speech_frames = gestus::clock::frames_in(audio.len() as f64 / rate) as usize;
+    let speech_frames = gestus_core::clock::frames_in(audio.len() as f64 / rate) as usize;
     audio.extend(std::iter::repeat_n(0, rate_hz as usize * 5 / 2));
     let dir = tempfile::tempdir().unwrap();
     let wav = dir.path().join("captured.wav");
     write_wav(&wav, rate_hz, &audio);
-    let lag_ms = gestus::config::ServerParams::default().lag_ms;
+    let lag_ms = gestus::server::settings::ServerParams::default().lag_ms;
     let expected = common::synth_frames(&wav, lag_ms);
 
     // Read-write: opening never blocks, and the reader never sees EOF while

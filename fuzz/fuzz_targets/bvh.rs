@@ -1,7 +1,7 @@
 //! Any bytes as a BVH file, read as `Bvh::from_file` reads it (invalid
 //! UTF-8 replaced).
 #![no_main]
-use gestus::mocap::Bvh;
+use gestus_core::mocap::Bvh;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|bytes: &[u8]| {

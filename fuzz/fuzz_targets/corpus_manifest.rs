@@ -1,6 +1,6 @@
 //! Any text as a corpus's `corpus.toml`.
 #![no_main]
-use gestus::corpus::manifest::Manifest;
+use gestus_train::corpus::manifest::Manifest;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|text: &str| {

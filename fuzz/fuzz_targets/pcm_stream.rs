@@ -6,9 +6,9 @@
 #![no_main]
 use std::sync::{Arc, OnceLock};
 
-use gestus::model::Model;
-use gestus::pipeline::SharedModel;
 use gestus::server::fuzzing::PcmSession;
+use gestus_core::model::Model;
+use gestus_core::pipeline::SharedModel;
 use libfuzzer_sys::arbitrary::{self, Arbitrary};
 use libfuzzer_sys::fuzz_target;
 

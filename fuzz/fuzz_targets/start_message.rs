@@ -2,8 +2,8 @@
 //! `stop`, anything else): parsed and, for `start` and `affect`, checked as
 //! the server does. Must return an error or a message, never panic.
 #![no_main]
-use gestus::hsmm::structure::Structure;
 use gestus::server::protocol::ClientMessage;
+use gestus_core::hsmm::Structure;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|text: &str| {

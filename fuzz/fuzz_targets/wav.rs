@@ -2,7 +2,7 @@
 //! `gestus synth`, `prosody` and `affect` read their input. Must return
 //! an error or the samples, never panic or allocate past the bound.
 #![no_main]
-use gestus::audio::wav::WavSource;
+use gestus_core::audio::wav::WavSource;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|bytes: &[u8]| {

@@ -7,10 +7,10 @@ use std::path::Path;
 use anyhow::{Context, Result};
 
 use super::output::{ignore_broken_pipe, too_short};
-use crate::affect::AffectEstimator;
-use crate::audio::wav::WavSource;
-use crate::model::Model;
-use crate::prosody::{ProsodyExtractor, ProsodyFrame};
+use gestus_core::affect::AffectEstimator;
+use gestus_core::audio::wav::WavSource;
+use gestus_core::model::Model;
+use gestus_core::prosody::{ProsodyExtractor, ProsodyFrame};
 
 /// Writes the affect `model` estimates from `input` to stdout.
 pub fn run(input: &Path, model: &Model) -> Result<()> {

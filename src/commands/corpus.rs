@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use crate::corpus::import::{import, Layout};
-use crate::corpus::load::MANIFEST_FILE;
-use crate::corpus::synth::{write_corpus, SynthConfig};
+use gestus_train::corpus::import::{import, Layout};
+use gestus_train::corpus::synth::{write_corpus, SynthConfig};
+use gestus_train::corpus::MANIFEST_FILE;
 
 /// Writes the synthetic corpus `config` describes to the folder `out`.
 pub fn synth(out: &Path, config: SynthConfig) -> Result<()> {

@@ -6,9 +6,9 @@ use std::path::Path;
 use anyhow::{Context, Result};
 
 use super::prosody::prosody_config;
-use crate::corpus::Corpus;
-use crate::eval::{evaluate, plots, report, EvalConfig};
-use crate::procfs::peak_memory;
+use gestus_bench::procfs::peak_memory;
+use gestus_train::corpus::Corpus;
+use gestus_train::eval::{evaluate, plots, report, EvalConfig};
 
 /// The M values of the Fig. 4 sweep as given on the command line: whole
 /// numbers, or `none` (anywhere) for no sweep.

@@ -6,9 +6,9 @@ use std::path::Path;
 use anyhow::{Context, Result};
 
 use super::output::ignore_broken_pipe;
-use crate::animation::pool::DEFAULT_MAX_CANDIDATES_PER_CLASS;
-use crate::animation::{ForearmRoll, UnitPool, Wander, ROLL_PER_FLEXION};
-use crate::model::Model;
+use gestus_core::animation::DEFAULT_MAX_CANDIDATES_PER_CLASS;
+use gestus_core::animation::{ForearmRoll, UnitPool, Wander, ROLL_PER_FLEXION};
+use gestus_core::model::Model;
 
 /// The model bundle at `path`, or the built-in model.
 pub fn load(path: Option<&Path>) -> Result<Model> {

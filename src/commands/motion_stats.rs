@@ -1,9 +1,9 @@
 //! `gestus motion-stats A.bvh [--against B.bvh] [--svg OUT.svg] [--units
-//! cm|m]`: the arm-motion figures of [`crate::eval::motion`] for one motion,
+//! cm|m]`: the arm-motion figures of [`gestus_train::eval::motion`] for one motion,
 //! or two and their ratios, as a Markdown table on stdout; with `--svg`,
 //! the speed distributions and a strip of the wrists over the first 10 s.
 //! Either motion may be an SMPL-X `.npz` (BEAT2), read by its extension on
-//! gestus's SMPL-X template ([`crate::mocap::smplx`]).
+//! gestus's SMPL-X template ([`gestus_core::mocap::smplx`]).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -11,8 +11,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 
 use super::output::ignore_broken_pipe;
-use crate::eval::motion::{markdown, write_svg, ArmTracks, MotionStats, Plotted, Speeds, Units};
-use crate::mocap::{read_motion, JointMap};
+use gestus_core::mocap::{read_motion, JointMap};
+use gestus_train::eval::motion::{
+    markdown, write_svg, ArmTracks, MotionStats, Plotted, Speeds, Units,
+};
 
 /// What `gestus motion-stats` was asked.
 #[derive(Clone, Debug)]
@@ -37,7 +39,7 @@ struct Measured {
 fn measure(path: &Path, units: Option<Units>) -> Result<Measured> {
     let bvh = read_motion(path)?;
     let map = JointMap::detect(bvh.skeleton())
-        .map_err(crate::eval::motion::MotionError::from)
+        .map_err(gestus_train::eval::motion::MotionError::from)
         .with_context(|| path.display().to_string())?;
     let tracks =
         ArmTracks::from_bvh(&bvh, &map, units).with_context(|| path.display().to_string())?;

@@ -42,7 +42,7 @@ pub fn too_short(input: &Path) -> anyhow::Error {
     anyhow::anyhow!(
         "{}: too short: less than one {} ms frame of audio",
         input.display(),
-        crate::clock::HOP_MS
+        gestus_core::clock::HOP_MS
     )
 }
 
@@ -58,8 +58,8 @@ mod tests {
 
     #[test]
     fn a_multi_line_cause_is_one_line_and_not_repeated_when_flattened_above_it() {
-        let toml_error = toml::from_str::<crate::config::Config>("[prosody]\nf0_mx_hz = 1\n")
-            .map_err(crate::config::TomlError)
+        let toml_error = toml::from_str::<gestus::config::Config>("[prosody]\nf0_mx_hz = 1\n")
+            .map_err(gestus_core::settings::TomlError)
             .unwrap_err();
         let e = anyhow::Error::new(toml_error).context("a.toml");
         let line = one_line(&e);

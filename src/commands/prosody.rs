@@ -7,10 +7,10 @@ use std::path::Path;
 use anyhow::Result;
 
 use super::output::{ignore_broken_pipe, too_short};
-use crate::audio::wav::WavSource;
-use crate::clock::FPS;
-use crate::config::Config;
-use crate::prosody::{ProsodyConfig, ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
+use gestus::config::Config;
+use gestus_core::audio::wav::WavSource;
+use gestus_core::clock::FPS;
+use gestus_core::prosody::{ProsodyConfig, ProsodyExtractor, ProsodyFrame, FEATURE_NAMES};
 
 /// The `[prosody]` table of a configuration file, or the defaults.
 pub fn prosody_config(path: Option<&Path>) -> Result<ProsodyConfig> {

@@ -1,18 +1,19 @@
 //! `gestus serve`: the streaming server, its `[server]` settings merged
 //! from the defaults, a configuration file, the environment and the flags
 //! (in that order, the later winning); likewise the `[vmc]` table and
-//! `--vmc`/`--vmc-session`, the `[record]` table, and the `[cluster]` table
-//! and `--nats`/`--node`. SIGHUP reloads the
-//! model file (`crate::server::live`).
+//! `--vmc`/`--vmc-session`, the `[record]` table, and the `[nats]` table
+//! (formerly `[cluster]`) and `--nats`/`--node`. SIGHUP reloads the
+//! model file (`gestus::server::live`).
 
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
 
-use crate::config::{Config, ServerParams};
-use crate::server::live::LiveModel;
-use crate::server::{reload_on_hangup, shutdown_signal, Server};
+use gestus::config::Config;
+use gestus::server::live::LiveModel;
+use gestus::server::settings::ServerParams;
+use gestus::server::{reload_on_hangup, shutdown_signal, Server};
 
 /// The flags of `gestus serve`.
 pub struct ServeOptions {
@@ -41,6 +42,9 @@ pub fn run(options: ServeOptions) -> Result<()> {
         Some(path) => Config::load(path)?,
         None => Config::default(),
     };
+    for warning in &config.warnings {
+        eprintln!("gestus: warning: {warning}");
+    }
     config.server.apply_env(|k| std::env::var(k).ok())?;
     if let Some(m) = options.model {
         config.server.model = m.display().to_string();
@@ -54,12 +58,12 @@ pub fn run(options: ServeOptions) -> Result<()> {
     if let Some(s) = options.vmc_session {
         config.vmc.session = s;
     }
-    config.cluster.apply_env(|k| std::env::var(k).ok());
+    config.nats.apply_env(|k| std::env::var(k).ok());
     if let Some(n) = options.nats {
-        config.cluster.nats = n;
+        config.nats.nats = n;
     }
     if let Some(n) = options.node {
-        config.cluster.node = n;
+        config.nats.node = n;
     }
     if options.print_config {
         print!("{}", config.to_toml());
@@ -69,7 +73,7 @@ pub fn run(options: ServeOptions) -> Result<()> {
     params.vmc = config.vmc.check()?;
     params.vmc_allow = config.vmc.allowed()?;
     params.record = config.record.check()?;
-    params.cluster = config.cluster.check()?;
+    params.nats = config.nats.check()?;
     serve(params, options.mic_device)
 }
 
@@ -82,7 +86,7 @@ fn serve(params: ServerParams, mic_device: Option<Option<String>>) -> Result<()>
     let live = LiveModel::new(Arc::new(model), file, Some(hash))?;
     let listen = params.listen;
     let vmc = params.vmc.clone();
-    let cluster = params.cluster.clone();
+    let nats = params.nats.clone();
     let mut server = Server::with_model(params, live)?;
     if let Some(v) = vmc {
         let which = v.session.as_deref().unwrap_or("every session");
@@ -102,7 +106,7 @@ fn serve(params: ServerParams, mic_device: Option<Option<String>>) -> Result<()>
             .context("cannot install the SIGHUP handler")?;
         tokio::spawn(reload);
         eprintln!("gestus: listening on {addr} (http://{addr}/)");
-        if let Some(c) = &cluster {
+        if let Some(c) = &nats {
             eprintln!("gestus: node {} of the cluster at {}", c.node, c.nats_shown);
         }
         server.run(listener, shutdown).await?;

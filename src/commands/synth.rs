@@ -2,7 +2,7 @@
 //! runs (or, `offline`, decoded whole), written as BVH, optionally with
 //! every frame as JSON lines and the gesture class per frame as CSV. With
 //! `--skeleton P` the frames and the BVH are on the retargeting profile
-//! `P`'s skeleton ([`crate::retarget`]); the default, `model`, is the
+//! `P`'s skeleton ([`gestus_core::retarget`]); the default, `model`, is the
 //! model's own.
 
 use std::path::{Path, PathBuf};
@@ -10,16 +10,16 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 
 use super::output::too_short;
-use crate::animation::frame::quaternion_from_xyzw;
-use crate::animation::Frame;
-use crate::audio::wav::WavSource;
-use crate::clock::{frame_centre_s, frames_for_ms, frames_in, FPS};
-use crate::config::MAX_LAG_MS;
-use crate::hsmm::emission::Structure;
-use crate::mocap::bvh::{Bvh, Skeleton};
-use crate::model::{EmissionWeight, Model};
-use crate::pipeline::{Pipeline, PipelineConfig};
-use crate::retarget::{Profile, Retargeter};
+use gestus::server::settings::MAX_LAG_MS;
+use gestus_core::animation::quaternion_from_xyzw;
+use gestus_core::animation::Frame;
+use gestus_core::audio::wav::WavSource;
+use gestus_core::clock::{frame_centre_s, frames_for_ms, frames_in, FPS};
+use gestus_core::hsmm::Structure;
+use gestus_core::mocap::{Bvh, Skeleton};
+use gestus_core::model::{EmissionWeight, Model};
+use gestus_core::pipeline::{Pipeline, PipelineConfig};
+use gestus_core::retarget::{Profile, Retargeter};
 
 /// What `gestus synth` makes.
 pub struct SynthOptions {

@@ -1,6 +1,6 @@
 //! `gestus train`: a model bundle from a corpus, with each structure's
 //! emission weight calibrated on each group held out in turn (see
-//! [`crate::eval::calibrate`]); a report of the weights and of the time each
+//! [`gestus_train::eval::calibrate`]); a report of the weights and of the time each
 //! step took goes to stderr.
 
 use std::path::Path;
@@ -9,11 +9,11 @@ use std::time::Instant;
 use anyhow::Result;
 
 use super::prosody::prosody_config;
-use crate::clock::FPS;
-use crate::corpus::Corpus;
-use crate::eval::calibrate::calibrate_emission_weights;
-use crate::procfs::peak_memory;
-use crate::train::{prepare, train_prepared, TrainConfig};
+use gestus_bench::procfs::peak_memory;
+use gestus_core::clock::FPS;
+use gestus_train::corpus::Corpus;
+use gestus_train::eval::calibrate::calibrate_emission_weights;
+use gestus_train::train::{prepare, train_prepared, TrainConfig};
 
 /// Trains on the corpus at `corpus` (its folder or manifest) with
 /// `config`, whose prosody is replaced by the `[prosody]` table of

@@ -6,7 +6,7 @@
 //! bundle ([`super::vmc`]); a recording writes each block of audio and
 //! each frame as it goes ([`super::record`]).
 //!
-//! [`Pipeline`]: crate::pipeline::Pipeline
+//! [`Pipeline`]: gestus_core::pipeline::Pipeline
 
 use std::sync::Arc;
 
@@ -17,14 +17,14 @@ use super::protocol::{
 use super::record::{RecordSlot, Recording};
 use super::views::Views;
 use super::vmc::{VmcPacket, VmcStream};
-use crate::animation::Frame;
-use crate::audio::AudioError;
-use crate::clock::{frame_centre_s, frames_for_ms, FPS, HOP_S};
-use crate::model::Model;
-use crate::pipeline::{
+use gestus_core::animation::Frame;
+use gestus_core::audio::AudioError;
+use gestus_core::clock::{frame_centre_s, frames_for_ms, FPS, HOP_S};
+use gestus_core::model::Model;
+use gestus_core::pipeline::{
     ClientAffect, FrameContext, Pipeline, PipelineConfig, PipelineError, SharedModel,
 };
-use crate::retarget::{Profile, Retargeter};
+use gestus_core::retarget::{Profile, Retargeter};
 
 /// An `affect` message goes out every this many frames (5 per second).
 const AFFECT_EVERY_FRAMES: u64 = 8;
@@ -121,7 +121,7 @@ impl Engine {
         let retarget = match settings.skeleton {
             Profile::Model => None,
             profile => {
-                let internal = |e: crate::retarget::RetargetError| {
+                let internal = |e: gestus_core::retarget::RetargetError| {
                     Failure::new(ErrorCode::Internal, e.to_string())
                 };
                 let r = Retargeter::new(&model.skeleton, profile).map_err(internal)?;

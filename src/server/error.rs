@@ -12,5 +12,5 @@ pub enum ServerError {
     #[error("recordings: {0}")]
     Record(#[from] super::record::RecordError),
     #[error("cluster: {0}")]
-    Cluster(#[from] async_nats::ConnectError),
+    Nats(#[from] async_nats::ConnectError),
 }

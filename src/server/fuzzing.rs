@@ -5,9 +5,9 @@
 
 use super::engine::Engine;
 use super::protocol::{ClientMessage, ErrorCode, Failure};
-use crate::hsmm::structure::Structure;
-use crate::model::Model;
-use crate::pipeline::SharedModel;
+use gestus_core::hsmm::Structure;
+use gestus_core::model::Model;
+use gestus_core::pipeline::SharedModel;
 
 /// One session fed through [`PcmSession::push`].
 pub struct PcmSession {

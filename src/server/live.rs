@@ -23,10 +23,10 @@ use std::sync::{Arc, OnceLock};
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 
-use crate::config::ServerParams;
-use crate::model::file::DEFAULT_MODEL_FILE;
-use crate::model::{Model, ModelError, SkeletonSpec};
-use crate::pipeline::{PipelineError, SharedModel};
+use crate::server::settings::ServerParams;
+use gestus_core::model::file::DEFAULT_MODEL_FILE;
+use gestus_core::model::{Model, ModelError, SkeletonSpec};
+use gestus_core::pipeline::{PipelineError, SharedModel};
 
 /// Hex digits of the hash in log lines (the whole one is in `GET /v1/model`).
 const SHORT_HASH_DIGITS: usize = 12;
@@ -123,7 +123,7 @@ impl LiveModel {
         let pool = shared.pool().clone();
         std::thread::Builder::new()
             .name("gestus-warm".into())
-            .spawn(move || crate::animation::fill_transition_bounds(&pool))
+            .spawn(move || gestus_core::animation::fill_transition_bounds(&pool))
             .map_err(LoadError::Warm)?;
         let known = OnceLock::new();
         if let Some(h) = hash {

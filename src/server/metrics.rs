@@ -69,11 +69,11 @@ impl Metrics {
     }
 
     /// A cluster node's: also the `gestus_nats_*` and remote subscribers.
-    pub fn clustered() -> Arc<Self> {
+    pub fn with_nats() -> Arc<Self> {
         Self::build(true)
     }
 
-    fn build(cluster: bool) -> Arc<Self> {
+    fn build(nats: bool) -> Arc<Self> {
         let mut registry = Registry::default();
         let m = Metrics {
             connections: Gauge::default(),
@@ -173,7 +173,7 @@ impl Metrics {
             "Audio seconds processed per second of pipeline time, all sessions",
             m.realtime_factor.clone(),
         );
-        if cluster {
+        if nats {
             registry.register(
                 "gestus_nats_published",
                 "Messages published to NATS (sessions' messages to other nodes)",

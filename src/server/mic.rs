@@ -25,7 +25,7 @@ pub enum MicStartError {
     /// The device could not be opened or started.
     #[cfg(feature = "mic")]
     #[error("--mic: {0}")]
-    Device(#[from] crate::audio::mic::MicError),
+    Device(#[from] gestus_core::audio::mic::MicError),
     /// The server refused the session.
     #[error("--mic: cannot open session '{SESSION_ID}': {0}")]
     Session(String),
@@ -35,7 +35,7 @@ pub enum MicStartError {
 /// the capture and ends the session (its subscribers get the tail and `end`).
 pub struct LiveMic {
     #[cfg(feature = "mic")]
-    _capture: crate::audio::mic::Capture,
+    _capture: gestus_core::audio::mic::Capture,
 }
 
 impl LiveMic {
@@ -47,7 +47,7 @@ impl LiveMic {
 /// Opens the input device (`None`: the default one) and the `mic` session.
 #[cfg(feature = "mic")]
 pub fn start(sessions: &Arc<Sessions>, device: Option<&str>) -> Result<LiveMic, MicStartError> {
-    use crate::audio::mic::Microphone;
+    use gestus_core::audio::mic::Microphone;
 
     let mic = Microphone::open(device)?;
     let session = sessions
@@ -73,7 +73,7 @@ pub fn start(_sessions: &Arc<Sessions>, _device: Option<&str>) -> Result<LiveMic
 struct Feed(super::session::LocalSession);
 
 #[cfg(feature = "mic")]
-impl crate::audio::mic::Sink for Feed {
+impl gestus_core::audio::mic::Sink for Feed {
     fn push(&mut self, samples: &[f32]) -> std::ops::ControlFlow<()> {
         match self.0.push_f32(samples) {
             Ok(()) => std::ops::ControlFlow::Continue(()),

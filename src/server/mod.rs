@@ -1,6 +1,6 @@
 //! The server: WebSocket streaming of speech in and arm-gesture frames out
 //! (axum + tokio), the shell around the synchronous [`Pipeline`]
-//! (`crate::pipeline`). Delay: the pipeline's plus, for `realtime` streams,
+//! (`gestus_core::pipeline`). Delay: the pipeline's plus, for `realtime` streams,
 //! pacing to `latency_ms` after audio time (`proto/stream-v1.md`).
 //!
 //! | route | module |
@@ -53,9 +53,8 @@
 //! still open then (a peer that stopped reading) are dropped, so that none
 //! outlives `run`.
 //!
-//! [`Pipeline`]: crate::pipeline::Pipeline
+//! [`Pipeline`]: gestus_core::pipeline::Pipeline
 
-pub(crate) mod cluster;
 mod engine;
 mod error;
 #[cfg(fuzzing)]
@@ -64,9 +63,11 @@ mod listen;
 pub mod live;
 pub mod metrics;
 pub mod mic;
+pub mod nats;
 pub mod protocol;
 pub mod record;
 pub mod session;
+pub mod settings;
 mod signal;
 pub mod stream;
 pub mod subscribe;
@@ -96,8 +97,8 @@ pub use protocol::{ErrorCode, Failure};
 pub use session::{LocalSession, SessionInfo, Sessions};
 use tally::Tally;
 
-use crate::config::ServerParams;
-use crate::model::Model;
+use crate::server::settings::ServerParams;
+use gestus_core::model::Model;
 use live::LiveModel;
 use signal::Signal;
 
@@ -120,7 +121,7 @@ struct App {
     /// Open `/v1/stream` connections per bearer token presented.
     streams_per_token: Arc<Tally<String>>,
     /// The cluster joined, if any (`[cluster]`).
-    cluster: Option<Arc<cluster::Cluster>>,
+    nats: Option<Arc<nats::Nats>>,
 }
 
 /// The bearer token a request presented (and the guard accepted).
@@ -137,8 +138,8 @@ impl Server {
     /// A server of `model` (e.g. [`LiveModel::read`] of `params.model`), if
     /// it can serve it ([`live::check_servable`]).
     pub fn with_model(params: ServerParams, model: LiveModel) -> Result<Self, ServerError> {
-        let metrics = match params.cluster {
-            Some(_) => Metrics::clustered(),
+        let metrics = match params.nats {
+            Some(_) => Metrics::with_nats(),
             None => Metrics::new(),
         };
         Ok(Server {
@@ -167,9 +168,9 @@ impl Server {
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> Result<(), ServerError> {
         let draining = Arc::new(Signal::default());
-        let cluster = match self.sessions.params().cluster.clone() {
+        let nats = match self.sessions.params().nats.clone() {
             Some(params) => {
-                let c = cluster::Cluster::join(params, &self.sessions, draining.clone()).await?;
+                let c = nats::Nats::join(params, &self.sessions, draining.clone()).await?;
                 self.sessions.set_peers(c.clone());
                 Some(c)
             }
@@ -181,7 +182,7 @@ impl Server {
             connections: TaskTracker::new(),
             abandon: Arc::default(),
             streams_per_token: Arc::default(),
-            cluster: cluster.clone(),
+            nats: nats.clone(),
         };
         let (connections, abandon) = (app.connections.clone(), app.abandon.clone());
         let deadline = self.sessions.params().shutdown_deadline;
@@ -220,7 +221,7 @@ impl Server {
             abandon.fire();
             connections.wait().await;
         }
-        if let Some(c) = cluster {
+        if let Some(c) = nats {
             c.leave().await;
         }
         tracing::info!("shut down");
@@ -482,7 +483,7 @@ async fn stream_route(
     };
     app.upgrade(ws, move |socket, app| async move {
         let _counted = slot;
-        stream::serve(socket, app.sessions, app.cluster, app.draining, peer).await
+        stream::serve(socket, app.sessions, app.nats, app.draining, peer).await
     })
 }
 
@@ -504,7 +505,7 @@ async fn subscribe_route(
         subscribe::serve(
             socket,
             app.sessions,
-            app.cluster,
+            app.nats,
             id,
             query.skeleton,
             app.draining,
@@ -515,7 +516,7 @@ async fn subscribe_route(
 /// `ok`, or in a cluster whose NATS is unreachable `degraded: …` (still
 /// 200: the node serves its own sessions and subscribers).
 async fn health_route(State(app): State<App>) -> String {
-    match app.cluster.as_ref().and_then(|c| c.degraded()) {
+    match app.nats.as_ref().and_then(|c| c.degraded()) {
         Some(why) => format!("degraded: {why}\n"),
         None => "ok\n".into(),
     }
@@ -525,10 +526,10 @@ async fn health_route(State(app): State<App>) -> String {
 /// when the directory did not answer (only this node's are listed then).
 async fn list_route(State(app): State<App>) -> Json<serde_json::Value> {
     let mut sessions = app.sessions.list();
-    let Some(cluster) = &app.cluster else {
+    let Some(nats) = &app.nats else {
         return Json(serde_json::json!({ "type": "sessions", "sessions": sessions }));
     };
-    let (remote, complete) = cluster.remote_list().await;
+    let (remote, complete) = nats.remote_list().await;
     sessions.extend(remote);
     let mut listed = serde_json::json!({ "type": "sessions", "sessions": sessions });
     if !complete {
@@ -647,9 +648,9 @@ mod tests {
     use futures_util::{SinkExt, StreamExt};
     use tokio_tungstenite::tungstenite::Message;
 
-    use crate::clock::{frame_centre_s, frames_in};
-    use crate::config::ServerParams;
-    use crate::model::Model;
+    use crate::server::settings::ServerParams;
+    use gestus_core::clock::{frame_centre_s, frames_in};
+    use gestus_core::model::Model;
 
     /// `seconds` of a 150 Hz tone, s16le at 16 kHz.
     fn tone_s16le(seconds: f64) -> Vec<u8> {

@@ -8,11 +8,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::MAX_LAG_MS;
-use crate::hsmm::emission::Structure;
-use crate::model::SkeletonSpec;
-use crate::pipeline::ClientAffect;
-use crate::retarget::Profile;
+use crate::server::settings::MAX_LAG_MS;
+use gestus_core::hsmm::Structure;
+use gestus_core::model::SkeletonSpec;
+use gestus_core::pipeline::ClientAffect;
+use gestus_core::retarget::Profile;
 
 /// The protocol version, in every route's path.
 pub const VERSION: &str = "v1";

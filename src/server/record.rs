@@ -61,13 +61,13 @@ use nalgebra::UnitQuaternion;
 use serde::{Deserialize, Serialize};
 
 use super::protocol::{to_json, ErrorCode, Failure, SampleFormat, StreamSettings};
-use crate::animation::Frame;
-use crate::clock::FPS;
-use crate::mocap::{MotionWriter, Skeleton};
-use crate::model::Model;
-use crate::retarget::Retargeter;
+use gestus_core::animation::Frame;
+use gestus_core::clock::FPS;
+use gestus_core::mocap::{MotionWriter, Skeleton};
+use gestus_core::model::Model;
+use gestus_core::retarget::Retargeter;
 
-pub mod config;
+mod config;
 
 pub use config::{RecordConfig, RecordConfigError, RecordParams, MAX_BYTES_LIMIT, MIN_MAX_BYTES};
 

@@ -29,9 +29,10 @@ use super::record::{RecordSlot, Recordings};
 use super::views::{View, Views};
 use super::vmc::{VmcSender, VmcStream};
 use super::workers::{panic_failure, Workers};
-use crate::clock::frame_centre_s;
-use crate::config::{ServerParams, VmcParams};
-use crate::retarget::{Profile, Retargeter};
+use crate::server::settings::ServerParams;
+use crate::server::vmc::VmcParams;
+use gestus_core::clock::frame_centre_s;
+use gestus_core::retarget::{Profile, Retargeter};
 
 /// A live session as the registry holds it.
 pub(crate) struct Entry {
@@ -351,7 +352,7 @@ impl Sessions {
         let nanos = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.subsec_nanos());
-        match &self.params.cluster {
+        match &self.params.nats {
             Some(c) => format!("{}-s{n}-{nanos:08x}", c.node),
             None => format!("s{n}-{nanos:08x}"),
         }
@@ -489,7 +490,7 @@ impl Sessions {
             frames: e.frames.load(Ordering::Relaxed),
             subscribers: e.subscribers.load(Ordering::Relaxed),
             age_s: e.opened.elapsed().as_secs_f64(),
-            node: self.params.cluster.as_ref().map(|c| c.node.clone()),
+            node: self.params.nats.as_ref().map(|c| c.node.clone()),
         }
     }
 
@@ -718,7 +719,7 @@ fn publish(entry: &Entry, m: Outgoing) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::Model;
+    use gestus_core::model::Model;
 
     /// The in-process session (the microphone's) whose pipeline panics ends
     /// with `internal`, told to its subscribers and counted, and the

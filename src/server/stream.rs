@@ -27,15 +27,15 @@ use futures_util::SinkExt;
 use tokio::sync::{mpsc, OwnedSemaphorePermit, Semaphore};
 use tokio::time::{sleep_until, timeout, Instant};
 
-use super::cluster::Cluster;
 use super::engine::Engine;
+use super::nats::Nats;
 use super::protocol::{ClientMessage, ErrorCode, Failure, Pace, StreamSettings};
 use super::session::{Registration, Sessions};
 use super::signal::Signal;
 use super::vmc::VmcPacket;
 use super::workers::{Input, Output, INPUT_CREDITS};
-use crate::clock::frame_centre_s;
-use crate::retarget::Profile;
+use gestus_core::clock::frame_centre_s;
+use gestus_core::retarget::Profile;
 
 /// `realtime` messages held for their time before output is paused.
 pub const MAX_HELD: usize = 2048;
@@ -133,11 +133,11 @@ pub(crate) fn is_too_big(e: &axum::Error) -> bool {
 pub(crate) async fn serve(
     mut socket: WebSocket,
     sessions: Arc<Sessions>,
-    cluster: Option<Arc<Cluster>>,
+    nats: Option<Arc<Nats>>,
     draining: Arc<Signal>,
     peer: SocketAddr,
 ) {
-    match open(&mut socket, &sessions, cluster.as_deref()).await {
+    match open(&mut socket, &sessions, nats.as_deref()).await {
         Ok((registration, engine, settings)) => {
             let entry = registration.entry.clone();
             tracing::info!(
@@ -202,7 +202,7 @@ impl End {
 async fn open(
     socket: &mut WebSocket,
     sessions: &Arc<Sessions>,
-    cluster: Option<&Cluster>,
+    nats: Option<&Nats>,
 ) -> Result<(Registration, Engine, StreamSettings), Failure> {
     let params = sessions.params();
     let mut chatter = Chatter::new();
@@ -272,7 +272,7 @@ async fn open(
     engine.set_recording(registration.entry.record.clone());
     // In the cluster's directory before the client hears the id, so that a
     // subscriber it tells the id to finds the session from any node.
-    if let Some(c) = cluster {
+    if let Some(c) = nats {
         // Boxed, so that a single server's stream tasks do not carry the
         // directory write's state.
         Box::pin(c.announce(sessions.info(&registration.entry))).await?;

@@ -32,20 +32,20 @@ use tokio::sync::broadcast::{
 };
 use tokio::time::{timeout, Instant};
 
-use super::cluster::Cluster;
 use super::metrics::Metrics;
+use super::nats::Nats;
 use super::protocol::{to_json, DroppedMessage, ErrorCode, Failure};
 use super::session::{Sessions, Subscription};
 use super::signal::Signal;
 use super::stream::{close, fail, Chatter};
-use crate::retarget::Profile;
+use gestus_core::retarget::Profile;
 
 /// Serves one subscriber to the end of its session (`draining`: fired
 /// once the server drains, which makes the close code 1001).
 pub(crate) async fn serve(
     mut socket: WebSocket,
     sessions: Arc<Sessions>,
-    cluster: Option<Arc<Cluster>>,
+    nats: Option<Arc<Nats>>,
     id: String,
     skeleton: Option<String>,
     draining: Arc<Signal>,
@@ -57,7 +57,7 @@ pub(crate) async fn serve(
         })
         .transpose();
     let subscription = match profile {
-        Ok(profile) => subscription(&sessions, cluster.as_ref(), &id, profile).await,
+        Ok(profile) => subscription(&sessions, nats.as_ref(), &id, profile).await,
         Err(f) => Err(f),
     };
     let Subscription {
@@ -127,11 +127,11 @@ pub(crate) async fn serve(
 /// own profile only).
 async fn subscription(
     sessions: &Sessions,
-    cluster: Option<&Arc<Cluster>>,
+    nats: Option<&Arc<Nats>>,
     id: &str,
     profile: Option<Profile>,
 ) -> Result<Subscription, Failure> {
-    match (sessions.subscribe(id, profile), cluster) {
+    match (sessions.subscribe(id, profile), nats) {
         (Err(f), Some(c)) if f.code == ErrorCode::UnknownSession => {
             // Boxed: its state (NATS requests) would otherwise be in every
             // subscriber's task, local ones too, for their whole life.

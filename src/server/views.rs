@@ -19,7 +19,7 @@ use std::sync::OnceLock;
 use axum::extract::ws::Utf8Bytes;
 use tokio::sync::broadcast;
 
-use crate::retarget::Profile;
+use gestus_core::retarget::Profile;
 
 /// One alternative profile's channel.
 pub(crate) struct View {

@@ -1,8 +1,9 @@
 //! The VMC sender (`gestus serve --vmc HOST:PORT [--vmc-session ID]`, or
 //! the `[vmc]` table): every frame of the chosen sessions goes out as one
-//! VMC bundle ([`crate::vmc`]) in one UDP datagram to the receiver, at the
+//! VMC bundle ([`gestus_core::vmc`]) in one UDP datagram to the receiver, at the
 //! moment the frame goes to the WebSocket client and the subscribers.
-//! Delay: 0 frames.
+//! Delay: 0 frames. Its settings, [`VmcConfig`], are checked once into
+//! [`VmcParams`].
 //!
 //! - One non-blocking UDP socket for the server, shared by the sessions.
 //!   A send that fails or would block (the socket's buffer is full) drops
@@ -23,14 +24,86 @@
 //!   one `send_to` on the thread that sends the frame (the connection's
 //!   async task; the microphone's thread for its session).
 
-use std::net::{Ipv4Addr, Ipv6Addr, SocketAddr, UdpSocket};
+use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr, ToSocketAddrs, UdpSocket};
 use std::sync::Arc;
 
+use serde::{Deserialize, Serialize};
+
 use super::metrics::Metrics;
-use crate::animation::Frame;
-use crate::config::VmcParams;
-use crate::model::SkeletonSpec;
-use crate::vmc::VmcEncoder;
+use gestus_core::animation::Frame;
+use gestus_core::model::SkeletonSpec;
+use gestus_core::settings::SettingError;
+use gestus_core::vmc::VmcEncoder;
+
+/// The `[vmc]` table: frames sent to a VMC receiver over UDP (see
+/// `docs/vmc.md`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VmcConfig {
+    /// The receiver, `HOST:PORT` (VMC's usual port is 39539); empty: off.
+    pub target: String,
+    /// Only this session id's frames (e.g. `mic`); empty: every session's.
+    pub session: String,
+    /// Hosts (IP addresses or names) a stream's `start` may name as its own
+    /// VMC receiver (`"vmc": "HOST:PORT"`); empty: none may.
+    pub allow: Vec<String>,
+}
+
+/// The checked `[vmc]` settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VmcParams {
+    pub target: SocketAddr,
+    pub session: Option<String>,
+}
+
+impl VmcConfig {
+    /// The checked settings; `None` when VMC is off. The host is resolved
+    /// once, here: a name that does not resolve is a start-up error, not a
+    /// silent loss of every datagram.
+    pub fn check(&self) -> Result<Option<VmcParams>, SettingError> {
+        let error = |name, value: &str, problem: String| {
+            SettingError::new("vmc", name, format!("{value:?}"), problem)
+        };
+        if self.target.is_empty() {
+            if !self.session.is_empty() {
+                return Err(error(
+                    "session",
+                    &self.session,
+                    "needs a target (--vmc HOST:PORT)".into(),
+                ));
+            }
+            return Ok(None);
+        }
+        let target = self
+            .target
+            .to_socket_addrs()
+            .map_err(|e| error("target", &self.target, format!("not a HOST:PORT ({e})")))?
+            .next()
+            .ok_or_else(|| error("target", &self.target, "resolves to no address".into()))?;
+        Ok(Some(VmcParams {
+            target,
+            session: (!self.session.is_empty()).then(|| self.session.clone()),
+        }))
+    }
+
+    /// Every address of the `allow` hosts, resolved once, here (a name
+    /// that does not resolve is a start-up error).
+    pub fn allowed(&self) -> Result<Vec<IpAddr>, SettingError> {
+        let mut ips = Vec::new();
+        for host in &self.allow {
+            let resolved = (host.as_str(), 0).to_socket_addrs().map_err(|e| {
+                SettingError::new(
+                    "vmc",
+                    "allow",
+                    format!("{host:?}"),
+                    format!("not a host ({e})"),
+                )
+            })?;
+            ips.extend(resolved.map(|a| a.ip()));
+        }
+        Ok(ips)
+    }
+}
 
 /// The server's VMC target and socket.
 pub struct VmcSender {
@@ -67,7 +140,7 @@ pub enum VmcError {
         source: std::io::Error,
     },
     #[error("vmc: the model's skeleton cannot be retargeted to Unity's: {0}")]
-    Retarget(#[from] crate::retarget::RetargetError),
+    Retarget(#[from] gestus_core::retarget::RetargetError),
 }
 
 impl std::fmt::Debug for VmcSender {
@@ -168,5 +241,43 @@ impl VmcPacket {
     /// Sends the bundle; never blocks, never fails (a drop is counted).
     pub(crate) fn send(self) {
         self.sender.send(&self.bytes);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gestus_core::settings::from_toml;
+
+    #[test]
+    fn vmc_is_off_by_default_and_its_target_must_be_an_address() {
+        assert_eq!(VmcConfig::default().check().unwrap(), None);
+        let c: VmcConfig = from_toml("target = \"127.0.0.1:39539\"\nsession = \"mic\"\n").unwrap();
+        let p = c.check().unwrap().unwrap();
+        assert_eq!(p.target, "127.0.0.1:39539".parse().unwrap());
+        assert_eq!(p.session.as_deref(), Some("mic"));
+        for (target, session) in [("nowhere", ""), ("127.0.0.1", ""), ("", "mic")] {
+            let v = VmcConfig {
+                target: target.into(),
+                session: session.into(),
+                allow: Vec::new(),
+            };
+            let e = v.check().unwrap_err().to_string();
+            assert!(e.starts_with("vmc setting"), "{e}");
+        }
+        assert!(from_toml::<VmcConfig>("port = 1\n").is_err());
+    }
+
+    #[test]
+    fn the_vmc_allow_list_is_resolved_once_and_a_bad_host_is_an_error() {
+        assert!(VmcConfig::default().allowed().unwrap().is_empty());
+        let c: VmcConfig = from_toml("allow = [\"127.0.0.1\", \"::1\", \"localhost\"]\n").unwrap();
+        let ips = c.allowed().unwrap();
+        let loopback: IpAddr = [127, 0, 0, 1].into();
+        assert_eq!(ips[..2], [loopback, std::net::Ipv6Addr::LOCALHOST.into()]);
+        assert!(ips[2..].iter().all(|ip| ip.is_loopback()), "{ips:?}");
+        let bad: VmcConfig = from_toml("allow = [\"no such host\"]\n").unwrap();
+        let e = bad.allowed().unwrap_err().to_string();
+        assert!(e.starts_with("vmc setting allow = \"no such host\""), "{e}");
     }
 }

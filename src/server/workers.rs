@@ -38,7 +38,7 @@ use tokio::sync::{mpsc, OwnedSemaphorePermit};
 use super::engine::{Engine, Outgoing};
 use super::metrics::Metrics;
 use super::protocol::{ErrorCode, Failure};
-use crate::pipeline::ClientAffect;
+use gestus_core::pipeline::ClientAffect;
 
 /// Messages a connection may have in flight (read, and their output not
 /// yet taken).
@@ -342,10 +342,10 @@ impl Drop for JobHandle {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::ServerParams;
-    use crate::model::Model;
-    use crate::pipeline::SharedModel;
     use crate::server::protocol::{Pace, SampleFormat, StreamSettings};
+    use crate::server::settings::ServerParams;
+    use gestus_core::model::Model;
+    use gestus_core::pipeline::SharedModel;
 
     fn engine(model: &Model, shared: &SharedModel) -> Engine {
         let params = ServerParams::default();
@@ -357,7 +357,7 @@ mod tests {
             lag_ms: params.lag_ms,
             structure: params.structure,
             affect: None,
-            skeleton: crate::retarget::Profile::Model,
+            skeleton: gestus_core::retarget::Profile::Model,
         };
         Engine::new(model, shared, &settings).unwrap()
     }
@@ -413,7 +413,7 @@ mod tests {
             .chain(&rest)
             .filter(|t| t.starts_with(r#"{"type":"frame""#))
             .count();
-        assert_eq!(frames as u64, crate::clock::frames_in(20.0));
+        assert_eq!(frames as u64, gestus_core::clock::frames_in(20.0));
     }
 
     #[test]
@@ -494,7 +494,7 @@ mod tests {
             .iter()
             .filter(|t| t.starts_with(r#"{"type":"frame""#))
             .count();
-        assert_eq!(frames as u64, crate::clock::frames_in(4.0));
+        assert_eq!(frames as u64, gestus_core::clock::frames_in(4.0));
         assert!(texts.last().unwrap().starts_with(r#"{"type":"end""#));
         assert_eq!(metrics.session_panics.get(), 1);
         // The worker survived: a session started after the panic finishes.

@@ -1,9 +1,9 @@
 //! Zero heap allocations per frame: a counting global allocator watches the
 //! affect estimator process a minute of prosody frames after `new`.
 
-use gestus::affect::{AffectConfig, AffectEstimator, AffectModel};
-use gestus::corpus::{SeededRng, SessionData};
-use gestus::prosody::ProsodyFrame;
+use gestus_core::affect::{AffectConfig, AffectEstimator};
+use gestus_core::prosody::ProsodyFrame;
+use gestus_train::corpus::{SeededRng, SessionData};
 use ndarray::Array2;
 
 use crate::counting_alloc::allocations_in;
@@ -44,7 +44,7 @@ fn no_allocation_per_frame_after_new() {
     }
     .check()
     .unwrap();
-    let model = AffectModel::train(&[session], &params, 1).unwrap();
+    let model = gestus_train::train::affect::train(&[session], &params, 1).unwrap();
     let mut live = AffectEstimator::new(model).unwrap();
     let stream = frames(2400, 2);
     let mut sum = 0.0f32;

@@ -4,13 +4,13 @@
 
 use std::sync::Arc;
 
-use gestus::animation::{AnimatorInput, Frame, StreamingAnimator, UnitPool};
-use gestus::mocap::ArmBone;
-use gestus::model::{JointSpec, PoolSegment, SkeletonSpec};
+use gestus_core::animation::{AnimatorInput, Frame, StreamingAnimator, UnitPool};
+use gestus_core::mocap::ArmBone;
+use gestus_core::model::{JointSpec, PoolSegment, SkeletonSpec};
 
 use crate::counting_alloc::allocations_in;
 
-#[path = "../common/skeleton.rs"]
+#[path = "../../crates/gestus-core/src/animation/tests/skeleton.rs"]
 mod skeleton;
 use skeleton::skeleton;
 

@@ -2,8 +2,8 @@
 //! counting global allocator watches pushes, provisional decisions, finish
 //! and reset at the paper's M = 40, D = 200.
 
-use gestus::hsmm::decode::FixedLagDecoder;
-use gestus::hsmm::{Hsmm, D_MAX_FRAMES};
+use gestus_core::hsmm::decode::FixedLagDecoder;
+use gestus_core::hsmm::{Hsmm, D_MAX_FRAMES};
 use ndarray::Array2;
 
 use crate::counting_alloc::allocations_in;

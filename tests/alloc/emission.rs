@@ -2,7 +2,8 @@
 //! `EmissionModel::log_likelihoods` for every structure kind (diagonal `p`
 //! and `a`, full `ap`, the conditional `p|a`, `p|ahat` and a subset).
 
-use gestus::hsmm::emission::{ClassFrames, EmissionModel, Structure};
+use gestus_core::hsmm::emission::{ClassFrames, EmissionModel};
+use gestus_core::hsmm::Structure;
 
 use crate::counting_alloc::allocations_in;
 

@@ -2,8 +2,8 @@
 //! allocator watches the audio input (resampling 44.1 kHz) and the prosody
 //! extractor process ten seconds of audio in 10 ms chunks.
 
-use gestus::audio::AudioInput;
-use gestus::prosody::{ProsodyExtractor, ProsodyParams};
+use gestus_core::audio::AudioInput;
+use gestus_core::prosody::{ProsodyExtractor, ProsodyParams};
 
 use crate::counting_alloc::allocations_in;
 

@@ -2,17 +2,17 @@
 //! conversion of a moving pose, through the frame path the server and
 //! `synth` use, over a minute of frames.
 
-use gestus::animation::{identity_pose, Frame};
-use gestus::mocap::JointMap;
-use gestus::model::SkeletonSpec;
-use gestus::retarget::{Profile, Retargeter};
+use gestus_core::animation::{identity_pose, Frame};
+use gestus_core::mocap::JointMap;
+use gestus_core::model::SkeletonSpec;
+use gestus_core::retarget::{Profile, Retargeter};
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::counting_alloc::allocations_in;
 
 #[test]
 fn no_allocation_per_frame() {
-    let skeleton = gestus::corpus::synth::skeleton().unwrap();
+    let skeleton = gestus_train::corpus::synth::skeleton().unwrap();
     let map = JointMap::detect(&skeleton).unwrap();
     let spec = SkeletonSpec::from_skeleton(&skeleton, &map, "cm", "y");
     let mut model_frame = Frame::new(&spec).unwrap();
@@ -49,11 +49,11 @@ fn no_allocation_per_frame() {
 /// frames included.
 #[test]
 fn vmc_encoding_allocates_nothing_per_frame() {
-    let skeleton = gestus::corpus::synth::skeleton().unwrap();
+    let skeleton = gestus_train::corpus::synth::skeleton().unwrap();
     let map = JointMap::detect(&skeleton).unwrap();
     let spec = SkeletonSpec::from_skeleton(&skeleton, &map, "cm", "y");
     let mut model_frame = Frame::new(&spec).unwrap();
-    let mut encoder = gestus::vmc::VmcEncoder::new(&spec).unwrap();
+    let mut encoder = gestus_core::vmc::VmcEncoder::new(&spec).unwrap();
     let frames = 2400u64;
     let mut bytes = 0usize;
     let allocations = allocations_in(|| {

@@ -1,7 +1,7 @@
 //! Signals with known answers, shared by the integration tests.
 #![allow(dead_code)]
 
-use gestus::prosody::{ProsodyExtractor, ProsodyFrame, ProsodyParams};
+use gestus_core::prosody::{ProsodyExtractor, ProsodyFrame, ProsodyParams};
 use std::f64::consts::PI;
 use std::path::PathBuf;
 
@@ -10,7 +10,7 @@ pub const SR: f64 = 16_000.0;
 /// The repository's sample speech (16 kHz mono 16-bit, 6 s).
 pub const SPEECH_WAV: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/speech.wav");
 
-pub use gestus::rng::SeededRng;
+pub use gestus_core::rng::SeededRng;
 
 /// `seconds` of a sum of harmonics `k·f0` with amplitudes `amps[k-1]`.
 pub fn harmonics(f0_hz: f64, amps: &[f64], seconds: f64, rate: f64) -> Vec<f32> {

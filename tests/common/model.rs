@@ -6,12 +6,14 @@
 //! `benches/model_load.rs`, each using one of the sizes.
 #![allow(dead_code)]
 
-use gestus::affect::{AffectModel, Context, SvrModel};
-use gestus::corpus::SeededRng;
-use gestus::hsmm::emission::{ClassFrames, EmissionModel, EmissionParameters, Structure};
-use gestus::mocap::joints::JointMap;
-use gestus::model::{HsmmParameters, Model, PoolSegment, SkeletonSpec, MODEL_VERSION};
-use gestus::prosody::ProsodyConfig;
+use gestus_core::affect::svr::SvrModel;
+use gestus_core::affect::{AffectModel, Context};
+use gestus_core::hsmm::emission::{ClassFrames, EmissionModel, EmissionParameters};
+use gestus_core::hsmm::Structure;
+use gestus_core::mocap::JointMap;
+use gestus_core::model::{HsmmParameters, Model, PoolSegment, SkeletonSpec, MODEL_VERSION};
+use gestus_core::prosody::ProsodyConfig;
+use gestus_train::corpus::SeededRng;
 
 /// How big a model to build.
 pub struct Size {
@@ -125,7 +127,7 @@ pub fn model(size: &Size, seed: u64) -> Model {
                 }),
         );
     }
-    let skeleton = gestus::corpus::synth::skeleton().unwrap();
+    let skeleton = gestus_train::corpus::synth::skeleton().unwrap();
     let map = JointMap::detect(&skeleton).unwrap();
     let spec = SkeletonSpec::from_skeleton(&skeleton, &map, "cm", "y");
     let bones = spec.arm_bones.len();

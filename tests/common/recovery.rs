@@ -5,9 +5,9 @@
 // Each user takes part of it.
 #![allow(dead_code)]
 
-use gestus::cluster::GestureSegment;
-use gestus::corpus::synth::{synthesise_session, SynthParams};
-use gestus::mocap::{ArmFeatures, JointMap};
+use gestus_core::mocap::{ArmFeatures, JointMap};
+use gestus_train::cluster::GestureSegment;
+use gestus_train::corpus::synth::{synthesise_session, SynthParams};
 use ndarray::{s, Array2};
 
 /// The arm features (T × 24 per session) and planted class of every frame

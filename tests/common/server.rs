@@ -9,10 +9,10 @@ use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
 use futures_util::{SinkExt, Stream, StreamExt};
-use gestus::config::ServerParams;
-use gestus::corpus::speech::{synthesise, Voice};
-use gestus::model::Model;
+use gestus::server::settings::ServerParams;
 use gestus::server::{Server, Sessions};
+use gestus_core::model::Model;
+use gestus_train::corpus::speech::{synthesise, Voice};
 use serde_json::Value;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
@@ -565,7 +565,7 @@ impl Neighbour {
         let expected = tokio::task::spawn_blocking(move || {
             let dir = tempfile::tempdir().unwrap();
             let wav = dir.path().join("neighbour.wav");
-            gestus::audio::wav::write_mono_i16(&wav, 16_000, &sent).unwrap();
+            gestus_core::audio::wav::write_mono_i16(&wav, 16_000, &sent).unwrap();
             crate::common::synth_frames(&wav, 250)
         })
         .await
@@ -586,12 +586,12 @@ impl Neighbour {
             .map(|(t, arrived)| {
                 let v: Value = serde_json::from_str(t).unwrap();
                 let due =
-                    gestus::clock::frame_centre_s(v["seq"].as_u64().unwrap()) + self.latency_s;
+                    gestus_core::clock::frame_centre_s(v["seq"].as_u64().unwrap()) + self.latency_s;
                 ((arrived - due) * 1e3).max(0.0)
             })
             .collect();
         lateness_ms.sort_by(f64::total_cmp);
-        let p = |q| gestus::eval::stats::percentile(&lateness_ms, q);
+        let p = |q| gestus_train::eval::stats::percentile(&lateness_ms, q);
         let report = NeighbourReport {
             frames: lateness_ms.len(),
             lateness_p50_ms: p(50.0),

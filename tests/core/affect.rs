@@ -3,13 +3,13 @@
 //! batch; the model survives serde and `validate` catches corruption; bad
 //! input is refused with an error, never a panic.
 
-use gestus::affect::metrics::{mse, pearson};
-use gestus::affect::{
+use gestus_core::affect::metrics::{mse, pearson};
+use gestus_core::affect::{
     AffectConfig, AffectError, AffectEstimator, AffectModel, Context, ATTRIBUTES,
 };
-use gestus::corpus::synth::{write_corpus, SynthConfig};
-use gestus::corpus::{Corpus, SeededRng, SessionData};
-use gestus::prosody::{ProsodyFrame, ProsodyParams};
+use gestus_core::prosody::{ProsodyFrame, ProsodyParams};
+use gestus_train::corpus::synth::{write_corpus, SynthConfig};
+use gestus_train::corpus::{Corpus, SeededRng, SessionData};
 use ndarray::Array2;
 
 /// A session of random features whose first feature's slow level is the
@@ -45,7 +45,7 @@ fn fake_session(id: &str, frames: usize, seed: u64) -> SessionData {
     }
 }
 
-fn small_params() -> gestus::affect::AffectParams {
+fn small_params() -> gestus_core::affect::AffectParams {
     AffectConfig {
         max_training_frames: Some(400),
         context: Context::CausalStats { frames: 40 },
@@ -78,7 +78,7 @@ fn activation_is_recovered_on_a_held_out_group_of_the_synthetic_corpus() {
     let test: Vec<&SessionData> = sessions.iter().filter(|s| s.group == held_out).collect();
     assert!(train.len() == 4 && test.len() == 2);
     let params = AffectConfig::default().check().unwrap();
-    let model = AffectModel::train(&train, &params, 1).unwrap();
+    let model = gestus_train::train::affect::train(&train, &params, 1).unwrap();
     let (mut truth, mut estimate) = (vec![Vec::new(); 3], vec![Vec::new(); 3]);
     for s in test {
         let avd = model.predict(&s.prosody).unwrap();
@@ -105,8 +105,11 @@ fn activation_is_recovered_on_a_held_out_group_of_the_synthetic_corpus() {
 fn streaming_equals_batch_and_training_is_deterministic() {
     let sessions = [fake_session("a", 1500, 1), fake_session("b", 1500, 2)];
     let params = small_params();
-    let model = AffectModel::train(&sessions, &params, 9).unwrap();
-    assert_eq!(model, AffectModel::train(&sessions, &params, 9).unwrap());
+    let model = gestus_train::train::affect::train(&sessions, &params, 9).unwrap();
+    assert_eq!(
+        model,
+        gestus_train::train::affect::train(&sessions, &params, 9).unwrap()
+    );
     let probe = fake_session("c", 600, 3);
     let batch = model.predict(&probe.prosody).unwrap();
     let mut live = AffectEstimator::new(model.clone()).unwrap();
@@ -139,7 +142,7 @@ fn streaming_equals_batch_and_training_is_deterministic() {
 #[test]
 fn model_round_trips_through_json_and_validate_catches_corruption() {
     let sessions = [fake_session("a", 800, 1)];
-    let model = AffectModel::train(&sessions, &small_params(), 1).unwrap();
+    let model = gestus_train::train::affect::train(&sessions, &small_params(), 1).unwrap();
     let json = serde_json::to_string(&model).unwrap();
     let back: AffectModel = serde_json::from_str(&json).unwrap();
     assert!(back == model, "the JSON round trip changed the model");
@@ -172,16 +175,16 @@ fn model_round_trips_through_json_and_validate_catches_corruption() {
 fn bad_input_is_refused_with_an_error() {
     let params = small_params();
     assert_eq!(
-        AffectModel::train(&[], &params, 1),
+        gestus_train::train::affect::train(&[], &params, 1),
         Err(AffectError::EmptyTrainingSet)
     );
     assert_eq!(
-        AffectModel::train(&[fake_session("e", 0, 1)], &params, 1),
+        gestus_train::train::affect::train(&[fake_session("e", 0, 1)], &params, 1),
         Err(AffectError::EmptyTrainingSet)
     );
     let mut nan = fake_session("n", 100, 1);
     nan.prosody[7].features[2] = f32::NAN;
-    let err = AffectModel::train(&[nan], &params, 1).unwrap_err();
+    let err = gestus_train::train::affect::train(&[nan], &params, 1).unwrap_err();
     assert!(
         matches!(
             err,
@@ -197,13 +200,13 @@ fn bad_input_is_refused_with_an_error() {
     let mut nan_affect = fake_session("m", 100, 1);
     nan_affect.affect[[3, 1]] = f32::NAN;
     assert!(matches!(
-        AffectModel::train(&[nan_affect], &params, 1),
+        gestus_train::train::affect::train(&[nan_affect], &params, 1),
         Err(AffectError::NonFinite { what: "affect", .. })
     ));
     let mut short = fake_session("s", 100, 1);
     short.affect = Array2::zeros((100, 2));
     assert!(matches!(
-        AffectModel::train(&[short], &params, 1),
+        gestus_train::train::affect::train(&[short], &params, 1),
         Err(AffectError::DimensionMismatch {
             expected: 3,
             found: 2,
@@ -213,7 +216,7 @@ fn bad_input_is_refused_with_an_error() {
     let mut short = fake_session("t", 100, 1);
     short.affect = Array2::zeros((90, 3));
     assert!(matches!(
-        AffectModel::train(&[short], &params, 1),
+        gestus_train::train::affect::train(&[short], &params, 1),
         Err(AffectError::DimensionMismatch { .. })
     ));
     for config in [
@@ -248,7 +251,8 @@ fn bad_input_is_refused_with_an_error() {
         ));
     }
     // A NaN frame in a live stream is refused and changes nothing.
-    let model = AffectModel::train(&[fake_session("a", 400, 1)], &params, 1).unwrap();
+    let model =
+        gestus_train::train::affect::train(&[fake_session("a", 400, 1)], &params, 1).unwrap();
     let mut live = AffectEstimator::new(model.clone()).unwrap();
     let mut frame = ProsodyFrame::default();
     frame.features[4] = f32::INFINITY;

@@ -3,8 +3,8 @@
 //! right level, with one frame per 25 ms.
 
 use crate::common::tone;
-use gestus::audio::wav::read_analysis;
-use gestus::prosody::{ProsodyExtractor, ProsodyParams};
+use gestus_core::audio::wav::read_analysis;
+use gestus_core::prosody::{ProsodyExtractor, ProsodyParams};
 
 fn write(path: &std::path::Path, rate: u32, channels: u16, bits: u16, float: bool, x: &[f32]) {
     let spec = hound::WavSpec {
@@ -97,7 +97,7 @@ fn every_encoding_rate_and_channel_count_reads_the_same_tone() {
 /// come: the output equals the stream without it.
 #[test]
 fn a_chunk_with_a_sample_far_beyond_full_scale_is_refused_and_the_stream_goes_on() {
-    use gestus::audio::{AudioError, AudioInput};
+    use gestus_core::audio::{AudioError, AudioInput};
     let x = crate::common::tone(200.0, 0.5, 1.0, 48_000.0);
     let (a, b) = x.split_at(20_000);
     let run = |bad: Option<&[f32]>| {
@@ -133,7 +133,7 @@ fn a_chunk_with_a_sample_far_beyond_full_scale_is_refused_and_the_stream_goes_on
 /// and reading it ends in a clear `truncated` error.
 #[test]
 fn a_header_promising_more_than_the_file_holds_sizes_nothing_by_it() {
-    use gestus::audio::wav::{WavError, WavSource};
+    use gestus_core::audio::wav::{WavError, WavSource};
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("lying.wav");
     write(&p, 48_000, 1, 32, true, &tone(200.0, 0.5, 0.01, 48_000.0));

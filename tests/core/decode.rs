@@ -2,8 +2,8 @@
 //! every segmentation, the fixed-lag decoder against offline, its commit
 //! order and agreement at a few lags, provisional decisions and bad input.
 
-use gestus::hsmm::decode::{viterbi, Committed, DecodeError, FixedLagDecoder, ViterbiPath};
-use gestus::hsmm::Hsmm;
+use gestus_core::hsmm::decode::{viterbi, Committed, DecodeError, FixedLagDecoder, ViterbiPath};
+use gestus_core::hsmm::Hsmm;
 use ndarray::{Array1, Array2};
 use proptest::prelude::*;
 use rand::{RngExt, SeedableRng};

@@ -1,40 +1,50 @@
-//! The source tree's layering, checked on every test run:
-//! - the streaming core (and the neutral modules both sides share) imports
-//!   nothing from the training side or the server;
-//! - the server imports nothing from the training side;
-//! - no import cycle between files anywhere in `src/`.
+//! The workspace's layering, checked on every test run. The crates keep
+//! most of it: the streaming core (`crates/gestus-core`) cannot name the
+//! training side or the server, since it does not depend on them. What the
+//! compiler does not keep is checked here:
+//! - the core's dependency tree holds no async runtime, HTTP, WebSocket,
+//!   NATS, metrics, plotting or progress-bar crate (`cargo tree`);
+//! - the server (`src/server/`, `src/config.rs`) names nothing of the
+//!   training side or the load harness, though the binary beside it does;
+//! - no import cycle between files inside any crate.
 //!
 //! The graph has one node per `.rs` file and an edge A → B when A's non-test
 //! code names a path that resolves into B: `use` trees (re-exports too),
 //! inline `crate::…`/`super::…`/`self::…` paths, and paths that start with a
 //! child module's name. `mod x;` declarations and `#[cfg(test)]` code are
 //! not edges. The analysis is textual (comments and string literals are
-//! blanked first), which is enough for this crate's plain `use` style; the
-//! tests at the bottom hold it to known answers on small trees.
+//! blanked first), which is enough for this workspace's plain `use` style;
+//! the tests at the bottom hold it to known answers on small trees.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-/// The streaming core and the neutral modules: what `serve` and `synth` run.
-const CORE: &[&str] = &[
-    "audio",
-    "prosody",
-    "affect",
-    "hsmm",
-    "animation",
-    "pipeline",
-    "retarget",
-    "vmc",
-    "model",
-    "mocap",
-    "clock",
-    "segment",
-    "kmeans",
-    "rng",
+/// Each crate's source folder, from the workspace root, with the fewest
+/// files it can have (so that a moved folder cannot empty the check).
+const CRATE_SOURCES: &[(&str, usize)] = &[
+    ("src", 30),
+    ("crates/gestus-core/src", 60),
+    ("crates/gestus-train/src", 30),
+    ("crates/gestus-bench/src", 4),
 ];
-/// The training side and the shells the core must not know.
-const TRAINING: &[&str] = &["corpus", "cluster", "train", "eval"];
-const SHELLS: &[&str] = &["server", "commands"];
+
+/// Crates the streaming core must not pull in, directly or through another.
+const NOT_IN_THE_CORE: &[&str] = &[
+    "tokio",
+    "axum",
+    "hyper",
+    "hyper-util",
+    "tungstenite",
+    "tokio-tungstenite",
+    "async-nats",
+    "prometheus-client",
+    "plotters",
+    "indicatif",
+];
+
+/// The server's files, and the crates they must not name.
+const SERVER_FILES: &[&str] = &["src/server", "src/config.rs", "src/lib.rs"];
+const NOT_IN_THE_SERVER: &[&str] = &["gestus_train", "gestus_bench"];
 
 /// A module path (`["hsmm", "gmm"]`), the crate root being `[]`.
 type ModPath = Vec<String>;
@@ -446,20 +456,31 @@ fn name(m: &ModPath) -> String {
     m.join("::")
 }
 
-fn forbidden_edges(tree: &Tree) -> Vec<String> {
-    let mut found = Vec::new();
-    for (from, targets) in &tree.edges {
-        let top = from[0].as_str();
-        let banned: Vec<&str> = if CORE.contains(&top) {
-            TRAINING.iter().chain(SHELLS).copied().collect()
-        } else if top == "server" {
-            TRAINING.iter().copied().chain(["commands"]).collect()
+/// Where a non-test file under `paths` names one of `crates` (`crate::…`
+/// paths, `use` trees and inline paths alike), as "file → crate".
+fn named_crates(root: &Path, paths: &[&str], crates: &[&str]) -> Vec<String> {
+    let mut files = Vec::new();
+    for p in paths {
+        let p = root.join(p);
+        if p.is_dir() {
+            rust_files(&p, &mut files);
         } else {
-            continue;
-        };
-        for to in targets {
-            if banned.contains(&to[0].as_str()) {
-                found.push(format!("{} → {}", name(from), name(to)));
+            files.push(p);
+        }
+    }
+    let mut found = Vec::new();
+    for file in files {
+        let text = std::fs::read_to_string(&file).unwrap();
+        let (code, _) = strip_test_code(&blank_comments_and_strings(&text));
+        for krate in crates {
+            let named = code.match_indices(krate).any(|(i, _)| {
+                let before = code[..i].bytes().next_back();
+                let after = code.as_bytes().get(i + krate.len()).copied();
+                !before.is_some_and(is_path_char) && !after.is_some_and(is_path_char)
+            });
+            if named {
+                let rel = file.strip_prefix(root).unwrap_or(&file);
+                found.push(format!("{} → {krate}", rel.display()));
             }
         }
     }
@@ -526,42 +547,80 @@ fn cycles(tree: &Tree) -> Vec<Vec<String>> {
     s.found
 }
 
-#[test]
-fn the_core_imports_nothing_from_training_or_the_shells() {
-    let tree = load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src"));
-    // Every core module exists, so a rename cannot empty the check.
-    for module in CORE {
-        assert!(
-            tree.files.keys().any(|m| m[0] == *module),
-            "core module `{module}` not found in src/"
-        );
-    }
-    let found = forbidden_edges(&tree);
-    assert!(
-        found.is_empty(),
-        "forbidden imports:\n  {}",
-        found.join("\n  ")
-    );
+fn workspace() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
 #[test]
-fn no_import_cycle_between_files() {
-    let tree = load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src"));
+fn the_core_depends_on_no_runtime_network_metrics_plotting_or_progress_crate() {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = std::process::Command::new(cargo)
+        .args([
+            "tree",
+            "-p",
+            "gestus-core",
+            "-e",
+            "normal",
+            "--prefix",
+            "none",
+        ])
+        .args(["--locked", "--offline", "--all-features"])
+        .current_dir(workspace())
+        .output()
+        .unwrap();
     assert!(
-        tree.files.len() > 40,
-        "only {} files read",
-        tree.files.len()
+        out.status.success(),
+        "cargo tree: {}",
+        String::from_utf8_lossy(&out.stderr)
     );
-    let found = cycles(&tree);
+    let text = String::from_utf8(out.stdout).unwrap();
+    let names: BTreeSet<&str> = text
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    // The tree is read, not empty: the core's own crates are in it.
+    for present in ["gestus-core", "nalgebra", "serde"] {
+        assert!(names.contains(present), "{present} not in:\n{text}");
+    }
+    let found: Vec<&&str> = NOT_IN_THE_CORE
+        .iter()
+        .filter(|c| names.contains(**c))
+        .collect();
+    assert!(found.is_empty(), "the core depends on {found:?}:\n{text}");
+}
+
+#[test]
+fn the_server_names_nothing_of_the_training_side_or_the_load_harness() {
+    let found = named_crates(workspace(), SERVER_FILES, NOT_IN_THE_SERVER);
     assert!(
         found.is_empty(),
-        "import cycles:\n  {}",
-        found
-            .iter()
-            .map(|c| c.join(" ↔ "))
-            .collect::<Vec<_>>()
-            .join("\n  ")
+        "the server names:\n  {}",
+        found.join("\n  ")
     );
+    // The check reads the binary's commands too, which do name them.
+    assert!(!named_crates(workspace(), &["src/commands"], NOT_IN_THE_SERVER).is_empty());
+}
+
+#[test]
+fn no_import_cycle_between_files_of_any_crate() {
+    for (src, at_least) in CRATE_SOURCES {
+        let tree = load(&workspace().join(src));
+        assert!(
+            tree.files.len() >= *at_least,
+            "{src}: only {} files read",
+            tree.files.len()
+        );
+        let found = cycles(&tree);
+        assert!(
+            found.is_empty(),
+            "{src}: import cycles:\n  {}",
+            found
+                .iter()
+                .map(|c| c.join(" ↔ "))
+                .collect::<Vec<_>>()
+                .join("\n  ")
+        );
+    }
 }
 
 /// A small tree on disk: (relative path, contents).
@@ -577,34 +636,30 @@ fn tree_of(files: &[(&str, &str)]) -> (tempfile::TempDir, Tree) {
 }
 
 #[test]
-fn the_checker_finds_a_forbidden_import_and_ignores_tests_comments_and_strings() {
-    let (_dir, tree) = tree_of(&[
+fn the_crate_check_finds_a_named_crate_and_ignores_tests_comments_and_strings() {
+    let dir = tempfile::tempdir().unwrap();
+    let files = [
         (
-            "lib.rs",
-            "pub mod hsmm;\npub mod cluster;\npub mod audio;\n",
+            "server/mod.rs",
+            "pub mod a;\n// gestus_train::X in a comment\n\
+             const S: &str = \"gestus_train::Y\";\n\
+             #[cfg(test)]\nmod tests {\n    use gestus_train::Z;\n}\n",
         ),
+        ("server/a.rs", "pub fn f() { my_gestus_train::g(); }\n"),
         (
-            "hsmm/mod.rs",
-            "pub mod gmm;\npub use gmm::Gmm;\n// crate::cluster::X in a comment\n\
-             const S: &str = \"crate::cluster::Y\";\n\
-             #[cfg(test)]\nmod tests {\n    use crate::cluster::Z;\n}\n",
+            "server/b.rs",
+            "use gestus_core::{clock, x};\nuse gestus_train::{corpus};\n",
         ),
-        (
-            "hsmm/gmm.rs",
-            "use crate::{audio, cluster::{kmeans::kmeans, Seg}};\npub struct Gmm;\n",
-        ),
-        ("cluster/mod.rs", "pub mod kmeans;\npub struct Seg;\n"),
-        ("cluster/kmeans.rs", "pub fn kmeans() {}\n"),
-        ("audio/mod.rs", "pub fn f() { crate::hsmm::gmm::Gmm; }\n"),
-    ]);
-    let found = forbidden_edges(&tree);
+    ];
+    for (path, text) in files {
+        let p = dir.path().join(path);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(p, text).unwrap();
+    }
     assert_eq!(
-        found,
-        vec!["hsmm::gmm → cluster", "hsmm::gmm → cluster::kmeans"],
-        "edges: {:?}",
-        tree.edges
+        named_crates(dir.path(), &["server"], &["gestus_train"]),
+        vec!["server/b.rs → gestus_train"]
     );
-    assert!(tree.edges[&vec!["hsmm".to_string()]].contains(&vec!["hsmm".into(), "gmm".into()]));
 }
 
 #[test]

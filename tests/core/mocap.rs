@@ -4,7 +4,7 @@
 //! ship them).
 
 use crate::common::data_dir;
-use gestus::mocap::{
+use gestus_core::mocap::{
     ArmBone, ArmFeatures, Bvh, BvhError, Channel, EulerOrder, Joint, JointMap, Skeleton,
     FEATURE_DIM,
 };
@@ -159,9 +159,9 @@ fn parse_follows_bvh_euler_convention_for_every_order() {
             let mut m = nalgebra::Matrix3::identity();
             for (axis, deg) in order.axes().iter().zip(a) {
                 let unit = match axis {
-                    gestus::mocap::Axis::X => Vector3::x_axis(),
-                    gestus::mocap::Axis::Y => Vector3::y_axis(),
-                    gestus::mocap::Axis::Z => Vector3::z_axis(),
+                    gestus_core::mocap::Axis::X => Vector3::x_axis(),
+                    gestus_core::mocap::Axis::Y => Vector3::y_axis(),
+                    gestus_core::mocap::Axis::Z => Vector3::z_axis(),
                 };
                 m *= nalgebra::Rotation3::from_axis_angle(&unit, deg.to_radians()).into_inner();
             }
@@ -254,7 +254,7 @@ fn skeleton_writes_bvh_with_given_rotations_rest_elsewhere() {
         name: name.into(),
         parent,
         offset: Vector3::zeros(),
-        channels: vec![Channel::Rotation(gestus::mocap::Axis::Z)],
+        channels: vec![Channel::Rotation(gestus_core::mocap::Axis::Z)],
     };
     assert!(
         Skeleton::new(vec![j("a", None)], vec![]).is_err(),
@@ -623,7 +623,7 @@ fn beat_smplx_loads_maps_and_moves() {
     assert_eq!(feats.features().dim(), (333, FEATURE_DIM));
     assert!(feats.features().iter().all(|v| v.is_finite()));
     // The arms move: each feature bone's rotation spans more than 10°.
-    for (b, bone) in gestus::mocap::FEATURE_BONES.iter().enumerate() {
+    for (b, bone) in gestus_core::mocap::FEATURE_BONES.iter().enumerate() {
         let r = feats.rotations(*bone).expect("mapped");
         let spread = r
             .iter()
@@ -717,7 +717,7 @@ fn features_resample_any_rate_to_the_40fps_clock() {
         let angle = feats.angle_rad();
         let vel = feats.velocity_rad_s();
         for k in 0..feats.frames() {
-            let t = gestus::clock::frame_centre_s(k as u64).min(last_t);
+            let t = gestus_core::clock::frame_centre_s(k as u64).min(last_t);
             // leftLowerArm is feature bone 1: columns 3..6 and 15..18.
             assert!(
                 (angle[[k, 3]] as f64 - rate * t).abs() < 1e-5,

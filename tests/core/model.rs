@@ -10,8 +10,8 @@ use crate::common::gestus;
 use std::path::Path;
 use std::sync::OnceLock;
 
-use gestus::hsmm::emission::Structure;
-use gestus::model::{Model, ModelError};
+use gestus_core::hsmm::Structure;
+use gestus_core::model::{Model, ModelError};
 use proptest::prelude::*;
 use serde_json::{json, Value};
 
@@ -324,7 +324,7 @@ fn a_model_serves_its_trained_and_derived_structures() {
 
 #[test]
 fn the_skeleton_round_trips_through_its_spec() {
-    let skeleton = gestus::corpus::synth::skeleton().unwrap();
+    let skeleton = gestus_train::corpus::synth::skeleton().unwrap();
     let spec = &small().skeleton;
     assert_eq!(spec.to_skeleton().unwrap(), skeleton);
     assert!(spec.joints[0].channels.iter().any(|c| c == "Xposition"));

@@ -3,8 +3,8 @@
 //! and invariance to chunking.
 
 use crate::common::{harmonics, interior, prosody, tone, white_noise, SeededRng, SR};
-use gestus::audio::AudioInput;
-use gestus::prosody::{ProsodyExtractor, ProsodyFrame, ProsodyParams};
+use gestus_core::audio::AudioInput;
+use gestus_core::prosody::{ProsodyExtractor, ProsodyFrame, ProsodyParams};
 use proptest::prelude::*;
 
 const F0S_HZ: [f64; 10] = [

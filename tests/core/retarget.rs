@@ -10,12 +10,12 @@
 
 use std::f64::consts::FRAC_PI_2;
 
-use gestus::animation::{identity_pose, Frame, Pose};
-use gestus::mocap::bvh::{Bvh, Channel, EndSite, Joint, Skeleton};
-use gestus::mocap::ArmBone;
-use gestus::mocap::{Axis, JointMap};
-use gestus::model::SkeletonSpec;
-use gestus::retarget::{Profile, RetargetError, Retargeter};
+use gestus_core::animation::{identity_pose, Frame, Pose};
+use gestus_core::mocap::ArmBone;
+use gestus_core::mocap::{Axis, JointMap};
+use gestus_core::mocap::{Bvh, Channel, EndSite, Joint, Skeleton};
+use gestus_core::model::SkeletonSpec;
+use gestus_core::retarget::{Profile, RetargetError, Retargeter};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 /// Largest angle between a bone direction and the expected one, radians.
@@ -23,7 +23,7 @@ const TOLERANCE_RAD: f64 = 1e-9;
 
 /// The built-in model's skeleton: Y up, facing +Z, arms hanging down.
 fn arms_down() -> SkeletonSpec {
-    let skeleton = gestus::corpus::synth::skeleton().unwrap();
+    let skeleton = gestus_train::corpus::synth::skeleton().unwrap();
     let map = JointMap::detect(&skeleton).unwrap();
     SkeletonSpec::from_skeleton(&skeleton, &map, "cm", "y")
 }

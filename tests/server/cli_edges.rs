@@ -59,7 +59,7 @@ fn a_lag_out_of_range_is_refused_with_the_range() {
 fn serve_help_shows_the_defaults() {
     let (code, stdout, stderr) = gestus(&["serve", "--help"]);
     assert_eq!(code, 0, "{stderr}");
-    let defaults = gestus::config::ServerConfig::default();
+    let defaults = gestus::server::settings::ServerConfig::default();
     for shown in [
         defaults.listen,
         format!("lag_ms {}", defaults.lag_ms),

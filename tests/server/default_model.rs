@@ -4,10 +4,10 @@
 
 use crate::common::{gestus, SPEECH_WAV};
 
-use gestus::corpus::synth::{write_corpus, SynthConfig};
-use gestus::eval::calibrate::WEIGHT_GRID;
-use gestus::hsmm::emission::Structure;
-use gestus::model::Model;
+use gestus_core::hsmm::Structure;
+use gestus_core::model::Model;
+use gestus_train::corpus::synth::{write_corpus, SynthConfig};
+use gestus_train::eval::calibrate::WEIGHT_GRID;
 
 #[test]
 fn the_shipped_default_model_loads() {

@@ -20,7 +20,7 @@ use std::process::Command;
 
 use crate::common::SPEECH_WAV;
 use crate::server_common::TestServer;
-use gestus::config::ServerParams;
+use gestus::server::settings::ServerParams;
 use gestus::server::web::{ASSETS, VENDOR};
 use serde_json::Value;
 
@@ -179,7 +179,7 @@ async fn the_page_streams_the_microphone_and_a_wav_file_and_moves_the_mannequin_
     // The WAV file: every frame of its 6 s, then `end`.
     let reader = hound::WavReader::open(&wav).unwrap();
     let seconds = f64::from(reader.duration()) / f64::from(reader.spec().sample_rate);
-    let expected = gestus::clock::frames_in(seconds);
+    let expected = gestus_core::clock::frames_in(seconds);
     assert_eq!(n("fileFrames"), expected, "{m}");
     assert_eq!(m["fileStatus"], format!("ended after {expected} frames"));
 

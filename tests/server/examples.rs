@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use gestus::config::ServerParams;
+use gestus::server::settings::ServerParams;
 
 use crate::common::{gestus, lines_of, synth_frames, synth_frames_with, SPEECH_WAV};
 use crate::server_common::*;
@@ -149,7 +149,7 @@ async fn the_subscriber_prints_every_frame_of_a_live_session() {
     let samples = speech(3.0, 2);
     let dir = tempfile::tempdir().unwrap();
     let wav = dir.path().join("in.wav");
-    gestus::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
+    gestus_core::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
     let mixamo = synth_frames_with(&wav, &["--lag-ms", "500", "--skeleton", "mixamo"]);
     send_pcm(&mut ws, s16le(&samples)).await;
     send_json(&mut ws, json!({"type":"stop"})).await;
@@ -225,7 +225,7 @@ fn train_corpus_trains_saves_and_runs_a_model() {
         String::from_utf8_lossy(&run.stderr)
     );
     assert!(stdout.contains("2 sessions in 2 groups"), "{stdout}");
-    let loaded = gestus::model::Model::load(&model).unwrap();
+    let loaded = gestus_core::model::Model::load(&model).unwrap();
     assert_eq!(loaded.classes(), 3);
     // The trained model drove the streaming pipeline over a recording.
     assert!(

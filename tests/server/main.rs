@@ -12,12 +12,12 @@ mod server_common;
 
 mod cli;
 mod cli_edges;
-mod cluster;
 mod default_model;
 mod demo_browser;
 mod examples;
 mod hostile;
 mod motion_stats;
+mod nats;
 mod record;
 mod reload;
 mod server;

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use gestus::mocap::{Axis, Bvh, Channel, EndSite, Joint, Skeleton};
+use gestus_core::mocap::{Axis, Bvh, Channel, EndSite, Joint, Skeleton};
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::common::{gestus, SPEECH_WAV};

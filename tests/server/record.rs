@@ -17,10 +17,10 @@ use std::time::Duration;
 use crate::common;
 use crate::server_common::*;
 use futures_util::{SinkExt, StreamExt};
-use gestus::clock::frames_in;
-use gestus::config::ServerParams;
-use gestus::mocap::Bvh;
 use gestus::server::record::RecordParams;
+use gestus::server::settings::ServerParams;
+use gestus_core::clock::frames_in;
+use gestus_core::mocap::Bvh;
 use serde_json::{json, Value};
 use tokio_tungstenite::tungstenite::Message;
 
@@ -357,7 +357,7 @@ async fn a_write_error_stops_the_recording_not_the_session() {
     let neighbour = Neighbour::start(addr.parse().unwrap(), speech(3.0, 52)).await;
     let samples = speech(4.0, 51);
     let wav = tmp.path().join("in.wav");
-    gestus::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
+    gestus_core::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
     let expected = common::synth_frames(&wav, 250);
     let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/v1/stream"))
         .await
@@ -414,7 +414,7 @@ impl Witness {
     async fn begin(server: &TestServer, seconds: f64, start_extra: Value) -> Witness {
         let samples = speech(seconds, 31);
         let wav = tempfile::NamedTempFile::with_suffix(".wav").unwrap();
-        gestus::audio::wav::write_mono_i16(wav.path(), 16_000, &samples).unwrap();
+        gestus_core::audio::wav::write_mono_i16(wav.path(), 16_000, &samples).unwrap();
         let expected = common::synth_frames(wav.path(), 250);
         let mut ws = server.connect(&stream_path()).await;
         let mut s = start_s16(16_000, "asap", 250);

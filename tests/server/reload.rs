@@ -17,8 +17,9 @@ use std::time::{Duration, Instant};
 
 use crate::common;
 use crate::server_common::*;
-use gestus::config::{ServerParams, VmcParams};
-use gestus::model::{Model, PoolSegment};
+use gestus::server::settings::ServerParams;
+use gestus::server::vmc::VmcParams;
+use gestus_core::model::{Model, PoolSegment};
 use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
 

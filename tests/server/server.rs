@@ -9,10 +9,10 @@ use crate::common;
 
 use crate::common::SeededRng;
 use crate::server_common::*;
-use gestus::clock::frames_in;
-use gestus::config::ServerParams;
-use gestus::eval::stats::percentile;
+use gestus::server::settings::ServerParams;
 use gestus::server::Server;
+use gestus_core::clock::frames_in;
+use gestus_train::eval::stats::percentile;
 use serde_json::{json, Value};
 
 fn params() -> ServerParams {
@@ -26,7 +26,7 @@ fn params() -> ServerParams {
 fn synth_frames(samples: &[f32], lag_ms: u64) -> Vec<String> {
     let dir = tempfile::tempdir().unwrap();
     let wav = dir.path().join("in.wav");
-    gestus::audio::wav::write_mono_i16(&wav, 16_000, samples).unwrap();
+    gestus_core::audio::wav::write_mono_i16(&wav, 16_000, samples).unwrap();
     common::synth_frames(&wav, lag_ms)
 }
 
@@ -96,7 +96,7 @@ async fn a_session_on_a_retargeting_profile_gives_synths_frames_on_that_skeleton
     let samples = speech(4.0, 11);
     let dir = tempfile::tempdir().unwrap();
     let wav = dir.path().join("in.wav");
-    gestus::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
+    gestus_core::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
     let expected = common::synth_frames_with(&wav, &["--lag-ms", "500", "--skeleton", "mixamo"]);
 
     let server = TestServer::start(params()).await;
@@ -144,7 +144,7 @@ async fn each_subscriber_gets_the_frames_on_the_skeleton_profile_it_asks_for() {
     let samples = speech(4.0, 13);
     let dir = tempfile::tempdir().unwrap();
     let wav = dir.path().join("in.wav");
-    gestus::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
+    gestus_core::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
     let lag = ["--lag-ms", "500"];
     let on = |p: &str| common::synth_frames_with(&wav, &[lag[0], lag[1], "--skeleton", p]);
     let (mixamo, vrm) = (on("mixamo"), on("vrm"));
@@ -299,7 +299,7 @@ async fn realtime_pacing_is_measured() {
     // allows for the clocks' granularity.
     let mut lateness: Vec<f64> = arrivals
         .iter()
-        .map(|&(k, at)| at - (gestus::clock::frame_centre_s(k) + latency_s))
+        .map(|&(k, at)| at - (gestus_core::clock::frame_centre_s(k) + latency_s))
         .collect();
     lateness.sort_by(f64::total_cmp);
     let (median_interval, p99_interval) =
@@ -325,12 +325,12 @@ async fn realtime_pacing_is_measured() {
     // The median, not the worst case: a loaded machine delays some frames,
     // but the due times do not drift, so most intervals stay one frame.
     assert!(
-        (median_interval - gestus::clock::HOP_S).abs() <= 0.001,
+        (median_interval - gestus_core::clock::HOP_S).abs() <= 0.001,
         "median interval {:.2} ms, not 25 ± 1 ms",
         1e3 * median_interval
     );
     assert!(
-        median_lateness < gestus::clock::HOP_S,
+        median_lateness < gestus_core::clock::HOP_S,
         "median lateness {:.2} ms, over a frame",
         1e3 * median_lateness
     );
@@ -350,7 +350,7 @@ async fn realtime_frames_never_leave_early_when_audio_arrives_early() {
     .await;
     assert_eq!(arrivals.len() as u64, frames_in(seconds));
     for &(k, at) in &arrivals {
-        let due = gestus::clock::frame_centre_s(k) + latency_s;
+        let due = gestus_core::clock::frame_centre_s(k) + latency_s;
         assert!(
             at >= due,
             "frame {k} arrived at {at:.4} s, before its time {due:.4} s"
@@ -441,7 +441,7 @@ async fn a_local_session_is_paced_like_a_realtime_stream() {
     let paced: Vec<_> = arrivals.iter().filter(|(_, at)| *at < finished).collect();
     assert!(paced.len() > 40, "{} frames before the finish", paced.len());
     for &&(k, at) in &paced {
-        let due = gestus::clock::frame_centre_s(k) + latency_s;
+        let due = gestus_core::clock::frame_centre_s(k) + latency_s;
         assert!(
             at >= due,
             "frame {k} arrived at {at:.4} s, before its time {due:.4} s"

@@ -5,8 +5,8 @@
 
 use crate::server_common::*;
 use futures_util::SinkExt;
-use gestus::clock::frames_in;
-use gestus::config::ServerParams;
+use gestus::server::settings::ServerParams;
+use gestus_core::clock::frames_in;
 use serde_json::{json, Value};
 use tokio_tungstenite::tungstenite::{Error as WsError, Message};
 

@@ -11,8 +11,8 @@ use std::time::Duration;
 
 use crate::server_common::*;
 use futures_util::StreamExt;
-use gestus::clock::frames_in;
-use gestus::config::ServerParams;
+use gestus::server::settings::ServerParams;
+use gestus_core::clock::frames_in;
 use serde_json::json;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;

@@ -5,12 +5,12 @@
 use std::process::Command;
 
 use crate::common::SPEECH_WAV;
-use gestus::animation::{Frame, MAX_JOINT_SPEED_DEG_PER_S};
-use gestus::corpus::speech::{synthesise, Voice};
-use gestus::hsmm::emission::Structure;
-use gestus::mocap::bvh::Bvh;
-use gestus::model::{EmissionWeight, Model};
-use gestus::pipeline::{Pipeline, PipelineConfig};
+use gestus_core::animation::{Frame, MAX_JOINT_SPEED_DEG_PER_S};
+use gestus_core::hsmm::Structure;
+use gestus_core::mocap::Bvh;
+use gestus_core::model::{EmissionWeight, Model};
+use gestus_core::pipeline::{Pipeline, PipelineConfig};
+use gestus_train::corpus::speech::{synthesise, Voice};
 
 /// Largest rotation of any arm joint between consecutive frames, degrees:
 /// the animator's speed limit (`MAX_JOINT_SPEED_DEG_PER_S`, 720°/s, 18° per
@@ -294,7 +294,7 @@ fn the_stored_emission_weight_serves_and_one_is_eq_2() {
 /// byte; an unknown profile is one clear line naming the valid ones.
 #[test]
 fn synth_writes_the_chosen_skeleton() {
-    use gestus::mocap::{ArmBone, JointMap};
+    use gestus_core::mocap::{ArmBone, JointMap};
 
     let dir = tempfile::tempdir().unwrap();
     let run = |name: &str, extra: &[&str]| {

@@ -13,10 +13,11 @@ use std::time::Duration;
 
 use crate::common;
 use crate::server_common::*;
-use gestus::animation::Frame;
-use gestus::clock::frames_in;
-use gestus::config::{ServerParams, VmcParams};
-use gestus::retarget::{Profile, Retargeter};
+use gestus::server::settings::ServerParams;
+use gestus::server::vmc::VmcParams;
+use gestus_core::animation::Frame;
+use gestus_core::clock::frames_in;
+use gestus_core::retarget::{Profile, Retargeter};
 use rosc::{OscMessage, OscPacket, OscType};
 use serde_json::{json, Value};
 
@@ -307,7 +308,7 @@ async fn only_the_chosen_session_is_sent() {
     assert_eq!(datagrams.len() as u64, frames_in(1.0), "the mic session's");
     let times: Vec<f32> = datagrams.iter().map(|d| time_of(d)).collect();
     let expected: Vec<f32> = (0..frames_in(1.0))
-        .map(|k| gestus::clock::frame_centre_s(k) as f32)
+        .map(|k| gestus_core::clock::frame_centre_s(k) as f32)
         .collect();
     assert_eq!(times, expected);
 }
@@ -364,7 +365,7 @@ async fn a_session_on_another_skeleton_sends_vmc_from_the_models_frames() {
     let samples = speech(2.0, 4);
     let dir = tempfile::tempdir().unwrap();
     let wav = dir.path().join("in.wav");
-    gestus::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
+    gestus_core::audio::wav::write_mono_i16(&wav, 16_000, &samples).unwrap();
     let expected: Vec<Value> = common::synth_frames(&wav, 250)
         .iter()
         .map(|t| serde_json::from_str(t).unwrap())

@@ -4,7 +4,7 @@
 
 use crate::planted::{planted_corpus, PlantedSession, PROTOTYPES};
 use crate::recovery::{best_matching, frame_classes, mean, planted_durations};
-use gestus::cluster::{adjusted_rand_index, ClusterConfig, ClusterFit};
+use gestus_train::cluster::{adjusted_rand_index, ClusterConfig, ClusterFit};
 use ndarray::ArrayView2;
 
 /// 0.3 s: shorter than any planted gesture, longer than a transition.

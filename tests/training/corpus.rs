@@ -7,10 +7,10 @@ use std::process::Command;
 
 use crate::common::data_dir;
 use crate::npz;
-use gestus::audio::wav::write_mono_i16;
-use gestus::corpus::import::{import, parse_zeggs_info, Layout};
-use gestus::corpus::{Corpus, CorpusError, Problem};
-use gestus::prosody::ProsodyConfig;
+use gestus_core::audio::wav::write_mono_i16;
+use gestus_core::prosody::ProsodyConfig;
+use gestus_train::corpus::import::{import, parse_zeggs_info, Layout};
+use gestus_train::corpus::{Corpus, CorpusError, Problem};
 use tempfile::TempDir;
 
 const ARMS: [&str; 6] = [
@@ -107,7 +107,7 @@ impl Fixture {
 
 const S1: &str = "[[session]]\nid = \"s1\"\ngroup = \"g1\"\nbvh = \"s1.bvh\"\nwav = \"s1.wav\"\n";
 
-fn params() -> gestus::prosody::ProsodyParams {
+fn params() -> gestus_core::prosody::ProsodyParams {
     ProsodyConfig::default()
         .check()
         .expect("default prosody settings")
@@ -661,7 +661,7 @@ fn the_real_zeggs_info_csv_header_is_understood() {
     assert!(!rows.is_empty());
     for row in &rows {
         assert!(
-            gestus::corpus::affect::emotion(&row.style).is_some(),
+            gestus_train::corpus::affect::emotion(&row.style).is_some(),
             "style {}",
             row.style
         );

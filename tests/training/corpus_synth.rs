@@ -7,10 +7,10 @@
 
 use crate::recovery;
 
-use gestus::cluster::{adjusted_rand_index, ClusterConfig};
-use gestus::corpus::synth::{write_corpus, SynthConfig, SynthParams, PROTOTYPES};
-use gestus::corpus::Corpus;
-use gestus::prosody::ProsodyParams;
+use gestus_core::prosody::ProsodyParams;
+use gestus_train::cluster::{adjusted_rand_index, ClusterConfig};
+use gestus_train::corpus::synth::{write_corpus, SynthConfig, SynthParams, PROTOTYPES};
+use gestus_train::corpus::Corpus;
 use ndarray::ArrayView2;
 
 #[test]

@@ -3,12 +3,12 @@
 //! and its errors.
 
 use crate::common::gestus;
-use gestus::corpus::synth::{write_corpus, SynthConfig};
-use gestus::corpus::Corpus;
-use gestus::eval::calibrate::WEIGHT_GRID;
-use gestus::eval::{evaluate, EvalConfig};
-use gestus::hsmm::emission::Structure;
-use gestus::train::TrainConfig;
+use gestus_core::hsmm::Structure;
+use gestus_train::corpus::synth::{write_corpus, SynthConfig};
+use gestus_train::corpus::Corpus;
+use gestus_train::eval::calibrate::WEIGHT_GRID;
+use gestus_train::eval::{evaluate, EvalConfig};
+use gestus_train::train::TrainConfig;
 
 fn corpus(dir: &std::path::Path, config: SynthConfig) -> Corpus {
     write_corpus(dir, &config.check().unwrap()).unwrap();

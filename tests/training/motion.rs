@@ -3,8 +3,8 @@
 //! with its arm relabelling undone (below), against the figures issue 20
 //! quotes for the same take; and BEAT2 speaker scott's SMPL-X take.
 
-use gestus::eval::motion::{ArmTracks, MotionStats};
-use gestus::mocap::{read_motion, Axis, Bvh, Channel, EulerOrder, JointMap, Skeleton};
+use gestus_core::mocap::{read_motion, Axis, Bvh, Channel, EulerOrder, JointMap, Skeleton};
+use gestus_train::eval::motion::{ArmTracks, MotionStats};
 use nalgebra::Vector3;
 
 use crate::common::data_dir;

@@ -2,8 +2,8 @@
 //! prosody extractor tracks its planted F0 (gross pitch error ≤ 2 %) and its
 //! voicing, for low, middle and high voices.
 
-use gestus::corpus::speech::{synthesise, Voice};
-use gestus::prosody::{ProsodyExtractor, ProsodyParams};
+use gestus_core::prosody::{ProsodyExtractor, ProsodyParams};
+use gestus_train::corpus::speech::{synthesise, Voice};
 
 #[test]
 fn the_extractor_tracks_the_planted_f0() {

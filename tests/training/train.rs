@@ -1,11 +1,12 @@
 //! Training end to end on a small synthetic corpus: every part of the model
 //! is there, consistent, and valid.
 
-use gestus::corpus::synth::{write_corpus, SynthConfig};
-use gestus::corpus::Corpus;
-use gestus::hsmm::emission::{EmissionModel, Structure};
-use gestus::hsmm::Hsmm;
-use gestus::train::{train, HatAffect, TrainConfig};
+use gestus_core::hsmm::emission::EmissionModel;
+use gestus_core::hsmm::Hsmm;
+use gestus_core::hsmm::Structure;
+use gestus_train::corpus::synth::{write_corpus, SynthConfig};
+use gestus_train::corpus::Corpus;
+use gestus_train::train::{train, HatAffect, TrainConfig};
 use ndarray::{Array1, Array2};
 
 #[test]

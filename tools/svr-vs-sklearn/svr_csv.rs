@@ -8,7 +8,7 @@
 
 use std::process::ExitCode;
 
-use gestus::affect::svr::{fit, SvrSettings};
+use gestus_core::affect::svr::{fit, SvrSettings};
 
 fn read_csv(path: &str) -> Result<(Vec<f64>, Vec<f64>, usize), String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
