@@ -1,6 +1,6 @@
 # gestus: the server with the microphone (`mic` feature) and the browser demo,
 # in a small runtime image. The default model is compiled into the binary
-# (include_bytes! in src/model/mod.rs), so the image needs no model file.
+# (include_bytes! in crates/gestus-core/src/model/file.rs), so the image needs no model file.
 # No Docker engine runs on the development machines: this file is kept
 # correct by reading. See the README ("Docker") for build and run commands.
 

@@ -1,5 +1,5 @@
 //! Accuracy of the affect estimator on the synthetic corpus, leave-one-
-//! group-out: the figures in `src/affect/mod.rs` come from here.
+//! group-out: the figures in `crates/gestus-core/src/affect/mod.rs` come from here.
 //!
 //! Usage: `cargo bench --bench affect_eval -- [contexts|caps|smoothing] [SESSIONS MINUTES GROUPS]`
 //! (default `contexts 6 2 3`). Each row trains on all groups but one, tests

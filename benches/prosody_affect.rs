@@ -1,6 +1,6 @@
 //! How much of a corpus's affect reaches the normalised prosody `f^p`, for
 //! several time constants of the online normaliser: the measurements in
-//! `src/prosody/normalise.rs` come from here.
+//! `crates/gestus-core/src/prosody/normalise.rs` come from here.
 //!
 //! Usage: `cargo bench --bench prosody_affect -- CORPUS [TAU_S …]`
 //! (default time constants 10 30 60 120 3600 s; 3600 s outlasts any session,

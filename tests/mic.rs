@@ -19,7 +19,7 @@
 //! A u16 device cannot be made this way: no ALSA plugin but `hw` offers u16
 //! without also offering i16 (`linear`, `lfloat`, `route` take any integer
 //! format), and gestus prefers i16; u16 is covered by the configuration
-//! choice's unit tests (src/audio/mic.rs) and cpal's own conversion.
+//! choice's unit tests (crates/gestus-core/src/audio/mic.rs) and cpal's own conversion.
 //!
 //! The mic session's frames must be exactly `gestus synth`'s on a WAV of the
 //! same samples at the same rate (synth resamples the same way, in chunks

@@ -2,18 +2,29 @@
 //! speech file, as CSV on stdout, one row per frame.
 
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
 use super::output::{ignore_broken_pipe, too_short};
 use gestus_core::affect::AffectEstimator;
 use gestus_core::audio::wav::WavSource;
-use gestus_core::model::Model;
 use gestus_core::prosody::{ProsodyExtractor, ProsodyFrame};
 
-/// Writes the affect `model` estimates from `input` to stdout.
-pub fn run(input: &Path, model: &Model) -> Result<()> {
+/// The options of `gestus affect`.
+#[derive(clap::Args)]
+pub struct AffectArgs {
+    /// The speech file (WAV).
+    input: PathBuf,
+    /// A model bundle (default: the built-in model).
+    #[arg(long)]
+    model: Option<PathBuf>,
+}
+
+/// Writes the affect the model estimates from the input to stdout.
+pub fn run(args: &AffectArgs) -> Result<()> {
+    let model = super::model::load(args.model.as_deref())?;
+    let input = &args.input;
     let mut extractor = ProsodyExtractor::new(model.prosody_params()?);
     let mut estimator = AffectEstimator::new(model.affect.clone())?;
     let mut source = WavSource::open(input)?;

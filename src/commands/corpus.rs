@@ -1,7 +1,7 @@
 //! `gestus corpus synth` (a synthetic corpus with planted gestures) and
 //! `gestus corpus import` (a manifest for a public dataset's folder).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
@@ -9,8 +9,69 @@ use gestus_train::corpus::import::{import, Layout};
 use gestus_train::corpus::synth::{write_corpus, SynthConfig};
 use gestus_train::corpus::MANIFEST_FILE;
 
-/// Writes the synthetic corpus `config` describes to the folder `out`.
-pub fn synth(out: &Path, config: SynthConfig) -> Result<()> {
+/// The corpus tools.
+#[derive(clap::Subcommand)]
+pub enum CorpusCommand {
+    /// Writes a synthetic corpus with planted gestures, affect and speech.
+    Synth(CorpusSynthArgs),
+    /// Writes a corpus.toml for a public dataset folder as distributed.
+    Import(ImportArgs),
+}
+
+impl CorpusCommand {
+    pub fn run(&self) -> Result<()> {
+        match self {
+            CorpusCommand::Synth(args) => synth(args),
+            CorpusCommand::Import(args) => import_manifest(args),
+        }
+    }
+}
+
+/// The options of `gestus corpus synth`.
+#[derive(clap::Args)]
+pub struct CorpusSynthArgs {
+    /// The folder to write (created if missing).
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = SynthConfig::default().seed)]
+    seed: u64,
+    #[arg(long, default_value_t = SynthConfig::default().sessions)]
+    sessions: usize,
+    /// Minutes per session.
+    #[arg(long, default_value_t = SynthConfig::default().minutes_per_session)]
+    minutes: f64,
+    /// Speaker groups (for leave-one-group-out).
+    #[arg(long, default_value_t = SynthConfig::default().groups)]
+    groups: usize,
+    /// Planted gesture classes (1 to 8).
+    #[arg(long, default_value_t = SynthConfig::default().classes)]
+    classes: usize,
+}
+
+/// The options of `gestus corpus import`.
+#[derive(clap::Args)]
+pub struct ImportArgs {
+    /// The dataset's layout: zeggs, beat, beat2 (SMPL-X .npz + .wav) or
+    /// genea (GENEA/Trinity).
+    #[arg(long)]
+    layout: Layout,
+    /// The dataset folder (searched recursively).
+    dir: PathBuf,
+    /// Where to write the manifest (default: DIR/corpus.toml).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// Writes the synthetic corpus the options describe.
+fn synth(args: &CorpusSynthArgs) -> Result<()> {
+    let config = SynthConfig {
+        seed: args.seed,
+        sessions: args.sessions,
+        minutes_per_session: args.minutes,
+        groups: args.groups,
+        classes: args.classes,
+    };
+    let out = &args.out;
     let minutes = config.sessions as f64 * config.minutes_per_session;
     let params = config.check()?;
     let manifest = write_corpus(out, &params)?;
@@ -23,10 +84,11 @@ pub fn synth(out: &Path, config: SynthConfig) -> Result<()> {
     Ok(())
 }
 
-/// Writes a manifest for the dataset folder `dir` in `layout` to `out`
-/// (default: `dir/corpus.toml`).
-pub fn import_manifest(layout: Layout, dir: &Path, out: Option<PathBuf>) -> Result<()> {
-    let out = out.unwrap_or_else(|| dir.join(MANIFEST_FILE));
+/// Writes a manifest for the dataset folder in its layout (default:
+/// `DIR/corpus.toml`).
+fn import_manifest(args: &ImportArgs) -> Result<()> {
+    let (layout, dir) = (args.layout, args.dir.as_path());
+    let out = args.out.clone().unwrap_or_else(|| dir.join(MANIFEST_FILE));
     let out_dir = match out.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),

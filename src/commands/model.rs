@@ -1,7 +1,7 @@
 //! `gestus model inspect`, and the model every command loads.
 
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
@@ -18,9 +18,34 @@ pub fn load(path: Option<&Path>) -> Result<Model> {
     })
 }
 
+/// The model bundle tools.
+#[derive(clap::Subcommand)]
+pub enum ModelCommand {
+    /// A summary of a model file, or (--json) the whole model as JSON.
+    Inspect(InspectArgs),
+}
+
+impl ModelCommand {
+    pub fn run(&self) -> Result<()> {
+        match self {
+            ModelCommand::Inspect(args) => inspect(&args.model, args.json),
+        }
+    }
+}
+
+/// The options of `gestus model inspect`.
+#[derive(clap::Args)]
+pub struct InspectArgs {
+    /// The model file (gzip-compressed JSON, see proto/model.schema.json).
+    model: PathBuf,
+    /// Print the whole model as its documented JSON form instead.
+    #[arg(long)]
+    json: bool,
+}
+
 /// A summary of the model file at `path` on stdout, or (`json`) the whole
 /// model as its documented JSON form.
-pub fn inspect(path: &Path, json: bool) -> Result<()> {
+fn inspect(path: &Path, json: bool) -> Result<()> {
     let model = Model::load(path)?;
     let stdout = std::io::stdout();
     let mut out = BufWriter::new(stdout.lock());

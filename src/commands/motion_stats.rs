@@ -16,14 +16,23 @@ use gestus_train::eval::motion::{
     markdown, write_svg, ArmTracks, MotionStats, Plotted, Speeds, Units,
 };
 
-/// What `gestus motion-stats` was asked.
-#[derive(Clone, Debug)]
-pub struct MotionStatsOptions {
-    pub input: PathBuf,
-    pub against: Option<PathBuf>,
-    pub svg: Option<PathBuf>,
-    /// The BVH's length unit; `None` infers it from each skeleton.
-    pub units: Option<Units>,
+/// The options of `gestus motion-stats`.
+#[derive(clap::Args)]
+pub struct MotionStatsArgs {
+    /// The motion: BVH (the arm joints are found by name) or SMPL-X .npz
+    /// (BEAT2; on gestus's SMPL-X template skeleton), by extension.
+    input: PathBuf,
+    /// A second motion to compare with: adds its column and the ratios A/B.
+    #[arg(long)]
+    against: Option<PathBuf>,
+    /// Also write an SVG: the speed distributions side by side and the
+    /// wrists' height and forward position over the first 10 s.
+    #[arg(long)]
+    svg: Option<PathBuf>,
+    /// The BVH's length unit, cm or m [default: inferred from each skeleton:
+    /// an upper arm plus forearm longer than 5 units is in cm]
+    #[arg(long)]
+    units: Option<Units>,
 }
 
 /// One motion read and measured.
@@ -54,7 +63,7 @@ fn measure(path: &Path, units: Option<Units>) -> Result<Measured> {
 }
 
 /// Prints the table for `options`, and writes the SVG if asked.
-pub fn run(options: &MotionStatsOptions) -> Result<()> {
+pub fn run(options: &MotionStatsArgs) -> Result<()> {
     let mut motions = vec![measure(&options.input, options.units)?];
     if let Some(b) = &options.against {
         motions.push(measure(b, options.units)?);

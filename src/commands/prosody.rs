@@ -2,7 +2,7 @@
 //! frame; and the `[prosody]` table `train` and `eval` read.
 
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 
@@ -20,17 +20,29 @@ pub fn prosody_config(path: Option<&Path>) -> Result<ProsodyConfig> {
     })
 }
 
-/// Writes the prosody of `input` as CSV to stdout, with the configuration
-/// file's `[prosody]` table and the F0 range overridden where given.
-pub fn run(
-    input: &Path,
-    config: Option<&Path>,
+/// The options of `gestus prosody`.
+#[derive(clap::Args)]
+pub struct ProsodyArgs {
+    /// The speech file (WAV: 8/16/24/32-bit PCM or 32-bit float, 8–192 kHz).
+    input: PathBuf,
+    /// A configuration file (see config/default.toml); its [prosody] table applies.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Lowest F0 searched, Hz (overrides the configuration).
+    #[arg(long)]
     f0_min_hz: Option<f32>,
+    /// Highest F0 searched, Hz (overrides the configuration).
+    #[arg(long)]
     f0_max_hz: Option<f32>,
-) -> Result<()> {
-    let mut prosody = prosody_config(config)?;
-    prosody.f0_min_hz = f0_min_hz.unwrap_or(prosody.f0_min_hz);
-    prosody.f0_max_hz = f0_max_hz.unwrap_or(prosody.f0_max_hz);
+}
+
+/// Writes the prosody of the input as CSV to stdout, with the configuration
+/// file's `[prosody]` table and the F0 range overridden where given.
+pub fn run(args: &ProsodyArgs) -> Result<()> {
+    let input = &args.input;
+    let mut prosody = prosody_config(args.config.as_deref())?;
+    prosody.f0_min_hz = args.f0_min_hz.unwrap_or(prosody.f0_min_hz);
+    prosody.f0_max_hz = args.f0_max_hz.unwrap_or(prosody.f0_max_hz);
     let mut extractor = ProsodyExtractor::new(prosody.check()?);
     let mut source = WavSource::open(input)?;
     let mut audio = source.audio_input()?;

@@ -12,32 +12,74 @@ use anyhow::{Context, Result};
 
 use gestus::config::Config;
 use gestus::server::live::LiveModel;
-use gestus::server::settings::ServerParams;
+use gestus::server::settings::{ServerConfig, ServerParams};
 use gestus::server::{reload_on_hangup, shutdown_signal, Server};
+use gestus_core::pipeline::MAX_LAG_MS;
 
 /// The flags of `gestus serve`.
-pub struct ServeOptions {
-    pub config: Option<PathBuf>,
-    pub model: Option<PathBuf>,
-    pub listen: Option<String>,
-    /// Print the merged configuration as TOML instead of serving.
-    pub print_config: bool,
-    /// `Some(device)` also runs the `mic` session (`device` `None`: the
-    /// default input).
-    pub mic_device: Option<Option<String>>,
-    /// `--vmc HOST:PORT`: also send frames to this VMC receiver.
-    pub vmc: Option<String>,
-    /// `--vmc-session ID`: only that session's frames.
-    pub vmc_session: Option<String>,
-    /// `--nats URL`: join the cluster of this NATS server.
-    pub nats: Option<String>,
-    /// `--node NAME`: this node's name in it.
-    pub node: Option<String>,
+#[derive(clap::Args)]
+pub struct ServeArgs {
+    /// A configuration file (see config/default.toml); its [server] table
+    /// applies [default: none, the built-in defaults below]
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// A model bundle [default: the configured one, else the built-in model]
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// ADDR:PORT to listen on; port 0 picks a free port [default: the
+    /// configured one, see below]
+    #[arg(long)]
+    listen: Option<String>,
+    /// Print the configuration (file, environment and flags merged) as TOML and exit.
+    #[arg(long)]
+    print_config: bool,
+    /// Also run a live session `mic` fed by the microphone (needs the `mic` feature).
+    #[arg(long)]
+    mic: bool,
+    /// The input device for --mic (default: the system's default input).
+    #[arg(long, requires = "mic")]
+    device: Option<String>,
+    /// Also send every frame to a VMC receiver (VSeeFace, VMagicMirror,
+    /// Warudo, EVMC4U) over UDP at HOST:PORT, usually port 39539 (see docs/vmc.md)
+    #[arg(long, value_name = "HOST:PORT")]
+    vmc: Option<String>,
+    /// With --vmc: only this session id's frames (e.g. `mic`) [default: every session's]
+    #[arg(long, value_name = "ID")]
+    vmc_session: Option<String>,
+    /// Join a cluster through this NATS server (JetStream on), e.g.
+    /// nats://127.0.0.1:4222: subscribers on any node, one session list
+    /// (see docs/deploy.md) [default: the configured one, else none]
+    #[arg(long, value_name = "URL")]
+    nats: Option<String>,
+    /// This node's name in the cluster, unique [default: the host name]
+    #[arg(long, value_name = "NAME", requires = "nats")]
+    node: Option<String>,
+}
+
+/// The `[server]` defaults, for `serve --help`.
+pub fn defaults_help() -> String {
+    let d = ServerConfig::default();
+    format!(
+        "Defaults of the [server] settings (a configuration file, then the GESTUS_* \
+         environment variables, then the flags override them; --print-config shows \
+         the result): listen {}, model {}, lag_ms {} (at most {MAX_LAG_MS}), structure {}, \
+         max_sessions {}, shutdown_deadline_s {}.",
+        d.listen,
+        if d.model.is_empty() {
+            "built-in"
+        } else {
+            &d.model
+        },
+        d.lag_ms,
+        d.structure,
+        d.max_sessions,
+        d.shutdown_deadline_s,
+    )
 }
 
 /// Serves until SIGINT or SIGTERM, reloading the model on SIGHUP (or prints
 /// the configuration).
-pub fn run(options: ServeOptions) -> Result<()> {
+pub fn run(options: ServeArgs) -> Result<()> {
     let mut config = match &options.config {
         Some(path) => Config::load(path)?,
         None => Config::default(),
@@ -74,7 +116,7 @@ pub fn run(options: ServeOptions) -> Result<()> {
     params.vmc_allow = config.vmc.allowed()?;
     params.record = config.record.check()?;
     params.nats = config.nats.check()?;
-    serve(params, options.mic_device)
+    serve(params, options.mic.then_some(options.device))
 }
 
 fn serve(params: ServerParams, mic_device: Option<Option<String>>) -> Result<()> {

@@ -10,36 +10,59 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 
 use super::output::too_short;
-use gestus::server::settings::MAX_LAG_MS;
 use gestus_core::animation::quaternion_from_xyzw;
 use gestus_core::animation::Frame;
 use gestus_core::audio::wav::WavSource;
 use gestus_core::clock::{frame_centre_s, frames_for_ms, frames_in, FPS};
 use gestus_core::hsmm::Structure;
 use gestus_core::mocap::{Bvh, Skeleton};
-use gestus_core::model::{EmissionWeight, Model};
-use gestus_core::pipeline::{Pipeline, PipelineConfig};
+use gestus_core::model::EmissionWeight;
+use gestus_core::pipeline::{Pipeline, PipelineConfig, MAX_LAG_MS};
 use gestus_core::retarget::{Profile, Retargeter};
 
-/// What `gestus synth` makes.
-pub struct SynthOptions {
-    pub input: PathBuf,
-    /// The BVH to write.
-    pub out: PathBuf,
-    /// Where to write every frame as JSON lines.
-    pub frames: Option<PathBuf>,
-    /// Where to write the class per frame as CSV.
-    pub labels: Option<PathBuf>,
-    pub structure: Structure,
-    pub lag_ms: u64,
-    /// Decode the whole file at once.
-    pub offline: bool,
-    /// Affect to use instead of the estimate.
-    pub affect: Option<[f32; 3]>,
-    /// The decoder's emission weight (None: the model's).
-    pub emission_weight: Option<f64>,
-    /// The skeleton to write the frames and the BVH on.
-    pub skeleton: Profile,
+/// The options of `gestus synth`.
+#[derive(clap::Args)]
+pub struct SynthArgs {
+    /// The speech file (WAV).
+    input: PathBuf,
+    /// The BVH to write: the --skeleton profile's skeleton (default the
+    /// model's own), arms animated, the rest at rest.
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write every frame as JSON lines (the wire protocol's `frame`).
+    #[arg(long)]
+    frames: Option<PathBuf>,
+    /// Also write the gesture class per frame as CSV (`frame,t,class`).
+    #[arg(long)]
+    labels: Option<PathBuf>,
+    /// Emission structure: p, a, ap, p|a, p|ahat, p|A, …
+    #[arg(long, default_value = "p|ahat")]
+    structure: Structure,
+    /// Decoder lag, milliseconds (0 to 10000).
+    #[arg(
+        long,
+        default_value_t = 1000,
+        allow_negative_numbers = true,
+        value_parser = parse_lag_ms
+    )]
+    lag_ms: u64,
+    /// Decode the whole file at once (the offline Viterbi path).
+    #[arg(long)]
+    offline: bool,
+    /// Affect to use instead of the estimate, as A,V,D in [-1, 1].
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    affect: Option<Vec<f32>>,
+    /// The decoder's emission weight in (0, 1]: 1 is the paper's eq. (2)
+    /// (default: the model's calibrated weight for the structure).
+    #[arg(long, value_parser = parse_emission_weight)]
+    emission_weight: Option<f64>,
+    /// The skeleton to write on: model (the model's own), vrm, vrm0,
+    /// unity, mixamo or ue5 (docs/retargeting.md).
+    #[arg(long, default_value = "model")]
+    skeleton: Profile,
+    /// A model bundle (default: the built-in model).
+    #[arg(long)]
+    model: Option<PathBuf>,
 }
 
 /// An `--emission-weight` outside (0, 1].
@@ -76,7 +99,7 @@ pub fn parse_lag_ms(text: &str) -> Result<u64, LagError> {
 }
 
 /// The `--affect` values, three in [-1, 1].
-pub fn check_affect(values: Option<&[f32]>) -> Result<Option<[f32; 3]>> {
+fn check_affect(values: Option<&[f32]>) -> Result<Option<[f32; 3]>> {
     match values {
         None => Ok(None),
         Some(&[a, v, d]) if [a, v, d].iter().all(|x| (-1.0..=1.0).contains(x)) => {
@@ -91,8 +114,10 @@ type BonePoses = Vec<(String, [f32; 4])>;
 
 /// Runs the synthesis and writes its files; a one-line summary goes to
 /// stderr.
-pub fn run(model: &Model, options: &SynthOptions) -> Result<()> {
-    let SynthOptions {
+pub fn run(args: &SynthArgs) -> Result<()> {
+    let model = &super::model::load(args.model.as_deref())?;
+    let affect = &check_affect(args.affect.as_deref())?;
+    let SynthArgs {
         input,
         out,
         frames: frames_path,
@@ -100,10 +125,10 @@ pub fn run(model: &Model, options: &SynthOptions) -> Result<()> {
         structure,
         lag_ms,
         offline,
-        affect,
         emission_weight,
         skeleton,
-    } = options;
+        ..
+    } = args;
     let mut source = WavSource::open(input)?;
     let total_frames = frames_in(source.duration_s()) as usize;
     let lag_frames = if *offline {

@@ -3,7 +3,7 @@
 //! [`gestus_train::eval::calibrate`]); a report of the weights and of the time each
 //! step took goes to stderr.
 
-use std::path::Path;
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
@@ -11,22 +11,75 @@ use anyhow::Result;
 use super::prosody::prosody_config;
 use gestus_bench::procfs::peak_memory;
 use gestus_core::clock::FPS;
+use gestus_core::hsmm::Structure;
 use gestus_train::corpus::Corpus;
 use gestus_train::eval::calibrate::calibrate_emission_weights;
-use gestus_train::train::{prepare, train_prepared, TrainConfig};
+use gestus_train::train::{prepare, train_prepared, HatAffect, TrainConfig};
 
-/// Trains on the corpus at `corpus` (its folder or manifest) with
-/// `config`, whose prosody is replaced by the `[prosody]` table of
-/// `config_file` (or the defaults), and writes the bundle to `out`.
-pub fn run(
-    corpus: &Path,
-    out: &Path,
-    config_file: Option<&Path>,
-    config: TrainConfig,
-) -> Result<()> {
-    let prosody = prosody_config(config_file)?;
-    let corpus = Corpus::open(corpus)?;
-    let config = TrainConfig { prosody, ..config };
+/// The options of `gestus train`.
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    /// The corpus folder (with corpus.toml) or the manifest itself.
+    corpus: PathBuf,
+    /// Where to write the model bundle.
+    #[arg(long)]
+    out: PathBuf,
+    /// A configuration file (see config/default.toml); its [prosody] table
+    /// applies and is stored in the bundle, so serve and synth use it too.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[command(flatten)]
+    model: ModelArgs,
+    /// Structures to train, comma-separated (p, a, ap, p|a, p|ahat, p|A, …).
+    #[arg(long, value_delimiter = ',', default_value = "p,a,ap,p|a,p|ahat")]
+    structures: Vec<Structure>,
+}
+
+/// The model's size and training choices, shared by `train` and `eval`.
+#[derive(clap::Args)]
+pub struct ModelArgs {
+    /// Gesture classes M.
+    #[arg(long, default_value_t = TrainConfig::default().classes)]
+    pub classes: usize,
+    /// Gaussian components per class K.
+    #[arg(long, default_value_t = TrainConfig::default().mixtures)]
+    pub mixtures: usize,
+    /// Affect the `p|…hat` joint mixture is trained on: annotated or estimated.
+    #[arg(long, default_value_t = TrainConfig::default().hat_affect)]
+    pub hat_affect: HatAffect,
+    #[arg(long, default_value_t = TrainConfig::default().seed)]
+    pub seed: u64,
+}
+
+impl ModelArgs {
+    /// `base` with these choices and the `[prosody]` table of `config_file`
+    /// (or the defaults).
+    pub fn apply(
+        &self,
+        base: TrainConfig,
+        config_file: Option<&std::path::Path>,
+    ) -> Result<TrainConfig> {
+        Ok(TrainConfig {
+            classes: self.classes,
+            mixtures: self.mixtures,
+            hat_affect: self.hat_affect,
+            seed: self.seed,
+            prosody: prosody_config(config_file)?,
+            ..base
+        })
+    }
+}
+
+/// Trains on the corpus (its folder or manifest) and writes the bundle.
+pub fn run(args: &TrainArgs) -> Result<()> {
+    let base = TrainConfig {
+        structures: args.structures.clone(),
+        progress: true,
+        ..TrainConfig::default()
+    };
+    let config = args.model.apply(base, args.config.as_deref())?;
+    let corpus = Corpus::open(&args.corpus)?;
+    let out = &args.out;
     let start = Instant::now();
     let prepared = prepare(&corpus, &config)?;
     let all: Vec<usize> = (0..prepared.data.len()).collect();

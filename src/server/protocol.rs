@@ -8,10 +8,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::server::settings::MAX_LAG_MS;
 use gestus_core::hsmm::Structure;
 use gestus_core::model::SkeletonSpec;
 use gestus_core::pipeline::ClientAffect;
+use gestus_core::pipeline::MAX_LAG_MS;
 use gestus_core::retarget::Profile;
 
 /// The protocol version, in every route's path.

@@ -14,6 +14,7 @@ use super::nats::config::NatsParams;
 use super::record::RecordParams;
 use super::vmc::VmcParams;
 use gestus_core::hsmm::Structure;
+use gestus_core::pipeline::MAX_LAG_MS;
 use gestus_core::settings::SettingError;
 
 /// The `[server]` table, as written (see `config/default.toml`).
@@ -108,10 +109,6 @@ pub const ENV_VARS: [(&str, &str); 12] = [
     ("GESTUS_MAX_MESSAGE_BYTES", "max_message_bytes"),
     ("GESTUS_ALLOWED_ORIGINS", "allowed_origins"),
 ];
-
-/// Longest decoder lag a stream may ask for, milliseconds (the decoder's
-/// window is allocated per session).
-pub const MAX_LAG_MS: u64 = 10_000;
 
 /// The checked `[server]` settings.
 #[derive(Clone, Debug)]

@@ -473,10 +473,11 @@ fn named_crates(root: &Path, paths: &[&str], crates: &[&str]) -> Vec<String> {
         let text = std::fs::read_to_string(&file).unwrap();
         let (code, _) = strip_test_code(&blank_comments_and_strings(&text));
         for krate in crates {
+            let is_ident = |c: u8| c.is_ascii_alphanumeric() || c == b'_';
             let named = code.match_indices(krate).any(|(i, _)| {
                 let before = code[..i].bytes().next_back();
                 let after = code.as_bytes().get(i + krate.len()).copied();
-                !before.is_some_and(is_path_char) && !after.is_some_and(is_path_char)
+                !before.is_some_and(is_path_char) && !after.is_some_and(is_ident)
             });
             if named {
                 let rel = file.strip_prefix(root).unwrap_or(&file);

@@ -1,4 +1,4 @@
-//! Cluster mode (`src/server/cluster.rs`) with a real `nats-server`
+//! Cluster mode (`src/server/nats.rs`) with a real `nats-server`
 //! (Debian's package, which `tests/run` installs; JetStream on) and
 //! `gestus serve --nats` children on loopback: a session streamed into
 //! node `a` and subscribed on node `b` gets every message, its frames

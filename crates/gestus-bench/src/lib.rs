@@ -5,8 +5,10 @@
 //! ([`soak`]), and the process figures they read from `/proc` ([`procfs`]).
 //! It talks to the server only over its sockets, as a client would, so it
 //! imports nothing of the server; it is a crate of its own so that the
-//! server's library does not carry it.
+//! server's library does not carry it. [`command`] holds the subcommands
+//! as the `gestus` binary parses them.
 
+pub mod command;
 pub mod load;
 pub mod nats_load;
 pub mod procfs;

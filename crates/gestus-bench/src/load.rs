@@ -609,6 +609,7 @@ async fn run_sessions(
 
 /// `gestus bench load`: checks the flags and runs [`run_load`] against this
 /// executable.
+/// `gestus bench load` on one server.
 pub fn load(sessions: &[usize], seconds: f64, repeats: usize, vmc: bool) -> anyhow::Result<()> {
     check_flags(sessions, seconds, repeats)?;
     let exe = std::env::current_exe().context("cannot find the gestus executable")?;

@@ -1,5 +1,5 @@
 //! `gestus bench load --nodes 2`: the load benchmark across a cluster of
-//! two nodes (`serve --nats`, `src/server/cluster.rs`) and a local
+//! two nodes (`serve --nats`, `src/server/nats.rs`) and a local
 //! `nats-server` (JetStream on; Debian's package), all on this machine.
 //! Each realtime session streams into node `a` and has two subscribers:
 //! one on `a` itself and one on `b`, whose frames cross through NATS. A

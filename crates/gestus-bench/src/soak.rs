@@ -52,12 +52,22 @@ const CHUNK_BYTES: usize = 16_000 * 2 * CHUNK_MS as usize / 1000;
 const SETTLE: Duration = Duration::from_secs(60);
 
 /// What `gestus bench soak` was asked for.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, clap::Args)]
 pub struct SoakOptions {
+    /// Minutes of churn.
+    #[arg(long, default_value_t = 30.0)]
     pub minutes: f64,
+    /// Sessions live at once (one slot each, sessions back to back).
+    #[arg(long, default_value_t = 100)]
     pub sessions: usize,
+    /// Seconds between samples of the server.
+    #[arg(long, default_value_t = 10.0)]
     pub sample_s: f64,
+    /// Draw the curves into this SVG.
+    #[arg(long)]
     pub svg: Option<PathBuf>,
+    /// Seed of the churn.
+    #[arg(long, default_value_t = 1)]
     pub seed: u64,
 }
 

@@ -53,6 +53,10 @@ use crate::prosody::pitch::PitchPlan;
 use crate::prosody::{ProsodyExtractor, ProsodyFrame};
 
 /// Frames after the last voiced frame that still count as speech (1 s).
+/// Longest decoder lag a stream may ask for, milliseconds (the decoder's
+/// window is allocated per session).
+pub const MAX_LAG_MS: u64 = 10_000;
+
 const SPEECH_HANGOVER_FRAMES: usize = 40;
 /// Candidates per class for streaming unit selection.
 const CANDIDATES_PER_CLASS: usize = 64;
