@@ -10,13 +10,14 @@
 
 use std::sync::Arc;
 
+use super::outgoing::Outgoing;
 use super::protocol::{
     to_json, AffectMessage, EndMessage, ErrorCode, Failure, SampleFormat, SegmentMessage,
     SessionMessage, SkeletonMessage, StreamSettings,
 };
 use super::record::{RecordSlot, Recording};
 use super::views::Views;
-use super::vmc::{VmcPacket, VmcStream};
+use super::vmc::VmcStream;
 use gestus_core::animation::Frame;
 use gestus_core::audio::AudioError;
 use gestus_core::clock::{frame_centre_s, frames_for_ms, FPS, HOP_S};
@@ -36,17 +37,6 @@ pub(crate) const TEST_PANIC_PCM: &[u8] = b"gestus test: panic";
 /// As [`TEST_PANIC_PCM`], a chunk of `f32` samples starting with this one.
 #[cfg(test)]
 pub(crate) const TEST_PANIC_SAMPLE: f32 = 0.987_654_3;
-
-/// One outgoing message: the `seq` of the frame it belongs to and its JSON
-/// (and, for a frame of a session sending VMC, its bundle; for a frame
-/// with subscribers on other profiles, its JSON on each of those).
-pub(crate) struct Outgoing {
-    pub seq: u64,
-    pub is_frame: bool,
-    pub text: String,
-    pub vmc: Option<VmcPacket>,
-    pub alt: Vec<(Profile, String)>,
-}
 
 /// A session's synthesis: the pipeline plus the protocol's view of it.
 pub(crate) struct Engine {
@@ -281,16 +271,13 @@ impl Engine {
         if let Some(open) = tracker.open.take() {
             emit(tracker.segment(open, tracker.frames - open.start, true, seq));
         }
-        emit(Outgoing {
+        emit(Outgoing::Message {
             seq,
-            is_frame: false,
             text: to_json(&EndMessage {
                 r#type: "end",
                 frames: tracker.frames,
                 reason: None,
             }),
-            vmc: None,
-            alt: Vec::new(),
         });
         Ok(())
     }
@@ -319,13 +306,7 @@ impl Engine {
 
 /// A message that is not a frame's, e.g. a `record` notice.
 fn notice(seq: u64, text: String) -> Outgoing {
-    Outgoing {
-        seq,
-        is_frame: false,
-        text,
-        vmc: None,
-        alt: Vec::new(),
-    }
+    Outgoing::Message { seq, text }
 }
 
 /// `f` on the session's skeleton: converted into the retargeting frame, or
@@ -385,9 +366,8 @@ impl Alternatives {
 
 impl Tracker {
     fn segment(&self, s: OpenSegment, duration: u64, committed: bool, seq: u64) -> Outgoing {
-        Outgoing {
+        Outgoing::Message {
             seq,
-            is_frame: false,
             text: to_json(&SegmentMessage {
                 r#type: "segment",
                 class: s.class,
@@ -396,8 +376,6 @@ impl Tracker {
                 duration,
                 committed,
             }),
-            vmc: None,
-            alt: Vec::new(),
         }
     }
 
@@ -436,24 +414,22 @@ impl Tracker {
                 emit(self.segment(open, open.predicted_frames, false, seq));
             }
         }
-        let frame = Outgoing {
-            seq,
-            is_frame: true,
-            text: to_json(f),
-            vmc: self.vmc.as_mut().map(|v| v.packet(model)),
-            alt,
-        };
+        let text = to_json(f);
         let mut stopped = None;
         self.record
-            .frame(f, &frame.text, &mut |t| stopped = Some(notice(seq, t)));
-        emit(frame);
+            .frame(f, &text, &mut |t| stopped = Some(notice(seq, t)));
+        emit(Outgoing::Frame {
+            seq,
+            text,
+            vmc: self.vmc.as_mut().map(|v| v.packet(model)),
+            alt,
+        });
         if let Some(m) = stopped {
             emit(m);
         }
         if seq % AFFECT_EVERY_FRAMES == 0 {
-            emit(Outgoing {
+            emit(Outgoing::Message {
                 seq,
-                is_frame: false,
                 text: to_json(&AffectMessage {
                     r#type: "affect",
                     seq,
@@ -461,8 +437,6 @@ impl Tracker {
                     affect: cx.affect,
                     estimate: cx.estimate,
                 }),
-                vmc: None,
-                alt: Vec::new(),
             });
         }
         self.frames = seq + 1;

@@ -64,11 +64,13 @@ pub mod live;
 pub mod metrics;
 pub mod mic;
 pub mod nats;
+mod outgoing;
 pub mod protocol;
 pub mod record;
 pub mod session;
 pub mod settings;
 mod signal;
+mod socket;
 pub mod stream;
 pub mod subscribe;
 mod tally;
@@ -475,7 +477,7 @@ async fn stream_route(
                     ),
                 );
                 return app.upgrade(ws, move |mut socket, app| async move {
-                    stream::fail(&mut socket, &app.sessions, &f).await
+                    socket::fail(&mut socket, &app.sessions, &f).await
                 });
             }
         },

@@ -78,7 +78,7 @@ use tokio::time::{interval, timeout, MissedTickBehavior};
 use tokio_util::task::TaskTracker;
 
 use super::metrics::Metrics;
-use super::protocol::{to_json, DroppedMessage, EndMessage, ErrorCode, Failure};
+use super::protocol::{close_code, to_json, DroppedMessage, EndMessage, ErrorCode, Failure};
 use super::session::{count_in, Entry, Member, Peers, SessionInfo, Sessions, Subscription, Tied};
 use super::signal::Signal;
 use config::NatsParams;
@@ -407,7 +407,11 @@ impl Nats {
                 skipped += 1;
             }
         }
-        let code = if draining.fired() { 1001 } else { 1000 };
+        let code = if draining.fired() {
+            close_code::GOING_AWAY
+        } else {
+            close_code::NORMAL
+        };
         send(format!("close {code}").into()).await;
     }
 
@@ -634,7 +638,7 @@ impl Nats {
             broadcast: broadcast::channel(self.subscriber_queue).0,
             subscribers: AtomicUsize::new(0),
             left: Notify::new(),
-            close_code: Arc::new(AtomicU16::new(1000)),
+            close_code: Arc::new(AtomicU16::new(close_code::NORMAL)),
         });
         match self.join_mirror(id, Some(&mirror))? {
             Some(s) => {
@@ -727,7 +731,7 @@ impl Nats {
         let code = loop {
             tokio::select! {
                 m = subscriber.next() => {
-                    let Some(m) = m else { break 1011 };
+                    let Some(m) = m else { break close_code::INTERNAL };
                     self.metrics.nats_received.inc();
                     if let Some(code) = closing(&m.payload) {
                         break code;
@@ -750,7 +754,7 @@ impl Nats {
                         Some(false) if unsure.is_none_or(|t| t.elapsed() >= self.params.node_timeout) => {
                             tracing::info!(id = %mirror.id, node = %mirror.node, "session's node lost");
                             let _ = mirror.broadcast.send(end(frames, "node_lost").into());
-                            break 4502;
+                            break close_code::NODE_LOST;
                         }
                         None => unsure = Some(Instant::now()),
                         _ => {}
@@ -763,7 +767,7 @@ impl Nats {
                 }
                 _ = &mut draining => {
                     let _ = mirror.broadcast.send(end(frames, "shutdown").into());
-                    break 1001;
+                    break close_code::GOING_AWAY;
                 }
             }
         };

@@ -108,27 +108,48 @@ impl ErrorCode {
     /// close code here is only nominal.
     pub fn close_code(self) -> u16 {
         match self {
-            ErrorCode::BadJson | ErrorCode::BadPcm | ErrorCode::BadSamples => 1007,
-            ErrorCode::Unsupported | ErrorCode::RecordingOff => 1003,
-            ErrorCode::TooBig => 1009,
+            ErrorCode::BadJson | ErrorCode::BadPcm | ErrorCode::BadSamples => close_code::BAD_DATA,
+            ErrorCode::Unsupported | ErrorCode::RecordingOff => close_code::UNSUPPORTED,
+            ErrorCode::TooBig => close_code::TOO_BIG,
             ErrorCode::TooManySessions
             | ErrorCode::TooManySubscribers
             | ErrorCode::TooManyConnections
             | ErrorCode::ShuttingDown
-            | ErrorCode::RecordLimit => 1013,
-            ErrorCode::UnknownSession => 4404,
-            ErrorCode::Internal => 1011,
+            | ErrorCode::RecordLimit => close_code::TRY_AGAIN_LATER,
+            ErrorCode::UnknownSession => close_code::UNKNOWN_SESSION,
+            ErrorCode::Internal => close_code::INTERNAL,
             ErrorCode::BadMessage
             | ErrorCode::NotStarted
             | ErrorCode::RateExceeded
             | ErrorCode::Timeout
             | ErrorCode::Unauthorized
             | ErrorCode::ForbiddenOrigin
-            | ErrorCode::Forbidden => 1008,
+            | ErrorCode::Forbidden => close_code::POLICY,
             // HTTP only: never on a WebSocket.
-            ErrorCode::AlreadyRecording | ErrorCode::ReloadRefused => 1008,
+            ErrorCode::AlreadyRecording | ErrorCode::ReloadRefused => close_code::POLICY,
         }
     }
+}
+
+/// The WebSocket close codes the server sends (`proto/stream-v1.md`):
+/// RFC 6455's (§7.4.1), and this protocol's own in 4000–4999.
+pub mod close_code {
+    /// The session ended and everything was sent.
+    pub const NORMAL: u16 = 1000;
+    /// The server (or, for a remote subscriber, the session's node) is
+    /// shutting down.
+    pub const GOING_AWAY: u16 = 1001;
+    pub const UNSUPPORTED: u16 = 1003;
+    /// Bad JSON, PCM or samples.
+    pub const BAD_DATA: u16 = 1007;
+    pub const POLICY: u16 = 1008;
+    pub const TOO_BIG: u16 = 1009;
+    pub const INTERNAL: u16 = 1011;
+    /// A limit is reached: sessions, subscribers, connections, recordings.
+    pub const TRY_AGAIN_LATER: u16 = 1013;
+    pub const UNKNOWN_SESSION: u16 = 4404;
+    /// The node a remote subscriber's session ran on was lost.
+    pub const NODE_LOST: u16 = 4502;
 }
 
 /// An error to send: code and a one-line message for people.

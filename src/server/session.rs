@@ -18,12 +18,13 @@ use axum::extract::ws::Utf8Bytes;
 use serde::{Deserialize, Serialize};
 use tokio::sync::{broadcast, Notify};
 
-use super::engine::{Engine, Outgoing};
+use super::engine::Engine;
 use super::error::ServerError;
 use super::live::{check_servable, LiveModel, LoadError};
 use super::metrics::Metrics;
+use super::outgoing::Outgoing;
 use super::protocol::{
-    to_json, ErrorCode, Failure, Pace, SampleFormat, SkeletonMessage, StreamSettings,
+    close_code, to_json, ErrorCode, Failure, Pace, SampleFormat, SkeletonMessage, StreamSettings,
 };
 use super::record::{RecordSlot, Recordings};
 use super::views::{View, Views};
@@ -96,8 +97,8 @@ impl Member {
     pub(crate) fn close_code(&self, draining: bool) -> u16 {
         match self {
             Member::Remote(tied) => tied.close_code(),
-            Member::Local { .. } if draining => 1001,
-            Member::Local { .. } => 1000,
+            Member::Local { .. } if draining => close_code::GOING_AWAY,
+            Member::Local { .. } => close_code::NORMAL,
         }
     }
 }
@@ -603,7 +604,7 @@ impl LocalSession {
         let result = catch_unwind(AssertUnwindSafe(|| {
             engine.push_f32(pcm, &mut |m| {
                 held.push_back((
-                    t0 + Duration::from_secs_f64(frame_centre_s(m.seq)) + latency,
+                    t0 + Duration::from_secs_f64(frame_centre_s(m.seq())) + latency,
                     m,
                 ))
             })
@@ -704,15 +705,15 @@ fn session_message_on(entry: &Entry, p: Profile) -> Result<Utf8Bytes, Failure> {
 
 /// Sends a message to a session's subscribers (none listening is fine).
 fn publish(entry: &Entry, m: Outgoing) {
-    if m.is_frame {
+    let m = m.into_bytes();
+    if let Outgoing::Frame { vmc, .. } = &m {
         entry.frames.fetch_add(1, Ordering::Relaxed);
+        if let Some(p) = vmc {
+            p.send();
+        }
     }
-    if let Some(p) = m.vmc {
-        p.send();
-    }
-    let text = Utf8Bytes::from(m.text);
-    let alt: Vec<_> = m.alt.into_iter().map(|(p, t)| (p, t.into())).collect();
-    entry.views.send(m.is_frame, &text, &alt);
+    entry.views.send(&m);
+    let (Outgoing::Frame { text, .. } | Outgoing::Message { text, .. }) = m;
     let _ = entry.broadcast.send(text);
 }
 

@@ -17,117 +17,33 @@
 
 use std::collections::VecDeque;
 use std::net::SocketAddr;
+use std::pin::Pin;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
 
 use axum::body::Bytes;
-use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket};
+use axum::extract::ws::{Message, Utf8Bytes, WebSocket};
 use futures_util::SinkExt;
 use tokio::sync::{mpsc, OwnedSemaphorePermit, Semaphore};
-use tokio::time::{sleep_until, timeout, Instant};
+use tokio::time::{sleep_until, timeout, Instant, Sleep};
 
 use super::engine::Engine;
+use super::metrics::Metrics;
 use super::nats::Nats;
-use super::protocol::{ClientMessage, ErrorCode, Failure, Pace, StreamSettings};
-use super::session::{Registration, Sessions};
+use super::outgoing::Outgoing;
+use super::protocol::{close_code, ClientMessage, ErrorCode, Failure, Pace, StreamSettings};
+use super::session::{Entry, Registration, Sessions};
+use super::settings::ServerParams;
 use super::signal::Signal;
-use super::vmc::VmcPacket;
-use super::workers::{Input, Output, INPUT_CREDITS};
+use super::socket::{close, fail, is_too_big, Chatter};
+use super::workers::{Input, JobHandle, Output, INPUT_CREDITS};
 use gestus_core::clock::frame_centre_s;
-use gestus_core::retarget::Profile;
 
 /// `realtime` messages held for their time before output is paused.
 pub const MAX_HELD: usize = 2048;
 /// Audio a `realtime` client may send ahead of the rate limit, seconds.
 const RATE_BURST_S: f64 = 1.0;
-/// Messages that carry nothing to process (pings, pongs, empty binary
-/// messages) a connection may send per second on average, and in a burst
-/// ahead of that: a client needs at most a pong per server ping.
-pub(crate) const CHATTER_PER_S: f64 = 10.0;
-pub(crate) const CHATTER_BURST: f64 = 50.0;
-
-/// Counts a connection's messages that carry nothing (see [`CHATTER_PER_S`]):
-/// no audio rate limit sees them, yet each costs a read and a wakeup, and a
-/// ping its pong, so a flood of them is refused like audio sent too fast.
-pub(crate) struct Chatter {
-    since: Instant,
-    messages: u64,
-}
-
-impl Chatter {
-    pub(crate) fn new() -> Self {
-        Chatter {
-            since: Instant::now(),
-            messages: 0,
-        }
-    }
-
-    /// Counts one such message: `rate_exceeded` once past the limit.
-    pub(crate) fn count(&mut self) -> Result<(), Failure> {
-        self.messages += 1;
-        let elapsed_s = self.since.elapsed().as_secs_f64();
-        if self.messages as f64 > CHATTER_BURST + CHATTER_PER_S * elapsed_s {
-            return Err(Failure::new(
-                ErrorCode::RateExceeded,
-                format!(
-                    "{} pings, pongs or empty messages in {elapsed_s:.2} s: at most {CHATTER_PER_S} a second (and {CHATTER_BURST} at once)",
-                    self.messages
-                ),
-            ));
-        }
-        Ok(())
-    }
-}
-
-/// How long a closing connection waits for the client's close frame.
-const CLOSE_WAIT: Duration = Duration::from_secs(2);
-/// How long a connection whose input broke stays open after its close frame.
-const LINGER: Duration = Duration::from_millis(250);
-
-/// Sends `error`, then closes with the code's close code.
-pub(crate) async fn fail(socket: &mut WebSocket, sessions: &Sessions, f: &Failure) {
-    sessions.metrics().error(f.code);
-    tracing::debug!(code = f.code.as_str(), "closing: {}", f.message);
-    let _ = socket.send(Message::Text(f.to_json().into())).await;
-    close(socket, f.code.close_code()).await;
-}
-
-/// The closing handshake: our close frame, then the client's messages are
-/// read (and dropped) until its close frame, so that nothing unread makes
-/// the kernel reset the connection before the client has read ours.
-pub(crate) async fn close(socket: &mut WebSocket, code: u16) {
-    let frame = CloseFrame {
-        code,
-        reason: Utf8Bytes::from_static(""),
-    };
-    if socket.send(Message::Close(Some(frame))).await.is_err() {
-        return;
-    }
-    let _ = timeout(CLOSE_WAIT, async {
-        loop {
-            match socket.recv().await {
-                Some(Ok(Message::Close(_))) => break,
-                Some(Ok(_)) => {}
-                // The input is unreadable (e.g. past an oversized message):
-                // give the client a moment to read ours before the reset.
-                Some(Err(_)) | None => break tokio::time::sleep(LINGER).await,
-            }
-        }
-    })
-    .await;
-}
-
-/// Whether an axum WebSocket error is tungstenite's "message too long".
-pub(crate) fn is_too_big(e: &axum::Error) -> bool {
-    use std::error::Error as _;
-    use tokio_tungstenite::tungstenite::error::{CapacityError, Error};
-    matches!(
-        e.source().and_then(|s| s.downcast_ref::<Error>()),
-        Some(Error::Capacity(CapacityError::MessageTooLong { .. }))
-    )
-}
-
 /// Serves one `/v1/stream` connection from `peer` to the end; logs the
 /// session's opening and its end.
 pub(crate) async fn serve(
@@ -148,7 +64,7 @@ pub(crate) async fn serve(
                 pace = settings.pace.as_str(),
                 "session opened"
             );
-            let result = run(
+            let exit = run(
                 &mut socket,
                 &sessions,
                 registration,
@@ -157,23 +73,44 @@ pub(crate) async fn serve(
                 draining,
             )
             .await;
-            let reason = match &result {
-                Ok(end) => end.as_str(),
-                Err(Some(f)) => f.code.as_str(),
-                Err(None) => "dropped: a write failed or stalled",
-            };
             tracing::info!(
                 id = %entry.id,
                 frames = entry.frames.load(Ordering::Relaxed),
                 duration_s = format_args!("{:.3}", entry.opened.elapsed().as_secs_f64()),
-                reason,
+                reason = exit.as_str(),
                 "session ended"
             );
-            if let Err(Some(f)) = result {
+            if let Exit::Failed(f) = exit {
                 fail(&mut socket, &sessions, &f).await;
             }
         }
         Err(f) => fail(&mut socket, &sessions, &f).await,
+    }
+}
+
+/// How a stream's task ends.
+enum Exit {
+    /// The session is over; the client has everything it will get.
+    Ended(End),
+    /// The session failed: the client is sent `error` and its close code.
+    Failed(Failure),
+    /// A write failed or stalled: nothing can reach the client any more.
+    Dropped,
+}
+
+impl Exit {
+    fn as_str(&self) -> &'static str {
+        match self {
+            Exit::Ended(end) => end.as_str(),
+            Exit::Failed(f) => f.code.as_str(),
+            Exit::Dropped => "dropped: a write failed or stalled",
+        }
+    }
+}
+
+impl From<Failure> for Exit {
+    fn from(f: Failure) -> Self {
+        Exit::Failed(f)
     }
 }
 
@@ -197,6 +134,9 @@ impl End {
         }
     }
 }
+
+/// One event's handling: `Err` ends the stream with that exit.
+type Step = Result<(), Exit>;
 
 /// Waits for `start`, builds the session and sends `session`.
 async fn open(
@@ -330,11 +270,41 @@ fn too_big(limit: usize) -> Failure {
 /// A message waiting for its time.
 struct Held {
     due: Instant,
-    is_frame: bool,
-    text: Utf8Bytes,
-    vmc: Option<VmcPacket>,
-    /// The frame on other profiles ([`super::views`]).
-    alt: Vec<(Profile, Utf8Bytes)>,
+    message: Outgoing<Utf8Bytes>,
+}
+
+/// One stream's state between events: the pacing of its output, the
+/// client's input and its limits. The event loop is [`run`]; each event
+/// has a method.
+struct Stream<'a> {
+    socket: &'a mut WebSocket,
+    params: &'a ServerParams,
+    metrics: Arc<Metrics>,
+    entry: Arc<Entry>,
+    settings: StreamSettings,
+    job: JobHandle,
+    output: mpsc::UnboundedReceiver<Output>,
+    /// Input credits: one is taken for each message read from the client
+    /// and comes back with its output ([`INPUT_CREDITS`]).
+    credits: Arc<Semaphore>,
+    credit: Option<OwnedSemaphorePermit>,
+    latency: Duration,
+    bytes_per_s: f64,
+    /// `asap` once the server drains, whatever the client asked.
+    pace: Pace,
+    held: VecDeque<Held>,
+    /// When the first PCM came: the time base of `realtime` pacing.
+    t0: Option<Instant>,
+    audio_bytes: u64,
+    /// Frames taken from the engine: the next one has this `seq`.
+    frames_taken: u64,
+    engine_done: bool,
+    stopped: bool,
+    draining: bool,
+    last_heard: Instant,
+    chatter: Chatter,
+    /// How long a write may take, and a ping its pong.
+    patience: Duration,
 }
 
 async fn run(
@@ -344,177 +314,317 @@ async fn run(
     engine: Engine,
     settings: StreamSettings,
     shutdown: Arc<Signal>,
-) -> Result<End, Option<Failure>> {
-    let params = sessions.params().clone();
-    let metrics = sessions.metrics().clone();
-    let entry = registration.entry.clone();
+) -> Exit {
+    let params = sessions.params();
     let latency = Duration::from_millis(engine.latency_ms);
-    let bytes_per_s =
-        settings.format.bytes() as f64 * settings.channels as f64 * settings.sample_rate_hz as f64;
-    let (job, mut out_rx) = sessions.workers().start(engine);
-    let credits = Arc::new(Semaphore::new(INPUT_CREDITS));
-    let mut credit: Option<OwnedSemaphorePermit> = None;
+    let (job, output) = sessions.workers().start(engine);
+    let mut s = Stream {
+        socket,
+        params,
+        metrics: sessions.metrics().clone(),
+        entry: registration.entry.clone(),
+        latency,
+        bytes_per_s: settings.format.bytes() as f64
+            * settings.channels as f64
+            * settings.sample_rate_hz as f64,
+        pace: settings.pace,
+        settings,
+        job,
+        output,
+        credits: Arc::new(Semaphore::new(INPUT_CREDITS)),
+        credit: None,
+        held: VecDeque::new(),
+        t0: None,
+        audio_bytes: 0,
+        frames_taken: 0,
+        engine_done: false,
+        stopped: false,
+        draining: shutdown.fired(),
+        last_heard: Instant::now(),
+        chatter: Chatter::new(),
+        patience: 2 * params.ping_interval,
+    };
+    match s.event_loop(&shutdown).await {
+        Ok(()) => unreachable!("the loop ends only with an exit"),
+        Err(exit) => exit,
+    }
+}
 
-    let mut pace = settings.pace;
-    let mut held: VecDeque<Held> = VecDeque::new();
-    let mut t0: Option<Instant> = None;
-    let mut audio_bytes: u64 = 0;
-    // Frames taken from the engine: the next one has this `seq`.
-    let mut frames_taken: u64 = 0;
-    let mut engine_done = false;
-    let mut stopped = false;
-    let mut draining = shutdown.fired();
-    let (_waiting, mut drain_signal) = shutdown.register();
-    let mut last_heard = Instant::now();
-    let mut chatter = Chatter::new();
-    let mut ping =
-        tokio::time::interval_at(Instant::now() + params.ping_interval, params.ping_interval);
-    let patience = 2 * params.ping_interval;
-    // Both timers live across events: one made per loop would be added to
-    // and removed from tokio's timer wheel on every message.
-    let wake = sleep_until(Instant::now());
-    tokio::pin!(wake);
-    let mut wake_armed: Option<Instant> = None;
-    let idle = sleep_until(last_heard + params.idle_timeout);
-    tokio::pin!(idle);
-    if draining {
-        job.push(Input::Stop, None);
-        stopped = true;
+impl Stream<'_> {
+    /// Waits for events and handles each, until one ends the stream.
+    async fn event_loop(&mut self, shutdown: &Arc<Signal>) -> Step {
+        let (_waiting, mut drain_signal) = shutdown.register();
+        let mut ping = tokio::time::interval_at(
+            Instant::now() + self.params.ping_interval,
+            self.params.ping_interval,
+        );
+        // Both timers live across events: one made per loop would be added
+        // to and removed from tokio's timer wheel on every message.
+        let wake = sleep_until(Instant::now());
+        tokio::pin!(wake);
+        let mut wake_armed: Option<Instant> = None;
+        let idle = sleep_until(self.last_heard + self.params.idle_timeout);
+        tokio::pin!(idle);
+        if self.draining {
+            self.stop(None);
+        }
+        loop {
+            // `realtime`: output is taken when it is due (the timer), not
+            // as it is made, which would wake this task twice per frame; it
+            // is awaited only once the next frame is late, the input has
+            // run out of credits (they come back with the output), or the
+            // stream ends.
+            let next_frame_due = self.due_of(self.frames_taken);
+            let now = Instant::now();
+            // Once the next frame is late, its arrival wakes the task instead.
+            let wake_at = self
+                .held
+                .front()
+                .map(|h| h.due)
+                .or(next_frame_due.filter(|&d| d > now));
+            if let Some(at) = wake_at.filter(|&at| wake_armed != Some(at)) {
+                wake.as_mut().reset(at);
+                wake_armed = Some(at);
+            }
+            let starved = self.credit.is_none() && self.credits.available_permits() == 0;
+            let take_output = !self.engine_done
+                && self.held.len() < MAX_HELD
+                && (self.stopped || starved || next_frame_due.is_none_or(|d| d <= now));
+            let reading = !self.stopped && self.credit.is_some();
+            let waiting_for_credit = !self.stopped && self.credit.is_none();
+            tokio::select! {
+                biased;
+                _ = &mut drain_signal, if !self.draining => self.on_drain(),
+                out = self.output.recv(), if take_output => self.on_output(out)?,
+                _ = &mut wake, if wake_at.is_some() => {
+                    wake_armed = None;
+                    self.on_wake()?;
+                }
+                c = self.credits.clone().acquire_owned(), if waiting_for_credit => self.credit = c.ok(),
+                msg = self.socket.recv(), if reading => self.on_client(msg)?,
+                _ = ping.tick() => self.on_ping().await?,
+                _ = &mut idle, if !self.stopped => self.on_idle(idle.as_mut())?,
+            }
+            self.send_due().await?;
+            if self.engine_done {
+                return Err(self.finish().await);
+            }
+        }
     }
 
-    loop {
-        let due_of = |seq: u64| {
-            t0.filter(|_| pace == Pace::Realtime)
-                .map(|t0| t0 + Duration::from_secs_f64(frame_centre_s(seq)) + latency)
-        };
-        // `realtime`: output is taken when it is due (the timer), not as it
-        // is made, which would wake this task twice per frame; it is
-        // awaited only once the next frame is late, the input has run out
-        // of credits (they come back with the output), or the stream ends.
-        let next_frame_due = due_of(frames_taken);
-        let now = Instant::now();
-        // Once the next frame is late, its arrival wakes the task instead.
-        let wake_at = held
-            .front()
-            .map(|h| h.due)
-            .or(next_frame_due.filter(|&d| d > now));
-        if let Some(at) = wake_at.filter(|&at| wake_armed != Some(at)) {
-            wake.as_mut().reset(at);
-            wake_armed = Some(at);
+    /// When a message of frame `seq` is due: `None` at once (`asap`, or
+    /// before the first PCM).
+    fn due_of(&self, seq: u64) -> Option<Instant> {
+        self.t0
+            .filter(|_| self.pace == Pace::Realtime)
+            .map(|t0| t0 + Duration::from_secs_f64(frame_centre_s(seq)) + self.latency)
+    }
+
+    /// Asks the engine for the end of the stream, once.
+    fn stop(&mut self, credit: Option<OwnedSemaphorePermit>) {
+        if !self.stopped {
+            self.stopped = true;
+            self.job.push(Input::Stop, credit);
         }
-        let starved = credit.is_none() && credits.available_permits() == 0;
-        let take_output = !engine_done
-            && held.len() < MAX_HELD
-            && (stopped || starved || next_frame_due.is_none_or(|d| d <= now));
-        tokio::select! {
-            biased;
-            _ = &mut drain_signal, if !draining => {
-                draining = true;
-                pace = Pace::Asap;
-                for h in held.iter_mut() {
-                    h.due = Instant::now();
-                }
-                if !stopped {
-                    stopped = true;
-                    job.push(Input::Stop, None);
+    }
+
+    /// The server drains: everything goes out at once, and the stream ends.
+    fn on_drain(&mut self) {
+        self.draining = true;
+        self.pace = Pace::Asap;
+        let now = Instant::now();
+        for h in self.held.iter_mut() {
+            h.due = now;
+        }
+        self.stop(None);
+    }
+
+    fn on_output(&mut self, out: Option<Output>) -> Step {
+        match out {
+            Some(o) => {
+                self.take(o)?;
+                self.drain_output()
+            }
+            None => {
+                self.engine_done = true;
+                Ok(())
+            }
+        }
+    }
+
+    fn on_wake(&mut self) -> Step {
+        if self.engine_done {
+            return Ok(());
+        }
+        self.drain_output()
+    }
+
+    /// Takes whatever output is ready without waiting; notes when the
+    /// engine is done (its channel closed).
+    fn drain_output(&mut self) -> Step {
+        while self.held.len() < MAX_HELD {
+            match self.output.try_recv() {
+                Ok(o) => self.take(o)?,
+                Err(mpsc::error::TryRecvError::Empty) => return Ok(()),
+                Err(mpsc::error::TryRecvError::Disconnected) => {
+                    self.engine_done = true;
+                    return Ok(());
                 }
             }
-            out = out_rx.recv(), if take_output => match out {
-                Some(o) => {
-                    take(o, &mut held, &mut frames_taken, due_of, &metrics)?;
-                    engine_done = drain(&mut out_rx, &mut held, &mut frames_taken, due_of, &metrics)?;
+        }
+        Ok(())
+    }
+
+    /// Takes one output of the engine: a message is held for its time.
+    fn take(&mut self, o: Output) -> Step {
+        match o {
+            Output::Message(m, made) => {
+                self.metrics
+                    .frame_queue_seconds
+                    .observe(made.elapsed().as_secs_f64());
+                if let Outgoing::Frame { seq, .. } = m {
+                    self.frames_taken = seq + 1;
                 }
-                None => engine_done = true,
+                let due = self.due_of(m.seq()).unwrap_or_else(Instant::now);
+                self.held.push_back(Held {
+                    due,
+                    message: m.into_bytes(),
+                });
+            }
+            Output::Credit(c) => drop(c),
+            Output::Failed(f) => return Err(Exit::Failed(f)),
+        }
+        Ok(())
+    }
+
+    /// A message from the client: PCM, `affect`, `stop`, or a control frame.
+    fn on_client(&mut self, msg: Option<Result<Message, axum::Error>>) -> Step {
+        self.last_heard = Instant::now();
+        match msg {
+            Some(Ok(Message::Binary(bytes))) => self.on_pcm(bytes),
+            Some(Ok(Message::Text(t))) => match ClientMessage::parse(&t)? {
+                ClientMessage::Affect(a) => {
+                    self.job.push(Input::Affect(a.check()?), self.credit.take());
+                    Ok(())
+                }
+                ClientMessage::Stop => {
+                    let credit = self.credit.take();
+                    self.stop(credit);
+                    Ok(())
+                }
+                ClientMessage::Start(_) => {
+                    Err(Failure::new(ErrorCode::BadMessage, "`start` twice").into())
+                }
             },
-            _ = &mut wake, if wake_at.is_some() => {
-                wake_armed = None;
-                if !engine_done {
-                    engine_done = drain(&mut out_rx, &mut held, &mut frames_taken, due_of, &metrics)?;
-                }
-            }
-            c = credits.clone().acquire_owned(), if !stopped && credit.is_none() => credit = c.ok(),
-            msg = socket.recv(), if !stopped && credit.is_some() => {
-                last_heard = Instant::now();
-                match msg {
-                    Some(Ok(Message::Binary(bytes))) => {
-                        settings.format.check_message(bytes.len())?;
-                        let now = Instant::now();
-                        let start = *t0.get_or_insert(now);
-                        audio_bytes += bytes.len() as u64;
-                        if settings.pace == Pace::Realtime {
-                            let audio_s = audio_bytes as f64 / bytes_per_s;
-                            let allowed_s = params.max_rate_factor * (now - start).as_secs_f64() + RATE_BURST_S;
-                            if audio_s > allowed_s {
-                                return Err(Some(Failure::new(ErrorCode::RateExceeded, format!(
-                                    "{audio_s:.2} s of audio in {:.2} s: a realtime stream may send at most {}x real time",
-                                    (now - start).as_secs_f64(), params.max_rate_factor))));
-                            }
-                        }
-                        if bytes.is_empty() {
-                            chatter.count()?;
-                        } else {
-                            job.push(Input::Pcm(bytes), credit.take());
-                        }
-                    }
-                    Some(Ok(Message::Text(t))) => match ClientMessage::parse(&t)? {
-                        ClientMessage::Affect(a) => job.push(Input::Affect(a.check()?), credit.take()),
-                        ClientMessage::Stop => { stopped = true; job.push(Input::Stop, credit.take()); }
-                        ClientMessage::Start(_) => return Err(Some(Failure::new(ErrorCode::BadMessage, "`start` twice"))),
-                    },
-                    Some(Ok(Message::Ping(_) | Message::Pong(_))) => chatter.count()?,
-                    // The client left: nothing to flush to.
-                    Some(Ok(Message::Close(_))) | None => return Ok(End::ClientLeft),
-                    Some(Err(e)) if is_too_big(&e) => return Err(Some(too_big(params.max_message_bytes))),
-                    Some(Err(_)) => return Ok(End::ClientLeft),
-                }
-            }
-            _ = ping.tick() => {
-                if last_heard.elapsed() > 2 * params.ping_interval && !stopped {
-                    return Err(Some(Failure::new(ErrorCode::Timeout, "no pong within two ping intervals")));
-                }
-                within(patience, &metrics, socket.send(Message::Ping(Bytes::new()))).await?;
-            }
-            _ = &mut idle, if !stopped => {
-                // Moved on lazily: resetting it on every message would cost
-                // a timer-wheel update each.
-                let deadline = last_heard + params.idle_timeout;
-                if deadline > Instant::now() {
-                    idle.as_mut().reset(deadline);
-                } else {
-                    return Err(Some(Failure::new(ErrorCode::Timeout, format!("no message for {:?}", params.idle_timeout))));
-                }
-            }
+            Some(Ok(Message::Ping(_) | Message::Pong(_))) => Ok(self.chatter.count()?),
+            // The client left: nothing to flush to.
+            Some(Ok(Message::Close(_))) | None => Err(Exit::Ended(End::ClientLeft)),
+            Some(Err(e)) if is_too_big(&e) => Err(too_big(self.params.max_message_bytes).into()),
+            Some(Err(_)) => Err(Exit::Ended(End::ClientLeft)),
         }
-        // Everything due leaves in one write.
+    }
+
+    /// PCM: checked against the format and, `realtime`, the rate limit.
+    fn on_pcm(&mut self, bytes: Bytes) -> Step {
+        self.settings.format.check_message(bytes.len())?;
         let now = Instant::now();
-        if held.front().is_some_and(|h| h.due <= now) {
-            let write = async {
-                while held.front().is_some_and(|h| h.due <= now) {
-                    if let Some(h) = held.pop_front() {
-                        send(socket, &entry, &metrics, h, pace).await?;
-                    }
-                }
-                socket.flush().await
-            };
-            within(patience, &metrics, write).await?;
-        }
-        if engine_done {
-            // After `stop`, everything has been sent once its time comes.
-            while let Some(h) = held.pop_front() {
-                tokio::time::sleep_until(h.due).await;
-                let write = async {
-                    send(socket, &entry, &metrics, h, pace).await?;
-                    socket.flush().await
-                };
-                within(patience, &metrics, write).await?;
+        let start = *self.t0.get_or_insert(now);
+        self.audio_bytes += bytes.len() as u64;
+        if self.settings.pace == Pace::Realtime {
+            let audio_s = self.audio_bytes as f64 / self.bytes_per_s;
+            let elapsed_s = (now - start).as_secs_f64();
+            let allowed_s = self.params.max_rate_factor * elapsed_s + RATE_BURST_S;
+            if audio_s > allowed_s {
+                return Err(Failure::new(
+                    ErrorCode::RateExceeded,
+                    format!(
+                        "{audio_s:.2} s of audio in {elapsed_s:.2} s: a realtime stream may send at most {}x real time",
+                        self.params.max_rate_factor
+                    ),
+                )
+                .into());
             }
-            close(socket, if draining { 1001 } else { 1000 }).await;
-            return Ok(if draining {
-                End::Shutdown
-            } else {
-                End::Stopped
-            });
         }
+        if bytes.is_empty() {
+            self.chatter.count()?;
+        } else {
+            self.job.push(Input::Pcm(bytes), self.credit.take());
+        }
+        Ok(())
+    }
+
+    async fn on_ping(&mut self) -> Step {
+        if self.last_heard.elapsed() > self.patience && !self.stopped {
+            return Err(
+                Failure::new(ErrorCode::Timeout, "no pong within two ping intervals").into(),
+            );
+        }
+        let ping = self.socket.send(Message::Ping(Bytes::new()));
+        within(self.patience, &self.metrics, ping).await
+    }
+
+    /// The idle timer: moved on lazily, as resetting it on every message
+    /// would cost a timer-wheel update each.
+    fn on_idle(&mut self, idle: Pin<&mut Sleep>) -> Step {
+        let deadline = self.last_heard + self.params.idle_timeout;
+        if deadline > Instant::now() {
+            idle.reset(deadline);
+            Ok(())
+        } else {
+            Err(Failure::new(
+                ErrorCode::Timeout,
+                format!("no message for {:?}", self.params.idle_timeout),
+            )
+            .into())
+        }
+    }
+
+    /// Everything due leaves in one write.
+    async fn send_due(&mut self) -> Step {
+        let now = Instant::now();
+        if self.held.front().is_none_or(|h| h.due > now) {
+            return Ok(());
+        }
+        let Stream {
+            socket,
+            metrics,
+            entry,
+            held,
+            pace,
+            patience,
+            ..
+        } = self;
+        let write = async {
+            while held.front().is_some_and(|h| h.due <= now) {
+                if let Some(h) = held.pop_front() {
+                    send(socket, entry, metrics, h, *pace).await?;
+                }
+            }
+            socket.flush().await
+        };
+        within(*patience, metrics, write).await
+    }
+
+    /// After `stop`, everything is sent once its time comes; then the
+    /// closing handshake.
+    async fn finish(&mut self) -> Exit {
+        while let Some(h) = self.held.pop_front() {
+            tokio::time::sleep_until(h.due).await;
+            let write = async {
+                send(self.socket, &self.entry, &self.metrics, h, self.pace).await?;
+                self.socket.flush().await
+            };
+            if let Err(exit) = within(self.patience, &self.metrics, write).await {
+                return exit;
+            }
+        }
+        let (code, end) = if self.draining {
+            (close_code::GOING_AWAY, End::Shutdown)
+        } else {
+            (close_code::NORMAL, End::Stopped)
+        };
+        close(self.socket, code).await;
+        Exit::Ended(end)
     }
 }
 
@@ -524,96 +634,47 @@ async fn run(
 /// client to tell it.
 async fn within(
     patience: Duration,
-    metrics: &super::metrics::Metrics,
+    metrics: &Metrics,
     write: impl std::future::Future<Output = Result<(), axum::Error>>,
-) -> Result<(), Option<Failure>> {
+) -> Step {
     match timeout(patience, write).await {
-        Ok(written) => written.map_err(|_| None),
+        Ok(written) => written.map_err(|_| Exit::Dropped),
         Err(_) => {
             metrics.error(ErrorCode::Timeout);
             tracing::debug!("dropping a stream client that reads nothing");
-            Err(None)
+            Err(Exit::Dropped)
         }
     }
-}
-
-/// Takes one output of the engine: a message is held for its time.
-fn take(
-    o: Output,
-    held: &mut VecDeque<Held>,
-    frames_taken: &mut u64,
-    due_of: impl Fn(u64) -> Option<Instant>,
-    metrics: &super::metrics::Metrics,
-) -> Result<(), Option<Failure>> {
-    match o {
-        Output::Message(m, made) => {
-            metrics
-                .frame_queue_seconds
-                .observe(made.elapsed().as_secs_f64());
-            if m.is_frame {
-                *frames_taken = m.seq + 1;
-            }
-            let due = due_of(m.seq).unwrap_or_else(Instant::now);
-            held.push_back(Held {
-                due,
-                is_frame: m.is_frame,
-                text: m.text.into(),
-                vmc: m.vmc,
-                alt: m.alt.into_iter().map(|(p, t)| (p, t.into())).collect(),
-            });
-        }
-        Output::Credit(c) => drop(c),
-        Output::Failed(f) => return Err(Some(f)),
-    }
-    Ok(())
-}
-
-/// Takes whatever output is ready without waiting; whether the engine is
-/// done (its channel closed).
-fn drain(
-    out_rx: &mut mpsc::UnboundedReceiver<Output>,
-    held: &mut VecDeque<Held>,
-    frames_taken: &mut u64,
-    due_of: impl Fn(u64) -> Option<Instant> + Copy,
-    metrics: &super::metrics::Metrics,
-) -> Result<bool, Option<Failure>> {
-    while held.len() < MAX_HELD {
-        match out_rx.try_recv() {
-            Ok(o) => take(o, held, frames_taken, due_of, metrics)?,
-            Err(mpsc::error::TryRecvError::Empty) => return Ok(false),
-            Err(mpsc::error::TryRecvError::Disconnected) => return Ok(true),
-        }
-    }
-    Ok(false)
 }
 
 /// Queues one message for the client (the caller flushes: messages due
 /// together leave in one write) and sends it to the subscribers.
 async fn send(
     socket: &mut WebSocket,
-    entry: &super::session::Entry,
-    metrics: &super::metrics::Metrics,
+    entry: &Entry,
+    metrics: &Metrics,
     h: Held,
     pace: Pace,
 ) -> Result<(), axum::Error> {
-    if pace == Pace::Realtime && h.is_frame {
-        metrics.frame_lateness_seconds.observe(
-            Instant::now()
-                .saturating_duration_since(h.due)
-                .as_secs_f64(),
-        );
-    }
-    if h.is_frame {
+    if let Outgoing::Frame { vmc, .. } = &h.message {
+        if pace == Pace::Realtime {
+            metrics.frame_lateness_seconds.observe(
+                Instant::now()
+                    .saturating_duration_since(h.due)
+                    .as_secs_f64(),
+            );
+        }
         entry.frames.fetch_add(1, Ordering::Relaxed);
         metrics.frames_out.inc();
+        if let Some(p) = vmc {
+            p.send();
+        }
     }
-    if let Some(p) = h.vmc {
-        p.send();
-    }
-    entry.views.send(h.is_frame, &h.text, &h.alt);
-    let _ = entry.broadcast.send(h.text.clone());
+    entry.views.send(&h.message);
+    let (Outgoing::Frame { text, .. } | Outgoing::Message { text, .. }) = h.message;
+    let _ = entry.broadcast.send(text.clone());
     let started = std::time::Instant::now();
-    socket.feed(Message::Text(h.text)).await?;
+    socket.feed(Message::Text(text)).await?;
     metrics
         .frame_send_seconds
         .observe(started.elapsed().as_secs_f64());

@@ -5,8 +5,8 @@
 //! `?skeleton=P` its frames are on profile `P` instead of the session's own
 //! ([`super::views`]); an unknown profile gets `error` `unsupported`.
 //!
-//! In a cluster (`[cluster]`) a subscriber may ask any node for a session
-//! on another: its messages come through NATS ([`super::cluster`]), the
+//! In a cluster (`[nats]`) a subscriber may ask any node for a session
+//! on another: its messages come through NATS ([`super::nats`]), the
 //! same bytes in the same order; if that node is lost the subscriber gets
 //! `end` with `"reason":"node_lost"` and close 4502.
 //!
@@ -15,7 +15,7 @@
 //! waits for a subscriber; one that falls further behind loses the oldest
 //! messages and gets a `dropped` message saying how many. A subscriber
 //! sends nothing but control frames: more than 10 a second (after a burst
-//! of 50; `stream::Chatter`) gets `error` `rate_exceeded`. A peer that
+//! of 50; `socket::Chatter`) gets `error` `rate_exceeded`. A peer that
 //! answers no ping within two ping intervals gets `error` `timeout`; one
 //! that reads nothing at all blocks the writes, so a write that cannot
 //! finish within two ping intervals drops the connection (nothing can be
@@ -37,7 +37,7 @@ use super::nats::Nats;
 use super::protocol::{to_json, DroppedMessage, ErrorCode, Failure};
 use super::session::{Sessions, Subscription};
 use super::signal::Signal;
-use super::stream::{close, fail, Chatter};
+use super::socket::{close, fail, Chatter};
 use gestus_core::retarget::Profile;
 
 /// Serves one subscriber to the end of its session (`draining`: fired

@@ -19,6 +19,7 @@ use std::sync::OnceLock;
 use axum::extract::ws::Utf8Bytes;
 use tokio::sync::broadcast;
 
+use super::outgoing::Outgoing;
 use gestus_core::retarget::Profile;
 
 /// One alternative profile's channel.
@@ -75,13 +76,18 @@ impl Views {
     /// Sends one message to every alternative channel: a frame's text for
     /// that profile from `frames` (skipped where there is none: a
     /// subscriber newer than the frame), any other message as it is.
-    pub fn send(&self, is_frame: bool, text: &Utf8Bytes, frames: &[(Profile, Utf8Bytes)]) {
+    pub fn send(&self, m: &Outgoing<Utf8Bytes>) {
         for (p, view) in Profile::ALL.iter().zip(&self.channels) {
             let Some(view) = view.get() else { continue };
-            if !is_frame {
-                let _ = view.broadcast.send(text.clone());
-            } else if let Some((_, t)) = frames.iter().find(|(q, _)| q == p) {
-                let _ = view.broadcast.send(t.clone());
+            match m {
+                Outgoing::Message { text, .. } => {
+                    let _ = view.broadcast.send(text.clone());
+                }
+                Outgoing::Frame { alt, .. } => {
+                    if let Some((_, t)) = alt.iter().find(|(q, _)| q == p) {
+                        let _ = view.broadcast.send(t.clone());
+                    }
+                }
             }
         }
     }

@@ -239,7 +239,7 @@ impl VmcStream {
 
 impl VmcPacket {
     /// Sends the bundle; never blocks, never fails (a drop is counted).
-    pub(crate) fn send(self) {
+    pub(crate) fn send(&self) {
         self.sender.send(&self.bytes);
     }
 }

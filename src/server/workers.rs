@@ -35,8 +35,9 @@ use std::time::Instant;
 use axum::body::Bytes;
 use tokio::sync::{mpsc, OwnedSemaphorePermit};
 
-use super::engine::{Engine, Outgoing};
+use super::engine::Engine;
 use super::metrics::Metrics;
+use super::outgoing::Outgoing;
 use super::protocol::{ErrorCode, Failure};
 use gestus_core::pipeline::ClientAffect;
 
@@ -377,8 +378,12 @@ mod tests {
     fn drain(rx: &mut mpsc::UnboundedReceiver<Output>) -> Vec<String> {
         let mut texts = Vec::new();
         while let Some(o) = rx.blocking_recv() {
-            if let Output::Message(m, _) = o {
-                texts.push(m.text);
+            if let Output::Message(
+                Outgoing::Frame { text, .. } | Outgoing::Message { text, .. },
+                _,
+            ) = o
+            {
+                texts.push(text);
             }
         }
         texts
@@ -400,8 +405,12 @@ mod tests {
         // The long session is still running: its `end` has not come.
         let mut long_so_far = Vec::new();
         while let Ok(o) = long_rx.try_recv() {
-            if let Output::Message(m, _) = o {
-                long_so_far.push(m.text);
+            if let Output::Message(
+                Outgoing::Frame { text, .. } | Outgoing::Message { text, .. },
+                _,
+            ) = o
+            {
+                long_so_far.push(text);
             }
         }
         assert!(long_so_far
@@ -428,7 +437,7 @@ mod tests {
         let mut frames = 0;
         loop {
             match rx.blocking_recv().unwrap() {
-                Output::Message(m, _) => frames += usize::from(m.is_frame),
+                Output::Message(m, _) => frames += usize::from(matches!(m, Outgoing::Frame { .. })),
                 Output::Credit(c) => break drop(c),
                 Output::Failed(f) => panic!("{f:?}"),
             }

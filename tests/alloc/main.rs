@@ -8,5 +8,6 @@ mod affect;
 mod animation;
 mod decode;
 mod emission;
+mod pipeline;
 mod prosody;
 mod retarget;

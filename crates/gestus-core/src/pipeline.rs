@@ -189,6 +189,16 @@ impl SharedModel {
         &self.pool
     }
 
+    /// Whether the forearms roll as the elbows flex (the pool lacks it).
+    pub fn roll_is_on(&self) -> bool {
+        self.roll.is_on()
+    }
+
+    /// Whether the arms wander in holds and at rest (the pool lacks it).
+    pub fn wander_is_on(&self) -> bool {
+        self.wander_rms_rad > 0.0
+    }
+
     fn emission(
         &self,
         model: &Model,
