@@ -353,7 +353,7 @@ fn on_each_pose(d: &Data, laps: &mut Laps, mut f: impl FnMut(&mut Pose, usize)) 
 
 /// Ends a block after item `k` if it is the block's last.
 fn block_end(k: usize, laps: &mut Laps) {
-    if (k + 1) % BLOCK_FRAMES == 0 {
+    if (k + 1).is_multiple_of(BLOCK_FRAMES) {
         laps.lap();
     }
 }

@@ -427,7 +427,7 @@ impl Tracker {
         if let Some(m) = stopped {
             emit(m);
         }
-        if seq % AFFECT_EVERY_FRAMES == 0 {
+        if seq.is_multiple_of(AFFECT_EVERY_FRAMES) {
             emit(Outgoing::Message {
                 seq,
                 text: to_json(&AffectMessage {

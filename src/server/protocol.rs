@@ -256,7 +256,7 @@ impl SampleFormat {
 
     /// A binary message of `len` bytes holds whole samples (`bad_pcm` if not).
     pub fn check_message(self, len: usize) -> Result<(), Failure> {
-        if len % self.bytes() == 0 {
+        if len.is_multiple_of(self.bytes()) {
             return Ok(());
         }
         Err(Failure::new(

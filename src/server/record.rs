@@ -657,7 +657,7 @@ impl Recorder {
         self.jsonl_lines.clear();
         // hound's `flush` mid-frame would fail having moved the file
         // position: the sizes wait for the next flush then.
-        if self.wav_samples % self.channels == 0 {
+        if self.wav_samples.is_multiple_of(self.channels) {
             if let Some(wav) = self.wav.as_mut() {
                 wav.flush().map_err(|source| RecordError::Wav {
                     path: self.info.files.wav.clone(),
@@ -692,7 +692,7 @@ impl Recorder {
         let mut problem = self.failure.take().or(flushed.err().map(|e| e.to_string()));
         if let Some(mut wav) = self.wav.take() {
             // A last frame of channels the client never completed.
-            while self.wav_samples % self.channels != 0 {
+            while !self.wav_samples.is_multiple_of(self.channels) {
                 let padded = match self.format {
                     SampleFormat::S16le => wav.write_sample(0i16),
                     SampleFormat::F32le => wav.write_sample(0.0f32),

@@ -331,7 +331,7 @@ async fn a_crash_leaves_every_file_valid_but_for_the_last_second() {
     let recorded = Bvh::from_file(&bvh).unwrap();
     let n = recorded.frames();
     assert_eq!(bvh_counts(&bvh), (n, n));
-    assert!(n > 0 && n % 40 == 0, "{n} frames");
+    assert!(n > 0 && n.is_multiple_of(40), "{n} frames");
     assert!(n + 40 > received.len(), "{n} of {} frames", received.len());
     let lines = common::lines_of(&jsonl);
     assert_eq!(lines.len(), n);

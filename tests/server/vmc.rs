@@ -179,7 +179,7 @@ fn unity_frame(r: &Retargeter, v: &Value) -> Frame {
 fn check_bundle(r: &Retargeter, datagram: &[u8], v: &Value) {
     let seq = v["seq"].as_u64().unwrap();
     let ms = messages(datagram);
-    let with_ok = seq % 40 == 0;
+    let with_ok = seq.is_multiple_of(40);
     assert_eq!(ms.len(), 1 + 6 + 1 + usize::from(with_ok), "frame {seq}");
     assert_eq!(ms[0].addr, "/VMC/Ext/Root/Pos");
     assert_eq!(ms[0].args[0], OscType::String("root".into()));

@@ -477,10 +477,10 @@ async fn session(
         }
         at += CHUNK_BYTES;
         // About one visiting subscriber every 10 s of a session.
-        if rng.next_u64() % 500 == 0 {
+        if rng.next_u64().is_multiple_of(500) {
             lock(tally).subscribers_joined += 1;
             let stay = Duration::from_millis(1000 + rng.next_u64() % 19_000);
-            let polite = rng.next_u64() % 2 == 0;
+            let polite = rng.next_u64().is_multiple_of(2);
             visitors.push(tokio::spawn(visitor(
                 frames_url.clone(),
                 token.to_string(),

@@ -144,7 +144,7 @@ impl VmcEncoder {
         if let OscPacket::Message(m) = &mut self.bundle.content[time] {
             m.args[0] = OscType::Float(frame.t_s as f32);
         }
-        self.encode_current(frame.seq % OK_EVERY_FRAMES == 0);
+        self.encode_current(frame.seq.is_multiple_of(OK_EVERY_FRAMES));
         &self.buffer
     }
 

@@ -170,7 +170,7 @@ impl AffectEstimator {
             });
         }
         self.window.add(&frame.features);
-        if self.frames % SVR_EVERY_FRAMES == 0 {
+        if self.frames.is_multiple_of(SVR_EVERY_FRAMES) {
             self.window.input(&mut self.input);
             self.shared
                 .svrs

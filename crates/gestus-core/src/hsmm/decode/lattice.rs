@@ -531,7 +531,7 @@ impl Lattice {
         self.write_newest(base);
         self.refresh_tile(base / TILE_SLOTS);
         self.frames = t + 1;
-        if self.frames % d == 0 {
+        if self.frames.is_multiple_of(d) {
             self.renormalise();
         }
         Ok(())

@@ -108,7 +108,7 @@ impl<'a> Reference<'a> {
         self.g.push(g);
         self.sum = sum;
         self.possible_from = from;
-        if (t + 1) % d == 0 {
+        if (t + 1).is_multiple_of(d) {
             let level = self.psi.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             let level = if level.is_finite() { level } else { 0.0 };
             for row in &mut self.g {
@@ -203,7 +203,7 @@ fn agrees_with_reference(
                 _ => -5.0 * rng.random::<f64>(),
             })
             .collect();
-        let open = case % 2 == 0 || t % 3 == 0 || t + 1 == frames;
+        let open = case.is_multiple_of(2) || t % 3 == 0 || t + 1 == frames;
         let got = lattice.step(&e, open, &mut duration_back, &mut entry_from);
         match reference.step(&e, open) {
             Some((want_back, want_from, want_open)) => {
