@@ -54,8 +54,14 @@ fn measure(path: &Path, units: Option<Units>) -> Result<Measured> {
         ArmTracks::from_bvh(&bvh, &map, units).with_context(|| path.display().to_string())?;
     let speeds = Speeds::from_tracks(&tracks);
     let stats = MotionStats::from_speeds(&speeds);
+    // The file's name only: a path would carry the machine's folders into
+    // the table and the SVG.
+    let name = path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
     Ok(Measured {
-        name: path.display().to_string(),
+        name,
         tracks,
         speeds,
         stats,

@@ -20,7 +20,7 @@ use super::views::Views;
 use super::vmc::VmcStream;
 use gestus_core::animation::Frame;
 use gestus_core::audio::AudioError;
-use gestus_core::clock::{frame_centre_s, frames_for_ms, FPS, HOP_S};
+use gestus_core::clock::{frame_centre_s, frames_for_ms, shown_s, FPS, HOP_S};
 use gestus_core::model::Model;
 use gestus_core::pipeline::{
     ClientAffect, FrameContext, Pipeline, PipelineConfig, PipelineError, SharedModel,
@@ -372,7 +372,7 @@ impl Tracker {
                 r#type: "segment",
                 class: s.class,
                 start: s.start,
-                t: frame_centre_s(s.start),
+                t: shown_s(frame_centre_s(s.start)),
                 duration,
                 committed,
             }),
@@ -433,7 +433,7 @@ impl Tracker {
                 text: to_json(&AffectMessage {
                     r#type: "affect",
                     seq,
-                    t: f.t_s,
+                    t: shown_s(f.t_s),
                     affect: cx.affect,
                     estimate: cx.estimate,
                 }),

@@ -14,6 +14,9 @@ const VENDORED: &[&str] = &["web/vendor/three", "web/vendor/three-vrm"];
 /// Top-level folders whose paths the check follows.
 const TOP: &[&str] = &[
     "src/",
+    "crates/",
+    "deploy/",
+    "fuzz/",
     "tests/",
     "benches/",
     "examples/",
@@ -25,9 +28,6 @@ const TOP: &[&str] = &[
     "models/",
     ".ci/",
 ];
-const TEXT_EXTENSIONS: &[&str] = &[
-    "rs", "md", "toml", "sh", "py", "js", "mjs", "html", "css", "json", "yml", "yaml", "txt",
-];
 
 fn text_files(dir: &Path, out: &mut Vec<PathBuf>) {
     let mut entries: Vec<_> = std::fs::read_dir(dir)
@@ -37,21 +37,17 @@ fn text_files(dir: &Path, out: &mut Vec<PathBuf>) {
     entries.sort();
     for path in entries {
         let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if SKIP_DIRS.contains(&name.as_str()) {
+            // (`.git` is a file in a worktree.)
+            continue;
+        }
         if path.is_dir() {
             let rel = path.strip_prefix(ROOT).unwrap().to_string_lossy();
-            if !SKIP_DIRS.contains(&name.as_str()) && !VENDORED.contains(&rel.as_ref()) {
+            if !VENDORED.contains(&rel.as_ref()) {
                 text_files(&path, out);
             }
         } else {
-            let ext = path.extension().map(|e| e.to_string_lossy().into_owned());
-            let is_text = ext.is_some_and(|e| TEXT_EXTENSIONS.contains(&e.as_str()))
-                || matches!(
-                    name.as_str(),
-                    "Dockerfile" | "run" | ".gitignore" | ".dockerignore"
-                );
-            if is_text {
-                out.push(path);
-            }
+            out.push(path);
         }
     }
 }
@@ -62,7 +58,11 @@ fn repository_files() -> Vec<(String, String)> {
     files
         .into_iter()
         .filter_map(|p| {
-            let text = std::fs::read_to_string(&p).ok()?;
+            // Every text file, SVG and scripts without an extension
+            // included; binaries (models, audio, images) are not UTF-8.
+            let text = std::fs::read_to_string(&p)
+                .ok()
+                .filter(|t| !t.contains('\0'))?;
             let rel = p.strip_prefix(ROOT).unwrap().to_string_lossy().into_owned();
             Some((rel, text))
         })
@@ -78,8 +78,15 @@ fn outside_references(rel: &str, text: &str) -> Vec<String> {
     let mut found = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let shared = line.contains(concat!("..", "/shared")) && rel != ".ci/run";
-        if shared || line.contains(concat!("/work", "/")) || line.contains(concat!("DESIGN", ".md"))
-        {
+        // A machine's own folders: where the work tree or a home was.
+        let machine = [
+            concat!("/work", "/"),
+            concat!("/root", "/"),
+            concat!("/home", "/"),
+        ]
+        .iter()
+        .any(|p| line.contains(p));
+        if shared || machine || line.contains(concat!("DESIGN", ".md")) {
             found.push(format!("{rel}:{}: {}", n + 1, line.trim()));
         }
     }
@@ -175,10 +182,11 @@ fn the_checks_catch_what_they_look_for() {
             "see ../",
             "shared/tools\nand /work",
             "/main\nDESIGN",
-            ".md\nfine\n"
+            ".md\n<text>/root",
+            "/x.npz</text>\nfine\n"
         ),
     );
-    assert_eq!(outside.len(), 3, "{outside:?}");
+    assert_eq!(outside.len(), 4, "{outside:?}");
     assert!(
         outside_references(".ci/run", concat!("GESTUS_DATA_DIR=../", "shared/data")).is_empty()
     );

@@ -17,6 +17,13 @@ pub fn frame_centre_s(k: u64) -> f64 {
     HOP_S * (k + 1) as f64
 }
 
+/// A time as the wire protocol and the files write it: to the microsecond,
+/// so that frame 2's centre reads `0.075`, not the product's
+/// `0.07500000000000001`. Output only: computations keep the exact value.
+pub fn shown_s(t_s: f64) -> f64 {
+    (t_s * 1e6).round() / 1e6
+}
+
 /// How many frames `duration_s` of audio has: one per full 25 ms hop.
 pub fn frames_in(duration_s: f64) -> u64 {
     (duration_s / HOP_S + 1e-9).floor() as u64
@@ -41,5 +48,17 @@ mod tests {
         assert_eq!(frames_for_ms(1000), 40);
         assert_eq!(HOP_MS as f64, HOP_S * 1000.0);
         assert_eq!(u64::from(FPS) * HOP_MS, 1000);
+    }
+
+    /// Regression: frame 2's `t` was written `0.07500000000000001`.
+    #[test]
+    fn times_are_shown_as_the_decimals_they_are() {
+        assert_eq!(frame_centre_s(2).to_string(), "0.07500000000000001");
+        assert_eq!(shown_s(frame_centre_s(2)).to_string(), "0.075");
+        for k in 0..100_000u64 {
+            let shown = shown_s(frame_centre_s(k)).to_string();
+            let want = format!("{}", (k + 1) as f64 / 40.0);
+            assert_eq!(shown, want, "frame {k}");
+        }
     }
 }

@@ -70,9 +70,11 @@ pub enum PipelineError {
     Model(#[from] ModelError),
     #[error("affect: {0}")]
     Affect(#[from] AffectError),
-    #[error("decoder: {0}")]
+    /// Its message names the decoder already.
+    #[error(transparent)]
     Decode(#[from] DecodeError),
-    #[error("animation: {0}")]
+    /// Its message names the animator already.
+    #[error(transparent)]
     Animation(#[from] AnimationError),
     #[error("{0}")]
     Invalid(String),
@@ -421,5 +423,20 @@ impl Stages {
             self.animate(*c, remaining as f64, emit)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: an `internal` error read "decoder: decoder: frame …".
+    #[test]
+    fn a_stage_error_names_its_stage_once() {
+        let decode = PipelineError::from(DecodeError::ImpossibleFrame { frame: 7 }).to_string();
+        assert!(decode.starts_with("decoder: frame 7"), "{decode}");
+        assert_eq!(decode.matches("decoder").count(), 1, "{decode}");
+        let animation = PipelineError::from(AnimationError::NoBones).to_string();
+        assert_eq!(animation.matches("animation").count(), 1, "{animation}");
     }
 }

@@ -22,7 +22,7 @@ use serde::ser::{Serialize, SerializeMap, Serializer};
 
 use super::error::AnimationError;
 use super::pose::Pose;
-use crate::clock::frame_centre_s;
+use crate::clock::{frame_centre_s, shown_s};
 use crate::mocap::{Channel, EulerOrder};
 use crate::model::SkeletonSpec;
 
@@ -171,7 +171,7 @@ impl Serialize for Frame {
         let mut map = serializer.serialize_map(Some(6))?;
         map.serialize_entry("type", "frame")?;
         map.serialize_entry("seq", &self.seq)?;
-        map.serialize_entry("t", &self.t_s)?;
+        map.serialize_entry("t", &shown_s(self.t_s))?;
         map.serialize_entry("class", &self.class)?;
         let bones = &self.bones;
         map.serialize_entry(

@@ -785,6 +785,10 @@ fn frame_fills_in_place_and_serialises_with_the_wire_names() {
         serde_json::json!([0.0, 0.0, 0.0, 1.0])
     );
     assert_eq!(json["euler"]["LeftForeArm"].as_array().unwrap().len(), 3);
+    // The time as the decimal it is (frame 2's product is 0.07500000000000001).
+    frame.fill(2, 3, &pose);
+    let text = serde_json::to_string(&frame).unwrap();
+    assert!(text.contains(r#""t":0.075,"#), "{text}");
     let mut no_rot = sk.clone();
     no_rot.joints[2].channels = vec!["Xrotation".into()];
     assert!(matches!(
