@@ -14,7 +14,9 @@
 //! cargo run --release -- synth examples/speech.wav --out arms.bvh --model /tmp/my.gestus
 //! ```
 //!
-//! The command line does the same with `gestus train CORPUS --out M`.
+//! The command line does the same with `gestus train CORPUS --out M`. This
+//! example is the training crate's own: it builds on `gestus-core` and
+//! `gestus-train` alone, without the server's async runtime.
 
 use std::collections::BTreeMap;
 
