@@ -1,7 +1,7 @@
 //! The live model: what new sessions start on ([`LiveModel`]: the model,
 //! its shared tables, its file and hash), and the checks a model passes
 //! before the server serves it, at start-up and at a reload (SIGHUP or
-//! `POST /v1/admin/reload`, [`Sessions::reload`](super::Sessions::reload)).
+//! `POST /v1/admin/reload`, [`Sessions::reload`](super::session::Sessions::reload)).
 //! Not a stage (no delay).
 //!
 //! Every session holds the `Arc<LiveModel>` it started on (its engine, its

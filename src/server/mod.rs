@@ -94,9 +94,9 @@ use tokio::net::TcpListener;
 use tokio_util::task::TaskTracker;
 
 pub use error::ServerError;
-pub use metrics::Metrics;
-pub use protocol::{ErrorCode, Failure};
-pub use session::{LocalSession, SessionInfo, Sessions};
+use metrics::Metrics;
+use protocol::{ErrorCode, Failure};
+use session::Sessions;
 use tally::Tally;
 
 use crate::server::settings::ServerParams;

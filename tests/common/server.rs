@@ -9,8 +9,9 @@ use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
 use futures_util::{SinkExt, Stream, StreamExt};
+use gestus::server::session::Sessions;
 use gestus::server::settings::ServerParams;
-use gestus::server::{Server, Sessions};
+use gestus::server::Server;
 use gestus_core::model::Model;
 use gestus_train::corpus::speech::{synthesise, Voice};
 use serde_json::Value;

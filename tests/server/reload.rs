@@ -423,7 +423,7 @@ async fn with_vmc_on_a_model_on_another_skeleton_is_refused() {
         ..ServerParams::default()
     })
     .await;
-    let reload = |sessions: std::sync::Arc<gestus::server::Sessions>| async move {
+    let reload = |sessions: std::sync::Arc<gestus::server::session::Sessions>| async move {
         tokio::task::spawn_blocking(move || sessions.reload().map(|m| m.hash().to_string()))
             .await
             .unwrap()

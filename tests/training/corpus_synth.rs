@@ -9,7 +9,8 @@ use crate::recovery;
 
 use gestus_core::prosody::ProsodyParams;
 use gestus_train::cluster::{adjusted_rand_index, ClusterConfig};
-use gestus_train::corpus::synth::{write_corpus, SynthConfig, SynthParams, PROTOTYPES};
+use gestus_train::corpus::gestures::PROTOTYPES;
+use gestus_train::corpus::synth::{write_corpus, SynthConfig, SynthParams};
 use gestus_train::corpus::Corpus;
 use ndarray::ArrayView2;
 

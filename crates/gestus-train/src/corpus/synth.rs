@@ -40,7 +40,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::gestures::reach;
-pub use super::gestures::{ArmPose, Prototype, PROTOTYPES};
+use super::gestures::{ArmPose, PROTOTYPES};
 use super::manifest::{Manifest, SessionEntry, MANIFEST_VERSION};
 use super::speech::{plan_syllables, render, Syllable, Voice, SPEECH_RATE_HZ};
 use super::SeededRng;
