@@ -35,7 +35,7 @@ use gestus_core::hsmm::gmm::Gmm;
 use gestus_core::hsmm::Structure;
 use gestus_core::prosody::normalise::{with_deltas, Normaliser, UNVOICED_PITCH_DECAY};
 use gestus_core::prosody::{ProsodyConfig, ProsodyParams, FEATURE_NAMES};
-use gestus_train::cluster::GestureSegment;
+use gestus_core::segment::GestureSegment;
 use gestus_train::corpus::{Corpus, SessionData};
 use nalgebra::{Matrix4, Vector4};
 use ndarray::{Array2, ArrayView2};

@@ -3,7 +3,8 @@
 
 use gestus_core::affect::{AffectConfig, AffectEstimator};
 use gestus_core::prosody::ProsodyFrame;
-use gestus_train::corpus::{SeededRng, SessionData};
+use gestus_core::rng::SeededRng;
+use gestus_train::corpus::SessionData;
 use ndarray::Array2;
 
 use crate::counting_alloc::allocations_in;

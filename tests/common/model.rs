@@ -13,7 +13,7 @@ use gestus_core::hsmm::Structure;
 use gestus_core::mocap::JointMap;
 use gestus_core::model::{HsmmParameters, Model, PoolSegment, SkeletonSpec, MODEL_VERSION};
 use gestus_core::prosody::ProsodyConfig;
-use gestus_train::corpus::SeededRng;
+use gestus_core::rng::SeededRng;
 
 /// How big a model to build.
 pub struct Size {

@@ -6,7 +6,7 @@
 #![allow(dead_code)]
 
 use gestus_core::mocap::{ArmFeatures, JointMap};
-use gestus_train::cluster::GestureSegment;
+use gestus_core::segment::GestureSegment;
 use gestus_train::corpus::synth::{synthesise_session, SynthParams};
 use ndarray::{s, Array2};
 

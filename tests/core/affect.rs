@@ -8,8 +8,9 @@ use gestus_core::affect::{
     AffectConfig, AffectError, AffectEstimator, AffectModel, Context, ATTRIBUTES,
 };
 use gestus_core::prosody::{ProsodyFrame, ProsodyParams};
+use gestus_core::rng::SeededRng;
 use gestus_train::corpus::synth::{write_corpus, SynthConfig};
-use gestus_train::corpus::{Corpus, SeededRng, SessionData};
+use gestus_train::corpus::{Corpus, SessionData};
 use ndarray::Array2;
 
 /// A session of random features whose first feature's slow level is the

@@ -72,7 +72,6 @@ mod viterbi;
 pub use ari::adjusted_rand_index;
 pub use error::ClusterError;
 pub use fit::ClusterFit;
-pub use gestus_core::segment::GestureSegment;
 pub use model::ClusterModel;
 pub use params::{ClusterConfig, ClusterParams, ARM_VELOCITY_COLUMNS};
 pub use viterbi::Decoding;

@@ -14,7 +14,6 @@ pub mod speech;
 pub mod synth;
 pub mod truth;
 
-pub use gestus_core::rng::SeededRng;
 pub use load::{
     length_tolerance_s, Corpus, CorpusError, Problem, Session, SessionAffect, SessionData,
     LENGTH_TOLERANCE_FRACTION, MANIFEST_FILE, MIN_LENGTH_TOLERANCE_S,

@@ -22,8 +22,8 @@
 
 use std::f64::consts::PI;
 
-use super::SeededRng;
 use gestus_core::clock;
+use gestus_core::rng::SeededRng;
 
 /// The rendering rate.
 pub const SPEECH_RATE_HZ: u32 = 16_000;

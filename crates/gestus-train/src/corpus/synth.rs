@@ -43,11 +43,11 @@ use super::gestures::reach;
 use super::gestures::{ArmPose, PROTOTYPES};
 use super::manifest::{Manifest, SessionEntry, MANIFEST_VERSION};
 use super::speech::{plan_syllables, render, Syllable, Voice, SPEECH_RATE_HZ};
-use super::SeededRng;
 use gestus_core::audio::wav::write_mono_i16;
 use gestus_core::clock;
 use gestus_core::mocap::{Axis, EulerOrder};
 use gestus_core::mocap::{Bvh, BvhError, Channel, EndSite, Joint, Skeleton};
+use gestus_core::rng::SeededRng;
 
 /// Frame rate of the written mocap (not 40 fps, so training resamples).
 pub const MOCAP_FPS: f64 = 60.0;

@@ -13,8 +13,8 @@
 
 use nalgebra::DMatrix;
 
-use crate::cluster::GestureSegment;
 use crate::corpus::SessionData;
+use gestus_core::segment::GestureSegment;
 
 use super::metrics::class_weights;
 
@@ -107,7 +107,7 @@ pub fn weighted_gesture_affect_correlation(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::corpus::SeededRng;
+    use gestus_core::rng::SeededRng;
 
     /// n rows of (x1, x2, x3) and (y1, y2): y1 = ρ·x1 + √(1−ρ²)·noise, the
     /// rest independent noise. The first canonical correlation is ρ.

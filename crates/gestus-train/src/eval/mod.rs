@@ -69,7 +69,6 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::cluster::GestureSegment;
 use crate::corpus::Corpus;
 use crate::progress;
 use crate::train::{prepare, train_prepared, Prepared, TrainConfig};
@@ -82,6 +81,7 @@ use gestus_core::hsmm::decode::{viterbi, Segment};
 use gestus_core::hsmm::{Structure, PROSODY_DIMS};
 use gestus_core::kmeans::kmeans;
 use gestus_core::model::Model;
+use gestus_core::segment::GestureSegment;
 
 use metrics::{duration_kld, gesture_prosody_kld, DurationHistograms, DurationKld, JointCounts};
 use motion::{ArmTracks, MotionStats, Speeds};

@@ -20,7 +20,7 @@
 
 use statrs::distribution::{ContinuousCDF, StudentsT};
 
-use crate::corpus::SeededRng;
+use gestus_core::rng::SeededRng;
 
 /// Frames per resampling block (20 s).
 pub const BLOCK_FRAMES: usize = 800;

@@ -21,8 +21,8 @@
 
 use ndarray::{Array1, Array2};
 
-use crate::cluster::GestureSegment;
 use gestus_core::hsmm::{Hsmm, HsmmError};
+use gestus_core::segment::GestureSegment;
 
 const START_WEIGHT: f64 = 0.1;
 const TRANSITION_PRIOR: f64 = 0.5;

@@ -46,7 +46,7 @@ use indicatif::{MultiProgress, ProgressBar};
 use ndarray::{Array2, ArrayView2};
 use rayon::prelude::*;
 
-use crate::cluster::{ClusterConfig, ClusterError, ClusterFit, GestureSegment};
+use crate::cluster::{ClusterConfig, ClusterError, ClusterFit};
 use crate::corpus::{Corpus, CorpusError, SessionData};
 use crate::progress;
 use gestus_core::affect::reference::relative_affect;
@@ -60,6 +60,7 @@ use gestus_core::mocap::Skeleton;
 use gestus_core::mocap::{ArmBone, JointMap};
 use gestus_core::model::{HsmmParameters, Model, PoolSegment, SkeletonSpec, MODEL_VERSION};
 use gestus_core::prosody::ProsodyConfig;
+use gestus_core::segment::GestureSegment;
 
 /// What to train.
 #[derive(Clone, Debug)]
